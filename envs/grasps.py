@@ -38,6 +38,7 @@ import numpy as np
 from envs.errors import GraspSetError
 from sim.cache import cache_dir
 from sim.pose import Pose
+from sim.stable_poses import z_rotation_symmetric
 
 log = logging.getLogger(__name__)
 
@@ -263,24 +264,14 @@ def _expand_pairs(centres, pair_width, frames, cloud, normals, cos_cone, config)
 def expand_over_z_symmetry(gs: GraspSet, mesh, n: int = 8, tol: float = 0.004) -> GraspSet:
     """Copies of the set rotated about the model z axis (through the mesh's xy centre) by
     k * 2 pi / n, if the mesh maps onto itself under those rotations within ``tol`` [m]."""
-    from scipy.spatial import cKDTree
-
-    v = np.asarray(mesh.vertices)
-    cxy = 0.5 * (v.min(0) + v.max(0))
-    cxy[2] = 0.0
-    tree = cKDTree(v)
-    sample = v[:: max(1, len(v) // 2000)]
-    poses = []
+    axis = z_rotation_symmetric(mesh, n, tol)
+    if axis is None:
+        return gs  # not rotationally symmetric about z: keep the set as is
+    Rs, ts = [gs.R], [gs.t]
     for k in range(1, n):
         a = 2 * np.pi * k / n
         Rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]])
-        moved = (sample - cxy) @ Rz.T + cxy
-        if np.percentile(tree.query(moved)[0], 95) > tol:
-            return gs  # not rotationally symmetric about z: keep the set as is
-        poses.append(Pose(Rz, cxy - Rz @ cxy))
-    Rs, ts = [gs.R], [gs.t]
-    for T in poses:
-        R, t = gs.transformed(T)
+        R, t = gs.transformed(Pose(Rz, axis - Rz @ axis))
         Rs.append(R), ts.append(t)
     return GraspSet(np.concatenate(Rs), np.concatenate(ts), np.tile(gs.width, n), np.tile(gs.depth, n))
 

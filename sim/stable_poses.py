@@ -24,6 +24,25 @@ class StablePose:
     probability: float
 
 
+def z_rotation_symmetric(mesh, n: int = 8, tol: float = 0.004) -> np.ndarray | None:
+    """The axis point (x, y, 0) [m] if ``mesh`` maps onto itself, within ``tol`` [m], under
+    rotations by k * 2 pi / n about the model z axis through its x-y bounding-box centre;
+    else None (a can, a bowl: yes; a box: no)."""
+    from scipy.spatial import cKDTree
+
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    axis = 0.5 * (v.min(0) + v.max(0))
+    axis[2] = 0.0
+    tree = cKDTree(v)
+    sample = v[:: max(1, len(v) // 2000)]
+    for k in range(1, n):
+        a = 2 * np.pi * k / n
+        Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+        if np.percentile(tree.query((sample - axis) @ Rz.T + axis)[0], 95) > tol:
+            return None
+    return axis
+
+
 def center_of_mass(obj, settings=None) -> np.ndarray:
     """(3,) centre of mass [m] in the model frame, from the collision parts at uniform density."""
     import trimesh
@@ -40,18 +59,42 @@ def center_of_mass(obj, settings=None) -> np.ndarray:
 
 def stable_poses(obj, min_probability: float = 0.01, settings=None) -> list[StablePose]:
     """The object's stable resting poses, most probable first (computed on its convex hull,
-    with the collision-part centre of mass). Poses below ``min_probability`` are dropped."""
+    with the collision-part centre of mass). Poses below ``min_probability`` are dropped.
+
+    For a mesh that is rotationally symmetric about its model z axis, the hull's facets split
+    one resting pose into many (a tuna can on its side rests on any of ~150 facets of its
+    round side, each p < 0.01): poses that differ only by a turn about that axis -- same
+    up direction relative to the axis, same height of the centre of mass -- are merged into
+    the most probable one with their probabilities summed, before the threshold."""
     hull = obj.mesh.convex_hull
     com = center_of_mass(obj, settings)
     transforms, probs = hull.compute_stable_poses(center_mass=com, sigma=0.0, n_samples=1, threshold=0.0)
-    out = []
+    poses = []
     for T, p in zip(transforms, probs):
-        if p < min_probability:
-            continue
         pose = Pose.from_matrix(T)
         # Centre the centre of mass over the origin; put the lowest hull vertex at z = 0.
         c = pose.R @ com + pose.t
         z0 = float((np.asarray(hull.vertices) @ pose.R.T + pose.t)[:, 2].min())
-        out.append(StablePose(Pose(pose.R, pose.t - np.array([c[0], c[1], z0])), float(p)))
-    out.sort(key=lambda s: -s.probability)
-    return out
+        poses.append(StablePose(Pose(pose.R, pose.t - np.array([c[0], c[1], z0])), float(p)))
+    poses.sort(key=lambda s: -s.probability)
+    if len(poses) > 1 and z_rotation_symmetric(obj.mesh) is not None:
+        poses = _merge_turns_about_z(poses, com)
+    return [s for s in poses if s.probability >= min_probability]
+
+
+def _merge_turns_about_z(poses: list[StablePose], com: np.ndarray, cos_tol: float = 0.05,
+                         height_tol: float = 0.002) -> list[StablePose]:
+    """Merge poses (most probable first) equal up to a turn about the model z axis."""
+    groups: list[list] = []  # [representative, up_z, com height, probability]
+    for s in poses:
+        up_z = float(s.T_plane_obj.R[2, 2])  # world up . model z
+        height = float((s.T_plane_obj.R @ com + s.T_plane_obj.t)[2])
+        for g in groups:
+            if abs(g[1] - up_z) <= cos_tol and abs(g[2] - height) <= height_tol:
+                g[3] += s.probability
+                break
+        else:
+            groups.append([s, up_z, height, s.probability])
+    merged = [StablePose(g[0].T_plane_obj, g[3]) for g in groups]
+    merged.sort(key=lambda s: -s.probability)
+    return merged

@@ -83,3 +83,26 @@ def test_stable_poses_rest_on_the_plane_and_admit_grasps(standin_library):
     for p in adm:
         up = p.T_plane_obj.R.T @ np.array([0.0, 0.0, 1.0])  # world up in the box frame
         assert abs(up[0]) < 0.5  # never resting with the 60 mm side vertical
+
+
+def test_a_can_on_its_side_is_one_stable_pose_and_admits_a_grasp():
+    """A flat can (86 mm across, 34 mm tall: wider than the stroke lying flat) has its round
+    side split over the hull's facets; turns about its axis are merged into one resting pose,
+    which keeps its probability (the ~1/3 of drops that end on the side) and admits grasps."""
+    import trimesh
+
+    from envs.placement import admissible_stable_poses
+    from sim.objects import ObjectModel
+    from sim.stable_poses import stable_poses, z_rotation_symmetric
+
+    mesh = trimesh.creation.cylinder(radius=0.043, height=0.034, sections=96)
+    assert z_rotation_symmetric(mesh) is not None
+    assert z_rotation_symmetric(trimesh.creation.box((0.05, 0.09, 0.03))) is None
+    obj = ObjectModel(name="flat_can", obj_id=99, mesh=mesh, points=np.asarray(mesh.vertices), diameter=0.1,
+                      symmetric=False, mass=0.17)
+    poses = stable_poses(obj, 0.0)
+    sides = [p for p in poses if abs(p.T_plane_obj.R[2, 2]) < 0.1]  # model z horizontal
+    assert len(sides) == 1 and sides[0].probability > 0.15
+    assert len(poses) == 3 and abs(sum(p.probability for p in poses) - 1) < 1e-6
+    adm = admissible_stable_poses(obj, compute_grasp_set(mesh, FAST), np.zeros(3))
+    assert [abs(p.T_plane_obj.R[2, 2]) < 0.1 for p in adm] == [True]
