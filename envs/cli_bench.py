@@ -25,6 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or 't_mm,r_deg;t_mm,r_deg'")
     parser.add_argument("--checkpoint", help="T6D-Direct checkpoint for the t6d estimator")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
+    parser.add_argument("--robot", choices=["2f85", "panda"], default="2f85",
+                        help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK)")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (local backend)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--ray-address", help="join this Ray cluster (default: a local instance)")
@@ -79,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         start = time.perf_counter()
         summary = run_benchmark(specs, args.out, workers=args.workers, backend=args.backend,
                                 models_dir=args.models_dir, device=args.device, ray_address=args.ray_address,
-                                progress=not args.no_progress)
+                                progress=not args.no_progress, robot=args.robot)
     except (KeyError, SimError, T6DError, EnvsError) as e:
         print(f"t6d bench: {e}", file=sys.stderr)
         return 2

@@ -50,10 +50,6 @@ def add_floating_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLik
     """
     import mujoco
 
-    folder = resolve_robot_folder(ROBOTIQ_2F85, menagerie_path)
-    child = mujoco.MjSpec.from_file(str(folder / "2f85.xml"))
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    spec.option.impratio = 10.0
     quat = mat_to_quat_wxyz(T_world_base.R)
     spec.worldbody.add_body(name=MOCAP_BODY, mocap=True, pos=T_world_base.t, quat=quat)
     base = spec.worldbody.add_body(name=BASE_BODY, pos=T_world_base.t, quat=quat, gravcomp=1.0)
@@ -61,18 +57,32 @@ def add_floating_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLik
     # A small inertia of its own keeps the free body well conditioned before the mount's mass.
     base.add_geom(name="gripper_base_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0],
                   contype=0, conaffinity=0, group=4, mass=0.05)
-    frame = base.add_frame()
-    frame.attach_body(child.body("base_mount"), PREFIX, "")
-    for b in spec.bodies:
-        if b.name.startswith(PREFIX):
-            b.gravcomp = 1.0
-    if force_limit is not None:
-        spec.actuator(ACTUATOR).forcerange = [-force_limit, force_limit]
+    mount_2f85(spec, base, menagerie_path, force_limit)
     weld = spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name=WELD_NAME, name1=MOCAP_BODY, name2=BASE_BODY,
                              objtype=mujoco.mjtObj.mjOBJ_BODY, solref=list(WELD_SOLREF))
     # Explicit data: MjSpec's default is not the XML default (relpose from qpos0) -- it left a
     # 1 m offset. Layout: anchor (3), relpose pos (3), relpose quat wxyz (4), torquescale, 1.
     weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1], dtype=np.float64)
+
+
+def mount_2f85(spec, parent_body, menagerie_path: str | os.PathLike | None = None,
+               force_limit: float | None = None) -> None:
+    """Attach Menagerie's 2F-85 (``base_mount``, names prefixed ``gripper/``) to ``parent_body``
+    at its origin, with ``gravcomp=1`` on its bodies, the scene options it needs (elliptic
+    cones, impratio 10: ``attach`` does not carry the child's ``<option>`` over) and an
+    optional tendon force limit [N]."""
+    import mujoco
+
+    folder = resolve_robot_folder(ROBOTIQ_2F85, menagerie_path)
+    child = mujoco.MjSpec.from_file(str(folder / "2f85.xml"))
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    parent_body.add_frame().attach_body(child.body("base_mount"), PREFIX, "")
+    for b in spec.bodies:
+        if b.name.startswith(PREFIX):
+            b.gravcomp = 1.0
+    if force_limit is not None:
+        spec.actuator(ACTUATOR).forcerange = [-force_limit, force_limit]
 
 
 @dataclass
@@ -91,14 +101,18 @@ class GripperHandles:
     T_base_grasp: Pose
 
     @classmethod
-    def from_model(cls, model, data) -> GripperHandles:
+    def from_model(cls, model, data, base_body: str = BASE_BODY) -> GripperHandles:
+        """Ids of the 2F-85 mounted on ``base_body`` (the floating base, or a robot's flange
+        body); mocap and free-joint fields are -1 when the base has neither."""
         import mujoco
 
         def bid(name):
             return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
 
-        base = bid(BASE_BODY)
+        base = bid(base_body)
         jnt = model.body_jntadr[base]
+        free = jnt >= 0 and model.jnt_type[jnt] == mujoco.mjtJoint.mjJNT_FREE
+        mocap = bid(MOCAP_BODY)
         gripper = np.zeros(model.nbody, dtype=bool)
         for b in range(model.nbody):
             r = b
@@ -114,8 +128,8 @@ class GripperHandles:
         t = (T_world_base.inverse() @ T_world_pinch).t
         driver = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, PREFIX + "right_driver_joint")
         return cls(
-            mocap_id=int(model.body_mocapid[bid(MOCAP_BODY)]), base_body=base,
-            base_qpos=int(model.jnt_qposadr[jnt]), base_dof=int(model.jnt_dofadr[jnt]),
+            mocap_id=int(model.body_mocapid[mocap]) if mocap >= 0 else -1, base_body=base,
+            base_qpos=int(model.jnt_qposadr[jnt]) if free else -1, base_dof=int(model.jnt_dofadr[jnt]) if free else -1,
             actuator=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATOR),
             pinch_site=site, gripper_bodies=gripper, pad_bodies=(bid(PAD_BODIES[0]), bid(PAD_BODIES[1])),
             driver_qpos=int(model.jnt_qposadr[driver]), T_base_grasp=Pose(np.eye(3), t),

@@ -1,9 +1,12 @@
-"""The Franka Panda (MuJoCo Menagerie, with its own hand) attached to a scene spec, and
-differential inverse kinematics on MuJoCo's Jacobians with the joint limits respected.
+"""The Franka Panda (MuJoCo Menagerie) attached to a scene spec -- with its own hand, or with
+the Robotiq 2F-85 on its flange (what the envs use: the 2F-85's grasp sets then hold as they
+are) -- and differential inverse kinematics on MuJoCo's Jacobians with the joint limits respected.
 
-Frames: the Panda's base (``link0``) stands at ``T_world_base`` (z up); the tool frame
-``panda/tcp`` is a site added 0.1034 m along the hand's z axis, between the fingertips (z =
-approach axis, as the 2F-85's grasp frame; the fingers close along the hand's y axis).
+Frames: the Panda's base (``link0``) stands at ``T_world_base`` (z up). With its own hand the
+tool frame is 0.1034 m along the hand's z axis, between the fingertips (site ``panda/tcp``; z =
+approach axis, the fingers close along the hand's y axis). With the 2F-85 (``panda_nohand.xml``,
+the gripper on the ``attachment`` body) the tool frame is the 2F-85's grasp frame of
+:mod:`envs.gripper` (pinch point, x = closing axis, z = approach axis).
 Joint angles in radians. The Menagerie joints carry position actuators (``actuator1..7``:
 PD servos whose ctrl is the joint target) and ``actuator8`` for the fingers (0 closed .. 255
 open, i.e. the reverse of the 2F-85's convention).
@@ -21,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from envs.gripper import GripperHandles, mount_2f85
 from envs.menagerie import FRANKA_PANDA, resolve_robot_folder
 from sim.camera import mat_to_quat_wxyz
 from sim.pose import Pose
@@ -30,6 +34,7 @@ TCP_SITE = PREFIX + "tcp"
 ARM_JOINTS = tuple(f"{PREFIX}joint{i}" for i in range(1, 8))
 HOME = np.array([0.0, 0.0, 0.0, -1.57079, 0.0, 1.57079, -0.7853])  # Menagerie's "home" keyframe [rad]
 TCP_OFFSET = 0.1034  # [m] hand origin -> between the fingertips
+HAND_BODY, FLANGE_BODY = PREFIX + "hand", PREFIX + "attachment"
 
 
 def add_panda(spec, T_world_base: Pose, menagerie_path: str | os.PathLike | None = None) -> None:
@@ -56,13 +61,16 @@ class IKConfig:
 
 
 class PandaIK:
-    """Differential IK of the tool site over the 7 arm joints of a compiled model."""
+    """Differential IK over the 7 arm joints of a compiled model, for a tool frame fixed to
+    ``body`` at ``T_body_tool`` (default: the own hand's fingertip centre)."""
 
-    def __init__(self, model, config: IKConfig = IKConfig()) -> None:
+    def __init__(self, model, config: IKConfig = IKConfig(), body: str = HAND_BODY,
+                 T_body_tool: Pose | None = None) -> None:
         import mujoco
 
         self.m, self.cfg = model, config
-        self.site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE)
+        self.body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+        self.T_body_tool = T_body_tool if T_body_tool is not None else Pose(np.eye(3), [0.0, 0.0, TCP_OFFSET])
         jids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in ARM_JOINTS]
         self.qadr = np.array([model.jnt_qposadr[j] for j in jids])
         self.dadr = np.array([model.jnt_dofadr[j] for j in jids])
@@ -72,7 +80,8 @@ class PandaIK:
         self._scratch = mujoco.MjData(model)
 
     def tcp_pose(self, data) -> Pose:
-        return Pose(data.site_xmat[self.site].reshape(3, 3).copy(), data.site_xpos[self.site].copy())
+        """The tool frame in the world (needs the kinematics of ``data`` computed)."""
+        return Pose(data.xmat[self.body].reshape(3, 3).copy(), data.xpos[self.body].copy()) @ self.T_body_tool
 
     def error(self, data, T_target: Pose) -> np.ndarray:
         """(6,) [position error (m), rotation vector error (rad)] of the tool site, world frame."""
@@ -99,7 +108,7 @@ class PandaIK:
             if np.linalg.norm(e[:3]) < cfg.pos_tolerance and np.linalg.norm(e[3:]) < cfg.rot_tolerance:
                 ok = True
                 break
-            mujoco.mj_jacSite(m, d, jacp, jacr, self.site)
+            mujoco.mj_jac(m, d, jacp, jacr, self.tcp_pose(d).t, self.body)
             J = np.vstack([jacp, jacr])[:, self.dadr]  # [6, 7]
             dq = J.T @ np.linalg.solve(J @ J.T + cfg.damping ** 2 * np.eye(6), e)
             dq = np.clip(cfg.step * dq, -cfg.max_dq, cfg.max_dq)
@@ -109,6 +118,63 @@ class PandaIK:
     def command(self, data, q: np.ndarray) -> None:
         """Send joint targets (clipped to the limits) to the position actuators."""
         data.ctrl[self.actuators] = np.clip(q, self.lo, self.hi)
+
+
+def add_panda_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLike | None = None,
+                   force_limit: float | None = None) -> None:
+    """Attach Menagerie's ``panda_nohand.xml`` at ``T_world_base`` and the 2F-85 on its flange.
+
+    Gravity compensation (``gravcomp=1``) on the arm and gripper bodies, as the real arm's
+    controller does, so the joint servos track without a steady droop; implicitfast
+    integration for the stiff servos (Menagerie's own setting)."""
+    import mujoco
+
+    folder = resolve_robot_folder(FRANKA_PANDA, menagerie_path)
+    arm = mujoco.MjSpec.from_file(str(folder / "panda_nohand.xml"))
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # before attach: no option conflict
+    frame = spec.worldbody.add_frame(pos=T_world_base.t, quat=mat_to_quat_wxyz(T_world_base.R))
+    frame.attach_body(arm.body("link0"), PREFIX, "")
+    mount_2f85(spec, spec.body(FLANGE_BODY), menagerie_path, force_limit)
+    for b in spec.bodies:
+        if b.name.startswith(PREFIX):
+            b.gravcomp = 1.0
+
+
+@dataclass
+class PandaHandles(GripperHandles):
+    """The 2F-85 on the Panda: the same ids and grasp frame as the floating gripper's, but
+    ``set_target`` / ``teleport`` go through the arm's IK and joint servos."""
+
+    ik: PandaIK | None = None  # tracking: few iterations per control step, warm-started
+    plan_ik: PandaIK | None = None  # planning: full solves from the home posture
+
+    @classmethod
+    def from_model(cls, model, data, base_body: str = FLANGE_BODY) -> PandaHandles:
+        h = GripperHandles.from_model(model, data, base_body)
+        fields = {f: getattr(h, f) for f in h.__dataclass_fields__}
+        return cls(**fields, ik=PandaIK(model, IKConfig(max_iterations=30), base_body, h.T_base_grasp),
+                   plan_ik=PandaIK(model, IKConfig(), base_body, h.T_base_grasp))
+
+    def set_target(self, data, T_world_grasp: Pose) -> None:
+        """Joint targets from IK (warm-started at the current joints) for ``T_world_grasp``;
+        an unreachable pose gets the nearest solution inside the joint limits."""
+        q, _ = self.ik.solve(data, T_world_grasp)
+        self.ik.command(data, q)
+
+    def reachable(self, data, T_world_grasp: Pose, q0: np.ndarray | None = None) -> bool:
+        """Whether IK from ``q0`` (default: the home posture) reaches the pose within tolerance."""
+        return self.plan_ik.solve(data, T_world_grasp, HOME if q0 is None else q0)[1]
+
+    def teleport(self, model, data, T_world_grasp: Pose | None) -> None:
+        """Put the arm at rest in the IK solution for ``T_world_grasp`` from the home posture
+        (None: the home posture itself), servos commanded there (between episodes only)."""
+        import mujoco
+
+        q = HOME.copy() if T_world_grasp is None else self.plan_ik.solve(data, T_world_grasp, HOME)[0]
+        data.qpos[self.ik.qadr] = q
+        data.qvel[self.ik.dadr] = 0.0
+        self.ik.command(data, q)
+        mujoco.mj_forward(model, data)
 
 
 def build_panda_scene(library, rng, config, obj_ids, poses, T_world_base: Pose | None = None,

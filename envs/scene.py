@@ -1,4 +1,5 @@
-"""A sim/ scene with the floating 2F-85 and a viewer camera added before compilation.
+"""A sim/ scene with the robot (the floating 2F-85, or the Panda carrying it) and a viewer
+camera added before compilation.
 
 ``sim.scene.scene_spec`` gives the uncompiled scene; this module adds the viewer camera and the
 gripper and compiles it with ``sim.scene.compile_scene``; the result is an ordinary
@@ -48,9 +49,19 @@ def compile_scene(spec, library: ObjectLibrary, config: SceneConfig, obj_ids: Se
 def build_grasp_scene(library: ObjectLibrary, rng: np.random.Generator, config: SceneConfig,
                       obj_ids: Sequence[int], poses: Sequence[Pose], T_world_gripper: Pose,
                       intrinsics: Intrinsics = YCBV_INTRINSICS, menagerie_path: str | os.PathLike | None = None,
-                      force_limit: float | None = None) -> Scene:
-    """:func:`assemble_spec` + the floating 2F-85 with its base at ``T_world_gripper``, compiled."""
+                      force_limit: float | None = None, robot: str = "2f85",
+                      T_world_robot_base: Pose | None = None) -> Scene:
+    """:func:`assemble_spec` + the robot, compiled. ``robot="2f85"``: the floating 2F-85 with its
+    base at ``T_world_gripper``; ``"panda"``: the Panda at ``T_world_robot_base`` with the
+    2F-85 on its flange (``T_world_gripper`` unused; the arm starts at its home posture)."""
     spec = assemble_spec(library, rng, config, obj_ids, poses, intrinsics)
-    # The Menagerie model's mesh paths are relative to its own folder: attach resolves them.
-    add_floating_2f85(spec, T_world_gripper, menagerie_path, force_limit=force_limit)
+    # The Menagerie models' mesh paths are relative to their own folders: attach resolves them.
+    if robot == "2f85":
+        add_floating_2f85(spec, T_world_gripper, menagerie_path, force_limit=force_limit)
+    elif robot == "panda":
+        from envs.panda import add_panda_2f85
+
+        add_panda_2f85(spec, T_world_robot_base, menagerie_path, force_limit=force_limit)
+    else:
+        raise SceneError(f"robot must be '2f85' or 'panda', found {robot!r}")
     return compile_scene(spec, library, config, obj_ids, intrinsics)

@@ -47,6 +47,9 @@ class WorldConfig:
         objects dropped in random poses and settled).
     n_distractors: inclusive range of the number of other objects.
     park_height: gripper start height above the table (out of the camera's view).
+    robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
+        with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
+        facing +x, starting from its home posture; grasps it cannot reach are skipped).
     """
 
     scene: SceneConfig = field(default_factory=lambda: SceneConfig(n_objects=(1, 10)))
@@ -62,8 +65,14 @@ class WorldConfig:
     park_height: float = 0.8
     shadows: bool = True
     menagerie_path: str | None = None
+    robot: Literal["2f85", "panda"] = "2f85"
+    panda_base: tuple[float, float] = (-0.55, 0.0)
+    max_reach_checks: int = 200  # Panda: ranked grasps tried for reachability before giving up
+    reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
 
     def __post_init__(self) -> None:
+        if self.robot not in ("2f85", "panda"):
+            raise EnvConfigError(f"robot must be '2f85' or 'panda', found {self.robot!r}")
         if self.placement not in ("stable", "clutter"):
             raise EnvConfigError(f"placement must be 'stable' or 'clutter', found {self.placement!r}")
         lo, hi = self.n_distractors
@@ -144,10 +153,18 @@ class GraspWorld:
             self.placement_info = {"stable_pose_index": -1, "placement_admits_grasp": prep.admits_grasp,
                                    "stable_pose_probability": None}
         park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], top + cfg.park_height])
+        base = Pose(np.eye(3), [cfg.panda_base[0], cfg.panda_base[1], top])
         scene = build_grasp_scene(self.library, rng, cfg.scene, obj_ids, poses, park,
-                                  menagerie_path=cfg.menagerie_path, force_limit=cfg.force_limit)
-        self.handles = GripperHandles.from_model(scene.model, scene.data)
-        self.handles.teleport(scene.model, scene.data, park)
+                                  menagerie_path=cfg.menagerie_path, force_limit=cfg.force_limit,
+                                  robot=cfg.robot, T_world_robot_base=base)
+        if cfg.robot == "panda":
+            from envs.panda import PandaHandles
+
+            self.handles = PandaHandles.from_model(scene.model, scene.data)
+            self.handles.teleport(scene.model, scene.data, None)  # home posture
+        else:
+            self.handles = GripperHandles.from_model(scene.model, scene.data)
+            self.handles.teleport(scene.model, scene.data, park)
         res = scene.settle()
         self.placement_info["settled"] = bool(res.settled) if res is not None else False
         target_pos = scene.data.xpos[scene.body_ids[0]].copy()
@@ -205,10 +222,25 @@ class GraspWorld:
 
     # -- one attempt --------------------------------------------------------------------
     def plan(self, T_world_obj_est: Pose):
+        """Feasible grasps for the estimated pose, best first (the Panda: the first
+        ``reachable_kept`` reachable ones -- grasp and the start of the approach -- among the
+        ``max_reach_checks`` best)."""
         prep = self.prep(self.scene.objects[self.target_k].obj_id)
         if prep.grasps is None:
             return np.zeros(0, int), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
-        return rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.config.scene.table_top_z, self.config.rank)
+        idx, R, t, score = rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.config.scene.table_top_z,
+                                       self.config.rank)
+        if self.config.robot == "panda":
+            back = self.config.execution.approach_start
+            keep = []
+            for i in range(min(len(idx), self.config.max_reach_checks)):
+                if (self.handles.reachable(self.scene.data, Pose(R[i], t[i]))
+                        and self.handles.reachable(self.scene.data, Pose(R[i], t[i] - back * R[i][:, 2]))):
+                    keep.append(i)
+                    if len(keep) == self.config.reachable_kept:
+                        break
+            idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
+        return idx, R, t, score
 
     def attempt(self, detections: list[Detection], on_control_step=None, replan=None,
                 replan_every: int | None = None) -> dict[str, Any]:

@@ -129,3 +129,14 @@ def test_real_episodes_give_the_same_records_with_one_and_two_workers(tmp_path):
     one = run_grid(specs, tmp_path / "one", run_episode, workers=1, progress=False, initializer=init_worker)
     two = run_grid(specs, tmp_path / "two", run_episode, workers=2, progress=False, initializer=init_worker)
     assert strip(one) == strip(two) and len(one) == 2
+
+
+def test_a_bench_folder_holds_one_robot(tmp_path):
+    import json
+
+    from envs.benchmark import run_benchmark
+    from envs.errors import EnvConfigError
+
+    (tmp_path / "records.jsonl").write_text(json.dumps({"key": "oracle/4/0", "robot": "panda"}) + "\n")
+    with pytest.raises(EnvConfigError, match="robot"):
+        run_benchmark([], tmp_path, robot="2f85")

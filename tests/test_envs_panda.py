@@ -53,3 +53,53 @@ def test_servos_track_the_ik_solution(panda_scene):
     mujoco.mj_step(scene.model, scene.data, nstep=1500)  # 3 s
     err = ik.error(scene.data, T)
     assert np.linalg.norm(err[:3]) < 0.01 and np.linalg.norm(err[3:]) < np.deg2rad(3)
+
+
+# -- the Panda carrying the 2F-85 in the envs ------------------------------------------------
+def _panda_config():
+    from envs.grasps import GraspSetConfig
+    from envs.world import WorldConfig
+
+    return WorldConfig(robot="panda", grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8,
+                                                               n_cloud=1500))
+
+
+@pytest.mark.parametrize("obj_id,seed", [(4, 0), (21, 1)])
+def test_panda_task_env_lifts_with_the_oracle(panda_scene, standin_library, obj_id, seed):
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+
+    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[obj_id], config=_panda_config())
+    env.reset(seed=seed)
+    world = env.unwrapped.world
+    arm_q = world.scene.data.qpos[world.handles.ik.qadr].copy()
+    _, reward, terminated, _, info = env.step(0)
+    assert terminated and info["outcome"] == "success" and reward == 1.0, info["detail"]
+    # The grasp went through the arm: it moved inside its limits, no free-floating base exists.
+    q = world.scene.data.qpos[world.handles.ik.qadr]
+    assert np.abs(q - arm_q).max() > 0.1
+    assert np.all(q >= world.handles.ik.lo - 1e-6) and np.all(q <= world.handles.ik.hi + 1e-6)
+    assert world.handles.mocap_id == -1 and world.handles.base_qpos == -1
+    env.close()
+
+
+def test_panda_low_level_env_passes_the_checker_and_follows_actions(panda_scene, standin_library):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import envs  # noqa: F401
+
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[4], config=_panda_config(),
+                   image_obs=False)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, _ = env.reset(seed=0)
+    p0 = obs["gripper_pose"][:3].copy()
+    a = np.zeros(7, np.float32)
+    a[2], a[6] = 1.0, -1.0  # up, open
+    for _ in range(10):
+        obs, *_ = env.step(a)
+    for _ in range(15):
+        obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, -1], np.float32))
+    np.testing.assert_allclose(obs["gripper_pose"][:3] - p0, [0, 0, 10 * env.unwrapped.max_translation], atol=0.01)
+    env.close()
