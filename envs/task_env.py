@@ -37,7 +37,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     Robotiq 2F-85 grasp, optional distractors), aims the camera at it and returns the image.
     ``step`` takes the estimate (or asks the estimator given at construction), plans a grasp from
     the object's mesh-derived grasp set transformed by the *estimated* pose, and runs pre-grasp ->
-    approach -> close -> lift 0.15 m -> hold 2 s with a free-floating 2F-85 (MuJoCo Menagerie).
+    approach -> close -> lift 0.15 m -> hold 2 s with a free-floating 2F-85 (MuJoCo Menagerie), or
+    with the Franka Panda carrying it (``config=WorldConfig(robot="panda")``, differential IK).
     Ground truth is used only to score. The episode always ends after that one step.
 
     ## Action Space
@@ -91,7 +92,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
       during the approach and re-plans when the estimate moved > ``replan_threshold`` (m) or
       ``replan_threshold_deg``.
     - ``render_mode``: ``"rgb_array"`` (viewer camera now) or ``"rgb_array_list"`` (viewer frames
-      of the whole attempt at ``metadata["render_fps"]``, for ``RecordVideo``).
+      of the whole attempt at ``metadata["render_fps"]``; ``envs.video.record_episodes`` writes them
+      as one MP4 per episode).
 
     ## Version History
     - v0: initial version.

@@ -134,19 +134,67 @@ def test_async_vector_env_with_two_envs(menagerie, standin_library):
     venv.close()
 
 
-def test_episode_frames_are_dumped_without_a_video_encoder(menagerie, standin_library, tmp_path):
-    from envs.video import FrameDump, record_episodes
+def test_episode_video_holds_the_whole_attempt(menagerie, standin_library, tmp_path):
+    """With moviepy (a test dependency): one MP4 with every frame of the grasp, not only the
+    last frame of the step's list (what RecordVideo keeps)."""
+    import cv2
+
+    pytest.importorskip("moviepy")
+    from envs.video import EpisodeVideo, record_episodes
 
     env = _make(standin_library, render_mode="rgb_array_list")
-    wrapped = record_episodes(env, tmp_path)
+    wrapped = record_episodes(env, tmp_path, name_prefix="grasp")
+    assert isinstance(wrapped, EpisodeVideo)
     wrapped.reset(seed=0)
     wrapped.step(0)
     wrapped.close()
-    if isinstance(wrapped, FrameDump):
-        frames = sorted((tmp_path / "episode-000000").glob("*.png"))
-        assert len(frames) > 50  # ~6 s of attempt at 25 fps
-    else:
-        assert list(tmp_path.glob("*.mp4"))
+    videos = sorted(tmp_path.glob("grasp-episode-0.mp4"))
+    assert len(videos) == 1
+    cap = cv2.VideoCapture(str(videos[0]))
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = cap.read()
+    cap.release()
+    assert ok and frame.shape == (480, 640, 3)
+    assert n > 50  # ~6 s of attempt at 25 fps
+
+
+def test_record_video_on_the_low_level_env(menagerie, standin_library, tmp_path):
+    import cv2
+
+    pytest.importorskip("moviepy")
+    from gymnasium.wrappers import RecordVideo
+
+    from envs.video import record_episodes
+
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+                   render_mode="rgb_array", image_obs=False, max_episode_steps=12)
+    wrapped = record_episodes(env, tmp_path, name_prefix="low")
+    assert isinstance(wrapped, RecordVideo)
+    wrapped.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = wrapped.step(wrapped.action_space.sample())
+        done = terminated or truncated
+    wrapped.close()
+    cap = cv2.VideoCapture(str(tmp_path / "low-episode-0.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 13  # the reset frame + 12 steps
+    cap.release()
+
+
+def test_episode_frames_are_dumped_without_a_video_encoder(menagerie, standin_library, tmp_path, monkeypatch):
+    import sys
+
+    from envs.video import FrameDump, record_episodes
+
+    monkeypatch.setitem(sys.modules, "moviepy", None)  # as if moviepy were not installed
+    env = _make(standin_library, render_mode="rgb_array_list")
+    wrapped = record_episodes(env, tmp_path)
+    assert isinstance(wrapped, FrameDump)
+    wrapped.reset(seed=0)
+    wrapped.step(0)
+    wrapped.close()
+    frames = sorted((tmp_path / "episode-000000").glob("*.png"))
+    assert len(frames) > 50  # ~6 s of attempt at 25 fps
 
 
 @pytest.mark.ycb
