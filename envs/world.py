@@ -33,9 +33,11 @@ from t6d.detection import Detection
 log = logging.getLogger(__name__)
 
 # The tendon actuator's force limit [N]. Menagerie's +-5 N let the 0.6-1.1 kg objects (mustard,
-# drill, bleach) slide out in 8 of 10 probe lifts; with 10 N they held in 10/10 (the real
-# 2F-85 grips with 20-235 N, so this stays well inside the hardware's range).
-DEFAULT_FORCE_LIMIT = 10.0
+# drill, bleach) slide out in 8 of 10 probe lifts; with 10 N they held in 10/10, but the
+# pitcher base -- held only by its handle, 81 mm or more off its centre of mass -- swung in
+# the pads (centre of mass 98 mm up after the 150 mm lift, 0/20). 20 N, the real 2F-85's lowest
+# grip force (its range is 20-235 N), holds it.
+DEFAULT_FORCE_LIMIT = 20.0
 
 
 @dataclass(frozen=True)
