@@ -75,6 +75,8 @@ def main() -> None:
                                                             "costs ~4x more per iteration)")
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--class-head-layers", type=int, default=3, help="3: the paper's class MLP; 1: DETR's Linear")
+    p.add_argument("--pretrain-iterations", type=int, default=1000,
+                   help="backbone segmentation pretraining first (t6d.pretrain); 0 = from scratch")
     p.add_argument("--threads", type=int, default=2)
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -91,7 +93,8 @@ def main() -> None:
 
     size = tuple(int(v) for v in args.input_size.split(","))
     config = cpu_config(data=str(data), obj_ids=obj_ids, val_split="test", iterations=args.iterations,
-                        lr_drop=int(args.iterations * 0.85), batch_size=args.batch_size, micro_batch=args.batch_size)
+                        lr_drop=int(args.iterations * 0.85), batch_size=args.batch_size, micro_batch=args.batch_size,
+                        pretrain_iterations=args.pretrain_iterations)
     config = dataclasses.replace(config, model={**config.model, "input_size": size,
                                                 "class_head_layers": args.class_head_layers})
     t0 = time.perf_counter()

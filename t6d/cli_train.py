@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-detr", help="DETR checkpoint to initialise from (e.g. detr-r50-e632da11.pth)")
     parser.add_argument("--init-imagenet", help="torchvision ImageNet ResNet state dict for the backbone")
     parser.add_argument("--init-model", help="a T6D-Direct checkpoint to start from")
+    parser.add_argument("--pretrain-iterations", type=int,
+                        help="first train the backbone on per-cell segmentation of the training masks for this "
+                             "many iterations (no pretrained weights at hand; the cpu preset's default)")
     parser.add_argument("--workers", type=int, help="data loader processes")
     parser.add_argument("--checkpoint-every", type=int)
     parser.add_argument("--val-every", type=int)
@@ -56,7 +59,7 @@ def config_from_args(args: argparse.Namespace):
               "batch_size": args.batch_size, "micro_batch": args.micro_batch, "pose_loss": args.pose_loss,
               "init_detr": args.init_detr, "init_imagenet": args.init_imagenet, "init_model": args.init_model,
               "workers": args.workers, "checkpoint_every": args.checkpoint_every, "val_every": args.val_every,
-              "seed": args.seed}
+              "seed": args.seed, "pretrain_iterations": args.pretrain_iterations}
     changes = {k: v for k, v in fields.items() if v is not None}
     if args.objects:
         changes["obj_ids"] = tuple(int(i) for i in args.objects.split(","))

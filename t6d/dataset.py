@@ -42,6 +42,7 @@ class _Item:
     boxes: np.ndarray  # [M, 4] cxcywh in [0, 1]
     R: np.ndarray  # [M, 3, 3]
     t: np.ndarray  # [M, 3] m
+    mask_paths: tuple[Path, ...] = ()  # visible-mask PNG of each kept object
 
 
 @dataclass(frozen=True)
@@ -142,7 +143,7 @@ class BopPoseDataset(Dataset):
     @staticmethod
     def _item(image, size: tuple[int, int], label_of: dict[int, int], min_visib_fract: float) -> _Item:
         h, w = size
-        labels, boxes, Rs, ts = [], [], [], []
+        labels, boxes, Rs, ts, masks = [], [], [], [], []
         for obj in image.objects:
             if obj.obj_id not in label_of:
                 continue
@@ -156,9 +157,11 @@ class BopPoseDataset(Dataset):
             boxes.append([(x + bw / 2) / w, (y + bh / 2) / h, bw / w, bh / h])
             Rs.append(obj.T_cam_obj.R)
             ts.append(obj.T_cam_obj.t)
+            masks.append(obj.mask_visib_path)
         return _Item(image.scene_id, image.im_id, image.rgb_path, image.K,
                      np.asarray(labels, dtype=np.int64), np.clip(np.asarray(boxes, dtype=np.float32).reshape(-1, 4), 0, 1),
-                     np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3))
+                     np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3),
+                     tuple(masks))
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -188,6 +191,24 @@ class BopPoseDataset(Dataset):
         target = Target(torch.from_numpy(item.labels), torch.from_numpy(item.boxes),
                         torch.from_numpy(item.R), torch.from_numpy(item.t))
         return x, target, (item.scene_id, item.im_id)
+
+
+    def label_map(self, index: int) -> torch.Tensor:
+        """[H, W] int64 class map of item ``index`` at the network's input size: 0 = background,
+        1 + label where an object is visible (from the BOP ``mask_visib`` files)."""
+        item = self.items[index]
+        out = np.zeros(self.image_size, dtype=np.int64)
+        for label, path in zip(item.labels, item.mask_paths):
+            mask = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            if mask is None:
+                raise DatasetError(f"{path}: cannot read mask")
+            if mask.shape != self.image_size:
+                raise DatasetError(f"{path}: mask is {mask.shape[1]}x{mask.shape[0]}, the image "
+                                   f"{self.image_size[1]}x{self.image_size[0]}")
+            out[mask > 127] = int(label) + 1
+        if self.input_size and self.input_size != self.image_size:
+            out = cv2.resize(out.astype(np.uint8), self.input_size[::-1], interpolation=cv2.INTER_NEAREST).astype(np.int64)
+        return torch.from_numpy(out)
 
 
 def collate(batch):

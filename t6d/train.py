@@ -70,6 +70,10 @@ class TrainConfig:
     init_detr: str = ""  # DETR checkpoint to start from
     init_imagenet: str = ""  # torchvision ResNet state dict for the backbone
     init_model: str = ""  # one of this model's checkpoints (e.g. the detection stage)
+    # Without pretrained weights: first train the backbone on per-cell segmentation of the
+    # training masks for this many iterations (t6d.pretrain; 0 = off, the paper's recipe).
+    pretrain_iterations: int = 0
+    pretrain_lr: float = 1e-3
     min_visib_fract: float = 0.1
     augment: bool = True
     workers: int = 2
@@ -90,12 +94,22 @@ class TrainConfig:
 def cpu_config(**overrides) -> TrainConfig:
     """A configuration that learns in about an hour on 2 CPU cores without pretrained weights:
     ResNet-18 with trainable batch norm (frozen identity statistics leave a fresh trunk without
-    normalisation), 3 + 3 layers of width 128, 240x320 input, batch 8, lr 2e-4 everywhere."""
-    model = dict(backbone="resnet18", backbone_norm="batch", hidden_dim=128, nheads=8, enc_layers=3, dec_layers=3,
+    normalisation) and every layer trained, first pretrained for 1,000 iterations on per-cell
+    segmentation of the training masks (:mod:`t6d.pretrain`, in place of ImageNet weights),
+    no encoder and 3 decoder layers of width 128, 240x320 input, batch 8, lr 2e-4 everywhere.
+
+    Why no encoder: trained from scratch, the encoder's self-attention turned uniform within
+    the first ~25 iterations and made all memory tokens the same vector (mean pairwise cosine
+    0.99 after 3 layers), so every object query read the same memory and the 20 queries
+    collapsed onto one image-level guess (box spread over queries 5e-4, class scores at the
+    prior). Pre-norm and a GroupNorm'd input projection did not prevent it; with the decoder
+    reading the backbone tokens directly the queries separate (logit spread 70x larger after
+    200 iterations). With pretrained weights (``--init-detr``) use the paper's 6 + 6 layers."""
+    model = dict(backbone="resnet18", backbone_norm="batch", hidden_dim=128, nheads=8, enc_layers=0, dec_layers=3,
                  dim_feedforward=512, head_hidden_dim=128, input_size=(240, 320))
     model.update(overrides.pop("model", {}))
     kw = dict(model=model, iterations=3000, lr_drop=2500, lr=2e-4, lr_backbone=2e-4, batch_size=8, micro_batch=8,
-              checkpoint_every=250, val_every=500, val_images=60, workers=1)
+              checkpoint_every=250, val_every=500, val_images=60, workers=1, pretrain_iterations=1000)
     kw.update(overrides)
     return TrainConfig(**kw)
 
@@ -266,6 +280,13 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
         raise T6DError(f"batch_size {config.batch_size} does not split evenly over {world} processes")
     run = setup(config, dev)
     model, criterion = run.model, run.criterion
+    if config.pretrain_iterations and not resume:
+        from t6d.pretrain import pretrain_backbone
+
+        if rank == 0:
+            out.mkdir(parents=True, exist_ok=True)
+        pretrain_backbone(model, run.train_set, config.pretrain_iterations, config.micro_batch, config.pretrain_lr,
+                          config.seed, out / "pretrain.csv" if rank == 0 else None, dev)
     optimizer = torch.optim.AdamW(param_groups(model, config), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=[config.lr_drop], gamma=0.1)
     start = 0

@@ -177,3 +177,33 @@ def test_trainable_batch_norm_option_keeps_torchvision_names_and_learns_statisti
     assert not torch.equal(before, bn.running_mean)
     with pytest.raises(ValueError, match="backbone_norm must be"):
         T6DConfig(backbone_norm="group")
+    # From scratch there is nothing pretrained to keep: the stem and layer1 train too.
+    assert batch.backbone[0].body.conv1.weight.requires_grad and not frozen.backbone[0].body.conv1.weight.requires_grad
+
+
+def test_pre_norm_option_normalises_before_each_sub_layer_and_after_the_encoder():
+    from t6d.models.transformer import TransformerEncoderLayer
+
+    torch.manual_seed(7)
+    post = build_model(tiny_config())
+    pre = build_model(tiny_config(pre_norm=True))
+    assert post.transformer.encoder.norm is None and isinstance(pre.transformer.encoder.norm, torch.nn.LayerNorm)
+    # Same parameter names as DETR's pre-norm model: the post-norm keys plus transformer.encoder.norm.*
+    assert set(pre.state_dict()) - set(post.state_dict()) == {"transformer.encoder.norm.weight",
+                                                              "transformer.encoder.norm.bias"}
+    out = pre(torch.randn(2, 3, 64, 96))
+    assert out.boxes.shape == (2, 6, 4) and torch.isfinite(out.logits).all()
+    # A pre-norm layer keeps its input in the residual stream: with zeroed sub-layer outputs it is the identity.
+    layer = TransformerEncoderLayer(16, 2, 32, 0.0, normalize_before=True).eval()
+    for lin in (layer.self_attn.out_proj, layer.linear2):
+        torch.nn.init.zeros_(lin.weight), torch.nn.init.zeros_(lin.bias)
+    x = torch.randn(5, 1, 16) * 3
+    torch.testing.assert_close(layer(x), x)
+
+
+def test_group_norm_input_projection_option():
+    model = build_model(tiny_config(input_proj_norm="group"))
+    assert isinstance(model.input_proj[1], torch.nn.GroupNorm) and "input_proj.1.weight" in model.state_dict()
+    assert "input_proj.weight" in build_model(tiny_config()).state_dict()  # DETR's key by default
+    with pytest.raises(ValueError, match="input_proj_norm"):
+        T6DConfig(input_proj_norm="batch")

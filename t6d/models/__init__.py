@@ -13,7 +13,7 @@ def build_model(config: T6DConfig) -> T6DDirect:
     backbone = Joiner(Backbone(config.backbone, config.train_backbone, config.backbone_norm),
                       PositionEmbeddingSine(config.hidden_dim // 2, normalize=True))
     transformer = Transformer(config.hidden_dim, config.nheads, config.enc_layers, config.dec_layers,
-                              config.dim_feedforward, config.dropout)
+                              config.dim_feedforward, config.dropout, config.pre_norm)
     return T6DDirect(backbone, transformer, config)
 
 

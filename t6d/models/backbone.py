@@ -151,14 +151,16 @@ class ResNet(nn.Module):
 
 
 class Backbone(nn.Module):
-    """ResNet body; stem and ``layer1`` frozen as in DETR (all of it when not trained)."""
+    """ResNet body; stem and ``layer1`` frozen as in DETR (all of it when not trained). With
+    ``norm="batch"`` (training from scratch: nothing pretrained to keep) every layer trains."""
 
     def __init__(self, name: str, train_backbone: bool = True, norm: str = "frozen"):
         super().__init__()
         self.body = ResNet(name, norm)
         self.num_channels = self.body.num_channels
+        trained = ("layer2", "layer3", "layer4") if norm == "frozen" else ("",)
         for pname, parameter in self.body.named_parameters():
-            if not train_backbone or not pname.startswith(("layer2", "layer3", "layer4")):
+            if not train_backbone or not pname.startswith(trained):
                 parameter.requires_grad_(False)
 
     def forward(self, images: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

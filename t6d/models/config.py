@@ -30,6 +30,10 @@ class T6DConfig:
     dec_layers: int = 6
     dim_feedforward: int = 2048
     dropout: float = 0.1
+    pre_norm: bool = False  # DETR's --pre_norm: LayerNorm before each transformer sub-layer
+    # "" = DETR's 1x1 input projection; "group": + GroupNorm(32) as Deformable DETR's, which
+    # keeps the tokens of a from-scratch trunk apart (their shared mean dominates otherwise)
+    input_proj_norm: str = ""
     head_hidden_dim: int = 256
     head_layers: int = 3
     class_head_layers: int = 3  # the paper's 3-layer class MLP; 1 = DETR's single Linear
@@ -45,6 +49,10 @@ class T6DConfig:
             raise ValueError(f"backbone must be one of {BACKBONES}, found {self.backbone!r}")
         if self.backbone_norm not in ("frozen", "batch"):
             raise ValueError(f"backbone_norm must be 'frozen' or 'batch', found {self.backbone_norm!r}")
+        if self.input_proj_norm not in ("", "group"):
+            raise ValueError(f"input_proj_norm must be '' or 'group', found {self.input_proj_norm!r}")
+        if self.input_proj_norm == "group" and self.hidden_dim % 32:
+            raise ValueError(f"input_proj_norm='group' needs hidden_dim divisible by 32, found {self.hidden_dim}")
         if self.rotation_frame not in ROTATION_FRAMES:
             raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, found {self.rotation_frame!r}")
         if self.num_classes < 1 or self.num_queries < 1:

@@ -66,6 +66,10 @@ class T6DDirect(nn.Module):
         self.backbone = backbone
         self.transformer = transformer
         self.input_proj = nn.Conv2d(backbone.num_channels, d, kernel_size=1)
+        if config.input_proj_norm == "group":
+            # Deformable DETR's input projection: the GroupNorm removes each channel group's mean
+            # over the image, i.e. what all tokens share (keys input_proj.0.*, input_proj.1.*).
+            self.input_proj = nn.Sequential(self.input_proj, nn.GroupNorm(32, d))
         self.query_embed = nn.Embedding(config.num_queries, d)
         self.class_embed = MLP(d, hh, config.num_classes + 1, config.class_head_layers)
         self.bbox_embed = MLP(d, hh, 4, nl)

@@ -5,7 +5,9 @@ Copy of the structure of DETR's Transformer, itself adapted from torch.nn.Transf
 - the decoder's object queries as learned positional encodings, its input a zero tensor;
 - the decoder returns every layer's output (after the shared final LayerNorm) for the
   auxiliary losses;
-- post-norm only (DETR's default and its published checkpoints), ReLU activations.
+- post-norm by default (DETR's default and its published checkpoints) or pre-norm
+  (``normalize_before``, DETR's ``--pre_norm``: LayerNorm before each sub-layer and a final
+  encoder LayerNorm, ``encoder.norm``), ReLU activations.
 Parameter names match DETR's, so ``transformer.*`` keys of a DETR checkpoint load directly.
 Sequences are [L, B, d] (sequence first), as in DETR.
 """
@@ -20,11 +22,12 @@ from torch import Tensor, nn
 
 class Transformer(nn.Module):
     def __init__(self, d_model: int = 256, nhead: int = 8, num_encoder_layers: int = 6,
-                 num_decoder_layers: int = 6, dim_feedforward: int = 2048, dropout: float = 0.1):
+                 num_decoder_layers: int = 6, dim_feedforward: int = 2048, dropout: float = 0.1,
+                 normalize_before: bool = False):
         super().__init__()
-        enc = TransformerEncoderLayer(d_model, nhead, dim_feedforward, dropout)
-        self.encoder = TransformerEncoder(enc, num_encoder_layers)
-        dec = TransformerDecoderLayer(d_model, nhead, dim_feedforward, dropout)
+        enc = TransformerEncoderLayer(d_model, nhead, dim_feedforward, dropout, normalize_before)
+        self.encoder = TransformerEncoder(enc, num_encoder_layers, nn.LayerNorm(d_model) if normalize_before else None)
+        dec = TransformerDecoderLayer(d_model, nhead, dim_feedforward, dropout, normalize_before)
         self.decoder = TransformerDecoder(dec, num_decoder_layers, nn.LayerNorm(d_model))
         self.d_model = d_model
         self.nhead = nhead
@@ -49,15 +52,16 @@ class Transformer(nn.Module):
 
 
 class TransformerEncoder(nn.Module):
-    def __init__(self, encoder_layer: nn.Module, num_layers: int):
+    def __init__(self, encoder_layer: nn.Module, num_layers: int, norm: nn.Module | None = None):
         super().__init__()
         self.layers = _clones(encoder_layer, num_layers)
+        self.norm = norm  # pre-norm only
 
     def forward(self, src: Tensor, src_key_padding_mask: Tensor | None = None, pos: Tensor | None = None) -> Tensor:
         output = src
         for layer in self.layers:
             output = layer(output, src_key_padding_mask=src_key_padding_mask, pos=pos)
-        return output
+        return self.norm(output) if self.norm is not None else output
 
 
 class TransformerDecoder(nn.Module):
@@ -83,7 +87,8 @@ def _with_pos(tensor: Tensor, pos: Tensor | None) -> Tensor:
 
 
 class TransformerEncoderLayer(nn.Module):
-    def __init__(self, d_model: int, nhead: int, dim_feedforward: int = 2048, dropout: float = 0.1):
+    def __init__(self, d_model: int, nhead: int, dim_feedforward: int = 2048, dropout: float = 0.1,
+                 normalize_before: bool = False):
         super().__init__()
         self.self_attn = nn.MultiheadAttention(d_model, nhead, dropout=dropout)
         self.linear1 = nn.Linear(d_model, dim_feedforward)
@@ -94,21 +99,30 @@ class TransformerEncoderLayer(nn.Module):
         self.dropout1 = nn.Dropout(dropout)
         self.dropout2 = nn.Dropout(dropout)
         self.activation = nn.ReLU()
+        self.normalize_before = normalize_before
         self.keep_attention = False  # set True to keep head-averaged weights in ``attention``
         self.attention: Tensor | None = None
 
-    def forward(self, src: Tensor, src_key_padding_mask: Tensor | None = None, pos: Tensor | None = None) -> Tensor:
-        q = k = _with_pos(src, pos)
-        src2, weights = self.self_attn(q, k, value=src, key_padding_mask=src_key_padding_mask,
-                                       need_weights=self.keep_attention)
+    def _attend(self, x: Tensor, pos: Tensor | None, mask: Tensor | None) -> Tensor:
+        q = k = _with_pos(x, pos)
+        out, weights = self.self_attn(q, k, value=x, key_padding_mask=mask, need_weights=self.keep_attention)
         self.attention = weights  # [B, hw, hw] when keep_attention, else None
-        src = self.norm1(src + self.dropout1(src2))
-        src2 = self.linear2(self.dropout(self.activation(self.linear1(src))))
-        return self.norm2(src + self.dropout2(src2))
+        return self.dropout1(out)
+
+    def _ffn(self, x: Tensor) -> Tensor:
+        return self.dropout2(self.linear2(self.dropout(self.activation(self.linear1(x)))))
+
+    def forward(self, src: Tensor, src_key_padding_mask: Tensor | None = None, pos: Tensor | None = None) -> Tensor:
+        if self.normalize_before:
+            src = src + self._attend(self.norm1(src), pos, src_key_padding_mask)
+            return src + self._ffn(self.norm2(src))
+        src = self.norm1(src + self._attend(src, pos, src_key_padding_mask))
+        return self.norm2(src + self._ffn(src))
 
 
 class TransformerDecoderLayer(nn.Module):
-    def __init__(self, d_model: int, nhead: int, dim_feedforward: int = 2048, dropout: float = 0.1):
+    def __init__(self, d_model: int, nhead: int, dim_feedforward: int = 2048, dropout: float = 0.1,
+                 normalize_before: bool = False):
         super().__init__()
         self.self_attn = nn.MultiheadAttention(d_model, nhead, dropout=dropout)
         self.multihead_attn = nn.MultiheadAttention(d_model, nhead, dropout=dropout)
@@ -122,21 +136,33 @@ class TransformerDecoderLayer(nn.Module):
         self.dropout2 = nn.Dropout(dropout)
         self.dropout3 = nn.Dropout(dropout)
         self.activation = nn.ReLU()
+        self.normalize_before = normalize_before
         self.keep_attention = False  # set True to keep cross-attention weights in ``attention``
         self.attention: Tensor | None = None
 
+    def _self_attend(self, x: Tensor, query_pos: Tensor | None) -> Tensor:
+        q = k = _with_pos(x, query_pos)
+        return self.dropout1(self.self_attn(q, k, value=x, need_weights=False)[0])
+
+    def _cross_attend(self, x: Tensor, memory: Tensor, mask: Tensor | None, pos: Tensor | None,
+                      query_pos: Tensor | None) -> Tensor:
+        out, weights = self.multihead_attn(query=_with_pos(x, query_pos), key=_with_pos(memory, pos), value=memory,
+                                           key_padding_mask=mask, need_weights=self.keep_attention)
+        self.attention = weights  # [B, N, hw] when keep_attention, else None
+        return self.dropout2(out)
+
+    def _ffn(self, x: Tensor) -> Tensor:
+        return self.dropout3(self.linear2(self.dropout(self.activation(self.linear1(x)))))
+
     def forward(self, tgt: Tensor, memory: Tensor, memory_key_padding_mask: Tensor | None = None,
                 pos: Tensor | None = None, query_pos: Tensor | None = None) -> Tensor:
-        q = k = _with_pos(tgt, query_pos)
-        tgt2 = self.self_attn(q, k, value=tgt, need_weights=False)[0]
-        tgt = self.norm1(tgt + self.dropout1(tgt2))
-        tgt2, weights = self.multihead_attn(query=_with_pos(tgt, query_pos), key=_with_pos(memory, pos),
-                                            value=memory, key_padding_mask=memory_key_padding_mask,
-                                            need_weights=self.keep_attention)
-        self.attention = weights  # [B, N, hw] when keep_attention, else None
-        tgt = self.norm2(tgt + self.dropout2(tgt2))
-        tgt2 = self.linear2(self.dropout(self.activation(self.linear1(tgt))))
-        return self.norm3(tgt + self.dropout3(tgt2))
+        if self.normalize_before:
+            tgt = tgt + self._self_attend(self.norm1(tgt), query_pos)
+            tgt = tgt + self._cross_attend(self.norm2(tgt), memory, memory_key_padding_mask, pos, query_pos)
+            return tgt + self._ffn(self.norm3(tgt))
+        tgt = self.norm1(tgt + self._self_attend(tgt, query_pos))
+        tgt = self.norm2(tgt + self._cross_attend(tgt, memory, memory_key_padding_mask, pos, query_pos))
+        return self.norm3(tgt + self._ffn(tgt))
 
 
 def _clones(module: nn.Module, n: int) -> nn.ModuleList:
