@@ -23,12 +23,14 @@ QUICK_NOISE_LEVELS: tuple[tuple[float, float], ...] = ((10.0, 0.0), (0.0, 10.0),
 class EstimatorSpec:
     """kind: ``oracle`` (ground truth), ``noisy`` (ground truth + Gaussian noise: translation
     sigma [mm] per axis, rotation sigma [deg] of the rotation-vector components) or ``t6d``
-    (T6D-Direct from ``checkpoint``)."""
+    (T6D-Direct from ``checkpoint``, keeping detections whose class probability is at least
+    ``score_threshold``)."""
 
     kind: str
     trans_sigma_mm: float = 0.0
     rot_sigma_deg: float = 0.0
     checkpoint: str = ""
+    score_threshold: float = 0.5
 
     def __post_init__(self) -> None:
         if self.kind not in ("oracle", "noisy", "t6d"):
@@ -42,6 +44,8 @@ class EstimatorSpec:
     def label(self) -> str:
         if self.kind == "noisy":
             return f"noise t{self.trans_sigma_mm:g}mm r{self.rot_sigma_deg:g}deg"
+        if self.kind == "t6d" and self.score_threshold != 0.5:
+            return f"t6d score>={self.score_threshold:g}"
         return self.kind
 
 
@@ -63,11 +67,12 @@ class EpisodeSpec:
         return cls(EstimatorSpec(**d["estimator"]), int(d["obj_id"]), int(d["seed"]))
 
 
-def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracle: bool = True) -> list[EstimatorSpec]:
+def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracle: bool = True,
+                    score_threshold: float = 0.5) -> list[EstimatorSpec]:
     specs = [EstimatorSpec("oracle")] if oracle else []
     specs += [EstimatorSpec("noisy", t, r) for t, r in noise_levels]
     if checkpoint:
-        specs.append(EstimatorSpec("t6d", checkpoint=checkpoint))
+        specs.append(EstimatorSpec("t6d", checkpoint=checkpoint, score_threshold=score_threshold))
     return specs
 
 

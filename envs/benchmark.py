@@ -69,7 +69,8 @@ def _estimator(spec: EstimatorSpec):
             from t6d.checkpoint import load_model
 
             model = load_model(spec.checkpoint, device=_WORKER.get("device", "cpu"))
-            cache[spec] = make_estimator("t6d", model=model, device=_WORKER.get("device", "cpu"))
+            cache[spec] = make_estimator("t6d", model=model, device=_WORKER.get("device", "cpu"),
+                                         score_threshold=spec.score_threshold)
     return cache[spec]
 
 

@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="'quick' (3 levels), 'full' (11: translation and rotation alone and combined), "
                              "or 't_mm,r_deg;t_mm,r_deg'")
     parser.add_argument("--checkpoint", help="T6D-Direct checkpoint for the t6d estimator")
+    parser.add_argument("--score-threshold", type=float, default=0.5,
+                        help="the t6d estimator keeps detections with at least this class probability")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
     parser.add_argument("--robot", choices=["2f85", "panda"], default="2f85",
                         help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK)")
@@ -73,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
             obj_ids = [library[int(o) if o.strip().isdigit() else o.strip()].obj_id for o in args.objects.split(",")]
         # The oracle is the reference every other estimator is read against: always on the same seeds.
         estimators = estimator_specs(noise_levels(args.noise) if "noisy" in kinds else (),
-                                     checkpoint=args.checkpoint if "t6d" in kinds else "", oracle=True)
+                                     checkpoint=args.checkpoint if "t6d" in kinds else "", oracle=True,
+                                     score_threshold=args.score_threshold)
         seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
         specs = build_grid(estimators, obj_ids, seeds)
         print(f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds "

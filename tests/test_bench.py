@@ -140,3 +140,13 @@ def test_a_bench_folder_holds_one_robot(tmp_path):
     (tmp_path / "records.jsonl").write_text(json.dumps({"key": "oracle/4/0", "robot": "panda"}) + "\n")
     with pytest.raises(EnvConfigError, match="robot"):
         run_benchmark([], tmp_path, robot="2f85")
+
+
+def test_t6d_score_threshold_is_part_of_the_estimator_and_its_key():
+    from envs.bench_grid import EpisodeSpec, estimator_specs
+
+    default = estimator_specs((), checkpoint="m.safetensors")[-1]
+    low = estimator_specs((), checkpoint="m.safetensors", score_threshold=0.0)[-1]
+    assert default.label == "t6d" and low.label == "t6d score>=0" and low.score_threshold == 0.0
+    assert EpisodeSpec(default, 4, 0).key != EpisodeSpec(low, 4, 0).key
+    assert EpisodeSpec.from_dict(EpisodeSpec(low, 4, 0).to_dict()) == EpisodeSpec(low, 4, 0)
