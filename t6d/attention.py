@@ -20,12 +20,14 @@ def attention_maps(model: T6DDirect, image: np.ndarray, reference_px: list[tuple
                    score_threshold: float = 0.5) -> tuple[list[Detection], np.ndarray, np.ndarray]:
     """image: uint8 [H, W, 3] RGB; reference_px: (x, y) pixels for the encoder maps.
 
-    Returns (detections, decoder maps [D, h, w], encoder maps [len(reference_px), h, w]).
+    Returns (detections, decoder maps [D, h, w], encoder maps [len(reference_px), h, w]); a
+    model without encoder layers has no encoder maps ([0, h, w]).
     """
     model.eval()
     decoder_layer = model.transformer.decoder.layers[-1]
-    encoder_layer = model.transformer.encoder.layers[-1]
-    decoder_layer.keep_attention = encoder_layer.keep_attention = True
+    layers = [decoder_layer] + list(model.transformer.encoder.layers[-1:])
+    for layer in layers:
+        layer.keep_attention = True
     feature_size = []
     hook = model.backbone[0].register_forward_hook(lambda _m, _i, o: feature_size.append(o[0].shape[-2:]))
     try:
@@ -33,18 +35,19 @@ def attention_maps(model: T6DDirect, image: np.ndarray, reference_px: list[tuple
         out = model(x, mask)
         h, w = feature_size[0]
         cross = decoder_layer.attention[0]  # [N, h*w]
-        self_attn = encoder_layer.attention[0]  # [h*w, h*w]
+        self_attn = layers[1].attention[0] if len(layers) > 1 else None  # [h*w, h*w]
     finally:
         hook.remove()
-        decoder_layer.keep_attention = encoder_layer.keep_attention = False
-        decoder_layer.attention = encoder_layer.attention = None
+        for layer in layers:
+            layer.keep_attention, layer.attention = False, None
     scores = out.logits.softmax(-1)[0, :, :-1].max(-1).values
     queries = (scores >= score_threshold).nonzero().flatten()
     queries = queries[scores[queries].argsort(descending=True)]
     detections = model.postprocess(out, sizes, score_threshold)[0]
     H, W = sizes[0]
     cells = [min(int(y * h / H), h - 1) * w + min(int(x_ * w / W), w - 1) for x_, y in reference_px]
-    return detections, _normalise(cross[queries].reshape(-1, h, w)), _normalise(self_attn[cells].reshape(-1, h, w))
+    encoder = _normalise(self_attn[cells].reshape(-1, h, w)) if self_attn is not None else np.zeros((0, h, w))
+    return detections, _normalise(cross[queries].reshape(-1, h, w)), encoder
 
 
 def _normalise(maps: torch.Tensor) -> np.ndarray:

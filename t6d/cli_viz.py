@@ -57,5 +57,7 @@ def run(args: argparse.Namespace) -> int:
         picture = overlay(image, att)
         cv2.circle(picture, (int(x), int(y)), 6, (255, 255, 255), 2)
         cv2.imwrite(str(out / f"enc_{int(x)}_{int(y)}.png"), picture[..., ::-1])
-    print(f"{len(detections)} detections, {len(points)} reference pixels: PNGs in {out}")
+    if len(encoder) == 0 and points:
+        print("t6d viz: the model has no encoder layers: no encoder self-attention maps")
+    print(f"{len(detections)} detections, {len(encoder)} encoder reference pixels: PNGs in {out}")
     return 0

@@ -64,3 +64,17 @@ def test_viz_writes_one_png_per_detection_and_reference_pixel(tiny_checkpoint, t
                  "--score-threshold", "0.0"]) == 0
     pngs = sorted(p.name for p in (tmp_path / "viz").glob("*.png"))
     assert sum(p.startswith("det_") for p in pngs) == 6 and sum(p.startswith("enc_") for p in pngs) == 3
+
+
+def test_attention_maps_of_a_model_without_encoder(tmp_path):
+    torch.manual_seed(0)
+    model = build_model(tiny_config(obj_ids=TINY_BOP_OBJ_IDS, enc_layers=0))
+    image = np.random.default_rng(0).integers(0, 255, (96, 128, 3), dtype=np.uint8)
+    dets, decoder, encoder = attention_maps(model, image, [(10, 10)], score_threshold=0.0)
+    assert len(dets) == decoder.shape[0] == 6 and encoder.shape == (0, 3, 4)
+    path = tmp_path / "scene.png"
+    cv2.imwrite(str(path), image)
+    ckpt = save_model(model, tmp_path / "m.safetensors")
+    assert main(["viz", "--checkpoint", str(ckpt), "--image", str(path), "--out", str(tmp_path / "viz"),
+                 "--score-threshold", "0.0"]) == 0
+    assert not list((tmp_path / "viz").glob("enc_*.png")) and len(list((tmp_path / "viz").glob("det_*.png"))) == 6
