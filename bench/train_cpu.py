@@ -3,11 +3,12 @@
 1. Writes a synthetic BOP dataset of a few YCB objects (``T6D_MODELS_DIR``, else the
    stand-ins) at 320x240 with the YCB-Video intrinsics halved: a training split and a held-out
    ``test`` split of other scenes (another seed).
-2. Trains the ``cpu`` preset (ResNet-18, 3 + 3 layers, 240x320) from scratch.
+2. Trains the ``cpu`` preset (ResNet-18 pretrained on the training masks, no encoder, 3 decoder
+   layers, 120x160 network input) from scratch.
 3. Scores the model and the trivial baseline (the training set's mean pose per class, given
    the ground-truth detections) on the held-out scenes: AUC of ADD-S, AUC of ADD(-S).
 
-    python bench/train_cpu.py --work runs/cpu [--objects 4,5,10,14,21] [--iterations 2000] [--input-size 120,160]
+    python bench/train_cpu.py --work runs/cpu [--objects 4,5,10,14,21] [--iterations 2500] [--threads 1]
 
 Reruns reuse the data and resume the training (``--resume``) in ``--work``.
 """
@@ -70,12 +71,12 @@ def main() -> None:
     p.add_argument("--train-scenes", type=int, default=300)
     p.add_argument("--test-scenes", type=int, default=30)
     p.add_argument("--images-per-scene", type=int, default=5)
-    p.add_argument("--iterations", type=int, default=2000)
-    p.add_argument("--input-size", default="120,160", help="H,W the network sees (the cpu preset's 240,320 "
-                                                            "costs ~4x more per iteration)")
+    p.add_argument("--iterations", type=int, default=2500)
+    p.add_argument("--input-size", default="120,160", help="H,W the network sees (240,320 costs ~4x more per "
+                                                            "iteration)")
     p.add_argument("--batch-size", type=int, default=8)
     p.add_argument("--class-head-layers", type=int, default=3, help="3: the paper's class MLP; 1: DETR's Linear")
-    p.add_argument("--pretrain-iterations", type=int, default=1000,
+    p.add_argument("--pretrain-iterations", type=int, default=600,
                    help="backbone segmentation pretraining first (t6d.pretrain); 0 = from scratch")
     p.add_argument("--threads", type=int, default=2)
     args = p.parse_args()

@@ -94,9 +94,10 @@ class TrainConfig:
 def cpu_config(**overrides) -> TrainConfig:
     """A configuration that learns in about an hour on 2 CPU cores without pretrained weights:
     ResNet-18 with trainable batch norm (frozen identity statistics leave a fresh trunk without
-    normalisation) and every layer trained, first pretrained for 1,000 iterations on per-cell
+    normalisation) and every layer trained, first pretrained for 600 iterations on per-cell
     segmentation of the training masks (:mod:`t6d.pretrain`, in place of ImageNet weights),
-    no encoder and 3 decoder layers of width 128, 240x320 input, batch 8, lr 2e-4 everywhere.
+    no encoder and 3 decoder layers of width 128, 120x160 input, batch 8, lr 2e-4 everywhere,
+    2,500 iterations (x 0.1 from 2,125): ~50 minutes on one CPU thread (``bench/train_cpu.py``).
 
     Why no encoder: trained from scratch, the encoder's self-attention turned uniform within
     the first ~25 iterations and made all memory tokens the same vector (mean pairwise cosine
@@ -106,10 +107,10 @@ def cpu_config(**overrides) -> TrainConfig:
     reading the backbone tokens directly the queries separate (logit spread 70x larger after
     200 iterations). With pretrained weights (``--init-detr``) use the paper's 6 + 6 layers."""
     model = dict(backbone="resnet18", backbone_norm="batch", hidden_dim=128, nheads=8, enc_layers=0, dec_layers=3,
-                 dim_feedforward=512, head_hidden_dim=128, input_size=(240, 320))
+                 dim_feedforward=512, head_hidden_dim=128, input_size=(120, 160))
     model.update(overrides.pop("model", {}))
-    kw = dict(model=model, iterations=3000, lr_drop=2500, lr=2e-4, lr_backbone=2e-4, batch_size=8, micro_batch=8,
-              checkpoint_every=250, val_every=500, val_images=60, workers=1, pretrain_iterations=1000)
+    kw = dict(model=model, iterations=2500, lr_drop=2125, lr=2e-4, lr_backbone=2e-4, batch_size=8, micro_batch=8,
+              checkpoint_every=250, val_every=500, val_images=60, workers=1, pretrain_iterations=600)
     kw.update(overrides)
     return TrainConfig(**kw)
 

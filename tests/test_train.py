@@ -38,7 +38,8 @@ def test_default_config_is_the_papers_recipe():
     assert (c.iterations, c.lr_drop, c.clip_max_norm, c.eos_coef) == (78_000, 70_000, 0.1, 0.4)
     assert (c.pose_loss, c.pose_cost, c.multi_stage) == ("disentangled", False, False)
     cpu = cpu_config()
-    assert cpu.model["backbone"] == "resnet18" and cpu.model["input_size"] == (240, 320)
+    assert cpu.model["backbone"] == "resnet18" and cpu.model["input_size"] == (120, 160)
+    assert cpu.model["enc_layers"] == 0 and cpu.pretrain_iterations == 600 and (cpu.iterations, cpu.lr_drop) == (2500, 2125)
 
 
 def test_batch_stream_covers_every_item_once_per_epoch_and_is_reproducible():
