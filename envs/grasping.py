@@ -1,6 +1,7 @@
-"""One scripted grasp attempt with the floating 2F-85, and its outcome class.
+"""One scripted grasp attempt with the 2F-85 (floating, or on the Panda), and its outcome class.
 
-Phases (all driven through the mocap target, metres and seconds of simulated time):
+Phases (all driven through ``handles.set_target``: the mocap of the floating 2F-85, or the
+Panda's IK; metres and seconds of simulated time):
 ``move`` (park -> a point ``approach_start`` behind the grasp, along its approach axis) ->
 ``pregrasp`` (straight to ``pregrasp_distance`` behind) -> ``approach`` (straight, slowly, to
 the grasp) -> ``close`` (ramp the actuator 0 -> 255 over ``close_ramp``, then wait until the
@@ -85,7 +86,7 @@ def _interp(T0: Pose, T1: Pose, s: float) -> Pose:
 
 
 class GraspExecutor:
-    """Runs attempts on a compiled scene with a floating 2F-85.
+    """Runs attempts on a compiled scene with the 2F-85 (``GripperHandles`` or ``PandaHandles``).
 
     Args:
         model, data: the MuJoCo model/data (``sim.scene.Scene.model`` / ``.data``).
