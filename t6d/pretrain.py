@@ -1,9 +1,8 @@
 """Backbone pretraining on the training split's visible masks, for runs without pretrained weights.
 
-The paper (like DETR) starts from a backbone trained on ImageNet / COCO; a trunk trained from
-scratch by the set loss alone gives the decoder nothing to tell one image region from another,
-and its queries collapse onto one image-level guess. Where no such weights can be had (this
-project's CPU preset), the trunk first learns per-cell semantic segmentation at its own output
+The paper (like DETR) starts from a backbone trained on ImageNet / COCO, whose tokens already
+say what is where. Where no such weights can be had (this project's CPU preset), the trunk
+first learns per-cell semantic segmentation at its own output
 stride (32): a 1x1 convolution on the final feature map predicts, for every cell, the share
 of each class (background = 0, object label + 1) among the cell's pixels, from the BOP
 ``mask_visib`` files. Only the trunk is kept; the head is thrown away.
