@@ -105,6 +105,8 @@ class GraspExecutor:
         self.cfg = config
         self.on_control_step = on_control_step
         self.nsub = max(1, int(round(config.control_dt / model.opt.timestep)))
+        self._pad_mask = np.zeros(model.nbody, dtype=bool)
+        self._pad_mask[list(handles.pad_bodies)] = True
 
     # -- low level -----------------------------------------------------------------------
     def _step(self) -> bool:
@@ -140,33 +142,27 @@ class GraspExecutor:
                 return False
         return True
 
-    def _pad_touch(self) -> set[int]:
-        """Object instances touched by either pad."""
-        m, d, h = self.m, self.d, self.h
+    def _touched_by(self, bodies: np.ndarray) -> set[int]:
+        """Object instances in contact with a body flagged in ``bodies`` (bool (nbody,))."""
+        m, d = self.m, self.d
         touched: set[int] = set()
         for i in range(d.ncon):
             c = d.contact[i]
-            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-            if b1 in h.pad_bodies or b2 in h.pad_bodies:
-                other = c.geom2 if b1 in h.pad_bodies else c.geom1
+            s1, s2 = bodies[m.geom_bodyid[c.geom1]], bodies[m.geom_bodyid[c.geom2]]
+            if s1 != s2:
+                other = c.geom2 if s1 else c.geom1
                 k = int(self.geom_instance[other]) if other < len(self.geom_instance) else -1
                 if k >= 0:
                     touched.add(k)
         return touched
 
+    def _pad_touch(self) -> set[int]:
+        """Object instances touched by either pad."""
+        return self._touched_by(self._pad_mask)
+
     def _any_gripper_touch(self) -> set[int]:
         """Instances touched by any gripper geom."""
-        m, d, h = self.m, self.d, self.h
-        out: set[int] = set()
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g1, g2 = h.gripper_bodies[m.geom_bodyid[c.geom1]], h.gripper_bodies[m.geom_bodyid[c.geom2]]
-            if g1 != g2:
-                other = c.geom2 if g1 else c.geom1
-                k = int(self.geom_instance[other])
-                if k >= 0:
-                    out.add(k)
-        return out
+        return self._touched_by(self.h.gripper_bodies)
 
     def _obj_pose(self, k: int) -> Pose:
         b = self.body_ids[k]
