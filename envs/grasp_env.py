@@ -11,7 +11,7 @@ from gymnasium import spaces
 from envs.errors import EnvConfigError
 from envs.gripper import CTRL_CLOSED, CTRL_OPEN, MAX_OPENING
 from envs.task_env import image_spaces
-from envs.world import GraspWorld, WorldConfig
+from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS, mat_to_quat_wxyz
 from sim.pose import Pose
 
@@ -122,11 +122,8 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        target = options.get("target_obj_id")
-        if target is None:
-            target = self.target_obj_ids[int(self.np_random.integers(len(self.target_obj_ids)))]
-        self.world.build(np.random.default_rng(int(self.np_random.integers(2**63 - 1))), int(target))
+        target, scene_rng = choose_target(self.np_random, self.target_obj_ids, options)
+        self.world.build(scene_rng, target)
         w = self.world
         start = Pose(np.diag([1.0, -1.0, -1.0]), w.T_world_target_rest.t + np.array([0.0, 0.0, self.start_height]))
         w.handles.teleport(w.scene.model, w.scene.data, start)

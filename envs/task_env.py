@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.errors import EnvConfigError
-from envs.world import GraspWorld, WorldConfig
+from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
 from t6d.detection import Detection
@@ -187,13 +187,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     # -- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        target = options.get("target_obj_id")
-        if target is None:
-            target = self.target_obj_ids[int(self.np_random.integers(len(self.target_obj_ids)))]
-        scene_rng = np.random.default_rng(int(self.np_random.integers(2**63 - 1)))
+        target, scene_rng = choose_target(self.np_random, self.target_obj_ids, options)
         est_seed = int(self.np_random.integers(2**63 - 1))
-        self.world.build(scene_rng, int(target))
+        self.world.build(scene_rng, target)
         if self.estimator is not None:
             self.estimator.reset(est_seed)
         self._frame = self.world.renderer.render()

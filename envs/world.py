@@ -297,6 +297,16 @@ class GraspWorld:
         return nan_to_none(info)
 
 
+def choose_target(np_random: np.random.Generator, target_obj_ids: list[int],
+                  options: dict | None) -> tuple[int, np.random.Generator]:
+    """An env's ``reset``: the target (``options["target_obj_id"]``, else drawn uniformly from
+    ``target_obj_ids``) and the scene's own generator, both drawn from ``np_random`` in this order."""
+    target = (options or {}).get("target_obj_id")
+    if target is None:
+        target = target_obj_ids[int(np_random.integers(len(target_obj_ids)))]
+    return int(target), np.random.default_rng(int(np_random.integers(2**63 - 1)))
+
+
 def nan_to_none(info: dict[str, Any]) -> dict[str, Any]:
     """NaN floats -> None (recursively in dicts): info dicts must compare equal across
     identical episodes (Gymnasium's determinism check) and serialise to strict JSON."""
@@ -320,4 +330,4 @@ def _orthonormal(R: np.ndarray) -> np.ndarray:
     return U @ D @ Vt
 
 
-__all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "DEFAULT_FORCE_LIMIT"]
+__all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "DEFAULT_FORCE_LIMIT", "choose_target"]
