@@ -26,6 +26,7 @@ import numpy as np
 
 from envs.gripper import CTRL_CLOSED, CTRL_OPEN, GripperHandles
 from sim.pose import Pose
+from t6d.metrics import rotation_error_deg
 
 OUTCOMES = ("success", "missed", "wrong_object", "slipped", "collision", "no_detection", "unstable")
 
@@ -217,7 +218,7 @@ class GraspExecutor:
         trace.phase_end_time["approach"] = float(d.time) - t0
         now = self._obj_pose(target)
         trace.target_push = float(np.linalg.norm(now.t - rest.t))
-        trace.target_tilt = float(np.arccos(np.clip((np.trace(rest.R.T @ now.R) - 1) / 2, -1.0, 1.0)))
+        trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, rest.R)))
         if trace.target_push > cfg.push_tolerance or trace.target_tilt > cfg.topple_angle:
             trace.outcome = "collision"
             trace.detail = f"target pushed {trace.target_push * 1e3:.0f} mm, tilted {np.rad2deg(trace.target_tilt):.0f} deg"

@@ -14,6 +14,7 @@ from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
 from t6d.detection import Detection
 from t6d.estimators import Estimator, make_estimator
+from t6d.metrics import rotation_error_deg
 
 ATTEMPT = 0  # the only action when the env holds its own estimator
 
@@ -175,7 +176,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             return None
         T_new = w.scene.T_world_cam @ max(cands, key=lambda d: d.score).T_cam_obj
         T_old = self._T_world_obj_used
-        dR = np.arccos(np.clip((np.trace(T_old.R.T @ T_new.R) - 1) / 2, -1, 1))
+        dR = np.deg2rad(rotation_error_deg(T_new.R, T_old.R))
         if np.linalg.norm(T_new.t - T_old.t) <= self.replan_threshold and dR <= self.replan_threshold_rad:
             return None
         idx, R, t, _ = w.plan(T_new)
