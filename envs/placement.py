@@ -38,10 +38,12 @@ class PlacementConfig:
 
 def admissible_stable_poses(obj, grasp_set: GraspSet, com: np.ndarray,
                             config: PlacementConfig = PlacementConfig(),
-                            rank_config: RankConfig = RankConfig()) -> list[StablePose]:
-    """Stable poses of ``obj`` that admit >= ``config.min_grasps`` grasps (most probable first)."""
+                            rank_config: RankConfig = RankConfig(),
+                            poses: list[StablePose] | None = None) -> list[StablePose]:
+    """Stable poses of ``obj`` that admit >= ``config.min_grasps`` grasps (most probable first).
+    ``poses``: its stable poses if already computed (else ``stable_poses(obj, config.min_probability)``)."""
     out = []
-    for sp in stable_poses(obj, config.min_probability):
+    for sp in poses if poses is not None else stable_poses(obj, config.min_probability):
         T = Pose(sp.T_plane_obj.R, sp.T_plane_obj.t + np.array([0.0, 0.0, 0.0]))
         idx, _, t, _ = rank_grasps(grasp_set, T, com, 0.0, rank_config)
         c = T.R @ com + T.t

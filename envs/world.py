@@ -127,8 +127,10 @@ class GraspWorld:
                 log.warning("%s", e)
                 gs = None
             pc = self.config.placement_config
-            adm = admissible_stable_poses(obj, gs, com, pc, self.config.rank) if gs is not None else []
-            poses = adm or stable_poses(obj, pc.min_probability) or stable_poses(obj, 0.0)
+            every = stable_poses(obj, 0.0)  # computed once: the filters below only threshold it
+            frequent = [sp for sp in every if sp.probability >= pc.min_probability]
+            adm = admissible_stable_poses(obj, gs, com, pc, self.config.rank, frequent) if gs is not None else []
+            poses = adm or frequent or every
             self._prep[obj_id] = ObjectPrep(gs, com, poses, bool(adm))
         return self._prep[obj_id]
 
