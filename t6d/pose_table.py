@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import io
+import logging
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -25,6 +26,8 @@ import numpy as np
 from sim.pose import Pose
 from sim.ycbv import YCBV_NAMES
 from t6d import metrics
+
+log = logging.getLogger(__name__)
 
 # BOP ycbv object ids -> YCB-Video class names (the order of the YCB-Video classes.txt).
 YCBV_OBJECT_NAMES: dict[int, str] = {i + 1: name for i, name in enumerate(YCBV_NAMES)}
@@ -136,6 +139,9 @@ def evaluate_poses(
         estimates: predictions of any number of images.
         model_points: obj_id -> (N, 3) model points in the object frame [m].
 
+    A picked estimate whose rotation or translation is not finite (NaN or inf) counts as a
+    miss, with one warning naming the image and object (scipy's KD-tree in ADD-S would raise).
+
     Raises:
         ValueError: a ground-truth object has no model points.
     """
@@ -150,6 +156,12 @@ def evaluate_poses(
             continue
         pts = model_points[gt.obj_id]
         R_est, t_est = est.T_cam_obj.R, est.T_cam_obj.t
+        if not (np.all(np.isfinite(R_est)) and np.all(np.isfinite(t_est))):
+            log.warning("scene %d image %d obj_id %d: estimated pose is not finite (R %s, t %s); "
+                        "counted as a miss", gt.scene_id, gt.im_id, gt.obj_id,
+                        R_est.reshape(-1).tolist(), t_est.tolist())
+            records.append(PoseRecord.miss(gt))
+            continue
         R_gt, t_gt = gt.T_cam_obj.R, gt.T_cam_obj.t
         records.append(
             PoseRecord(

@@ -299,6 +299,27 @@ def test_evaluate_poses_with_no_estimates_at_all_gives_only_misses():
     assert [r.detected for r in records] == [False]
 
 
+@pytest.mark.parametrize("bad", ["nan_t", "inf_t", "nan_R"])
+def test_a_non_finite_estimate_is_a_miss_with_one_warning_naming_image_and_object(bad, caplog):
+    R, t = I3.copy(), np.array([0.0, 0.0, 0.5])
+    if bad == "nan_t":
+        t[1] = np.nan
+    elif bad == "inf_t":
+        t[2] = np.inf
+    else:
+        R[0, 0] = np.nan
+    broken = PoseEstimate(3, 7, 2, 0.9, Pose(R, t))
+    fine = est(8, 2, 0.9, t=(0.0, 0.01, 0.5), scene_id=3)
+    with caplog.at_level("WARNING", logger="t6d.pose_table"):
+        records = evaluate_poses([gt(7, 2, scene_id=3), gt(8, 2, scene_id=3)], [broken, fine], {2: cloud()})
+    miss, hit = records
+    assert not miss.detected and math.isnan(miss.score) and miss.add == miss.adds == math.inf
+    assert hit.detected and hit.add == pytest.approx(0.01)
+    warnings = [r for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1
+    assert "scene 3 image 7 obj_id 2" in warnings[0].getMessage()
+
+
 def test_evaluate_poses_names_the_object_that_has_no_model_points():
     with pytest.raises(ValueError, match="obj_id 9"):
         evaluate_poses([gt(1, 9)], [], {2: cloud()})
