@@ -15,6 +15,9 @@ DEFAULT_NOISE_LEVELS: tuple[tuple[float, float], ...] = (
     (0.0, 5.0), (0.0, 10.0), (0.0, 20.0), (0.0, 40.0),
     (5.0, 5.0), (10.0, 10.0), (20.0, 20.0),
 )
+# Benchmark episode seeds lie in [0, BENCH_SEED_LIMIT); training data uses seeds above it
+# (``envs.bench_data``), so no benchmark episode is ever a training image.
+BENCH_SEED_LIMIT = 2**31
 # What the main job runs on its defaults: the oracle and a few levels (finishes in minutes).
 QUICK_NOISE_LEVELS: tuple[tuple[float, float], ...] = ((10.0, 0.0), (0.0, 10.0), (20.0, 20.0))
 
@@ -79,4 +82,8 @@ def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracl
 def build_grid(estimators: list[EstimatorSpec], obj_ids: list[int], seeds: list[int]) -> list[EpisodeSpec]:
     """Every (estimator, object, seed), seeds outermost, so a partial run has covered every
     object and estimator at its first seeds; one seed is one scene for every estimator."""
+    bad = [s for s in seeds if not 0 <= s < BENCH_SEED_LIMIT]
+    if bad:
+        raise ValueError(f"benchmark seeds must lie in [0, {BENCH_SEED_LIMIT}) (larger ones are training data's), "
+                         f"found {bad[:3]}")
     return [EpisodeSpec(e, o, s) for s in seeds for o in obj_ids for e in estimators]

@@ -106,7 +106,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         out: dict[str, Any] = {"K": w.scene.intrinsics.K.astype(np.float64)}
         if self.image_obs:
             out["rgb"] = w.renderer.render_rgb()
-            out["depth"] = w.renderer.render_depth().astype(np.float32)
+            out["depth"] = w.noisy_depth(w.renderer.render_depth()).astype(np.float32)
             if self.include_mask:
                 out["mask"] = w.renderer.render_instances().astype(np.int16)
         T = w.handles.T_world_grasp(w.scene.data)

@@ -144,7 +144,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         if frame is not None:
             rgb, depth, inst = frame.rgb, frame.depth, frame.instance
         else:
-            rgb, depth = w.renderer.render_rgb(), w.renderer.render_depth()
+            rgb, depth = w.renderer.render_rgb(), w.noisy_depth(w.renderer.render_depth())
             inst = w.renderer.render_instances() if self.include_mask else None
         obs = {"rgb": np.ascontiguousarray(rgb, dtype=np.uint8), "depth": np.asarray(depth, dtype=np.float32),
                "K": w.scene.intrinsics.K.astype(np.float64)}
@@ -164,11 +164,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     def _replan(self):
         """Closed loop: fresh render + estimate; a new grasp if the estimate moved enough."""
         w = self.world
-        w.renderer.full_masks = False  # visible masks suffice for the ground truth; 2-5x faster
-        try:
-            frame = w.renderer.render()
-        finally:
-            w.renderer.full_masks = True
+        frame = w.render(full_masks=False)  # visible masks suffice for the ground truth; 2-5x faster
         dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
         obj_id = w.scene.objects[w.target_k].obj_id
         cands = [d for d in dets if d.obj_id == obj_id]
@@ -193,7 +189,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.world.build(scene_rng, target)
         if self.estimator is not None:
             self.estimator.reset(est_seed)
-        self._frame = self.world.renderer.render()
+        self._frame = self.world.render()
         self._frames = []
         self._grab()
         self._done = False

@@ -23,6 +23,7 @@ from envs.grasps import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, ran
 from envs.placement import PlacementConfig, admissible_stable_poses, sample_placement
 from envs.scene import VIEWER_CAMERA, build_grasp_scene
 from sim.camera import ViewpointConfig, sample_viewpoint
+from sim.depth_noise import DepthNoiseConfig, add_depth_noise, frame_with_depth
 from sim.objects import ObjectLibrary
 from sim.pose import Pose
 from sim.render import SceneRenderer
@@ -52,6 +53,8 @@ class WorldConfig:
     robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
         with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
         facing +x, starting from its home posture; grasps it cannot reach are skipped).
+    depth_noise: sensor noise added to every depth image the world renders
+        (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
     """
 
     scene: SceneConfig = field(default_factory=lambda: SceneConfig(n_objects=(1, 10)))
@@ -71,6 +74,7 @@ class WorldConfig:
     panda_base: tuple[float, float] = (-0.55, 0.0)
     max_reach_checks: int = 200  # Panda: ranked grasps tried for reachability before giving up
     reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
+    depth_noise: DepthNoiseConfig | None = None
 
     def __post_init__(self) -> None:
         if self.robot not in ("2f85", "panda"):
@@ -171,12 +175,39 @@ class GraspWorld:
             self.handles.teleport(scene.model, scene.data, park)
         res = scene.settle()
         self.placement_info["settled"] = bool(res.settled) if res is not None else False
-        target_pos = scene.data.xpos[scene.body_ids[0]].copy()
-        scene.set_camera(sample_viewpoint(rng, target_pos, cfg.viewpoint))
         self.scene, self.target_k = scene, 0
+        self.aim_camera(rng)
         self.T_world_target_rest = scene.T_world_obj(0)
         self.renderer = SceneRenderer(scene, shadows=cfg.shadows)
+        # Drawn after everything above, so the scene does not depend on the noise setting.
+        self._depth_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
         return scene
+
+    def aim_camera(self, rng: np.random.Generator) -> None:
+        """Put the scene camera at a viewpoint drawn from ``config.viewpoint``, aimed at the
+        target's settled position (``build`` calls it once; a dataset draws more views)."""
+        target_pos = self.scene.data.xpos[self.scene.body_ids[self.target_k]].copy()
+        self.scene.set_camera(sample_viewpoint(rng, target_pos, self.config.viewpoint))
+
+    def noisy_depth(self, depth: np.ndarray) -> np.ndarray:
+        """``depth`` [m] with the configured sensor noise (unchanged when there is none)."""
+        if self.config.depth_noise is None:
+            return depth
+        return add_depth_noise(depth, self._depth_rng, self.config.depth_noise)
+
+    def render(self, full_masks: bool = True):
+        """The scene camera's :class:`sim.render.Frame`, its depth with the configured sensor
+        noise (``px_count_valid`` counted on that depth); ``full_masks=False`` skips the
+        unoccluded silhouettes (visible masks only, 2-5x faster)."""
+        self.renderer.full_masks = full_masks
+        try:
+            frame = self.renderer.render()
+        finally:
+            self.renderer.full_masks = True
+        if self.config.depth_noise is None:
+            return frame
+        return frame_with_depth(frame, self.noisy_depth(frame.depth))
+
 
     def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:
         """Random drop poses for the distractors, pushed out of a disc around the target."""

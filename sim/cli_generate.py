@@ -18,6 +18,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-objects", type=int, default=1, help="fewest objects per scene")
     parser.add_argument("--max-objects", type=int, default=10, help="most objects per scene")
     parser.add_argument("--no-shadows", action="store_true", help="no shadow-casting lights (faster)")
+    parser.add_argument("--mode", choices=["clutter", "bench"], default="clutter",
+                        help="clutter: 1-10 objects dropped and settled; bench: the grasp benchmark's own scenes "
+                             "(envs.bench_data: the target in a stable pose, the parked gripper, the benchmark's "
+                             "viewpoints), on seeds no benchmark episode uses")
+    parser.add_argument("--objects", default="all",
+                        help="bench mode: the targets, comma-separated BOP ids or names, or 'all'")
+    parser.add_argument("--depth-noise", choices=["off", "kinect"], default="off",
+                        help="sensor noise on the written depth (sim.depth_noise; off by default)")
     parser.add_argument("--collision", choices=["auto", "coacd", "hull"], default="auto",
                         help="collision geometry: coacd where non-convex (auto), always coacd, or one hull")
 
@@ -29,25 +37,37 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from sim.collision import CollisionSettings
+    from sim.depth_noise import parse_depth_noise
     from sim.errors import SimError
-    from sim.generate import GenerateConfig, generate
+    from sim.generate import GenerateConfig, generate, render_scene
     from sim.objects import MODELS_ENV_VAR
     from sim.scene import SceneConfig
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     models_dir = args.models_dir or os.environ.get(MODELS_ENV_VAR) or None
     try:
+        render_fn, obj_ids = render_scene, ()
+        if args.mode == "bench":
+            from envs.bench_data import render_bench_scene
+            from sim.objects import ObjectLibrary
+
+            render_fn = render_bench_scene
+            if args.objects != "all":
+                library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
+                obj_ids = tuple(library[int(o) if o.strip().isdigit() else o.strip()].obj_id
+                                for o in args.objects.split(","))
         config = GenerateConfig(
             images_per_scene=args.images_per_scene, seed=args.seed, split=args.split,
-            shadows=not args.no_shadows,
+            shadows=not args.no_shadows, mode=args.mode, obj_ids=obj_ids,
+            depth_noise=parse_depth_noise(args.depth_noise),
             scene=SceneConfig(n_objects=(args.min_objects, args.max_objects),
                               collision=CollisionSettings(method=args.collision)),
         )
         bar = tqdm(total=args.scenes * args.images_per_scene, unit="img", desc="generate")
         summaries = generate(args.out, models_dir, args.scenes, config, workers=args.workers,
-                             on_scene=lambda s: bar.update(s["images"]))
+                             on_scene=lambda s: bar.update(s["images"]), render_fn=render_fn)
         bar.close()
-    except SimError as e:
+    except (SimError, KeyError, ValueError) as e:
         print(f"t6d generate: error: {e}", file=sys.stderr)
         return 2
     skipped = args.scenes - len(summaries)

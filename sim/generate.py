@@ -6,6 +6,11 @@ the run was resumed. Each scene is written to ``<split>/.tmp_<id>_<pid>/`` and r
 ``<split>/<id:06d>/`` when complete, so a killed run never leaves a half-written scene and a
 rerun skips the finished ones. Each scene folder also holds ``scene_sim.json`` (not BOP):
 whether it settled, in how long [s], and which obj_ids never settled or fell off the table.
+
+What a scene is comes from a *scene renderer* ``(library, scene_id, config) -> (frames,
+summary)``: :func:`render_scene` (clutter: 1-10 objects dropped and settled, the camera aimed
+at the clutter; the default) or one passed to :func:`generate` -- ``t6d generate --mode bench``
+passes ``envs.bench_data.render_bench_scene``, which builds the grasp benchmark's own scenes.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numpy as np
 
 from sim.bop import SceneWriter, write_camera_json, write_models
 from sim.camera import YCBV_INTRINSICS, Intrinsics, ViewpointConfig, sample_viewpoint
+from sim.depth_noise import DepthNoiseConfig, add_depth_noise, frame_with_depth
 from sim.errors import SimError
 from sim.objects import ObjectLibrary
 from sim.render import Frame, SceneRenderer
@@ -34,7 +40,13 @@ RUN_FILE = "t6d_generate.json"
 
 @dataclass(frozen=True)
 class GenerateConfig:
-    """What a generation run renders. ``shadows``: shadow-casting lights (realism, ~5x slower)."""
+    """What a generation run renders. ``shadows``: shadow-casting lights (realism, ~5x slower).
+
+    mode: ``"clutter"`` (:func:`render_scene`) or ``"bench"`` (the grasp benchmark's scenes;
+        ``scene``, ``viewpoint`` and ``intrinsics`` are then the benchmark's, not these).
+    obj_ids: bench mode: the objects a scene's target is drawn from (() = every object).
+    depth_noise: sensor noise on the written depth (:mod:`sim.depth_noise`; None = exact).
+    """
 
     images_per_scene: int = 10
     seed: int = 0
@@ -43,6 +55,9 @@ class GenerateConfig:
     intrinsics: Intrinsics = YCBV_INTRINSICS
     scene: SceneConfig = field(default_factory=SceneConfig)
     viewpoint: ViewpointConfig = field(default_factory=ViewpointConfig)
+    mode: str = "clutter"
+    obj_ids: tuple[int, ...] = ()
+    depth_noise: DepthNoiseConfig | None = None
 
 
 def scene_rng(seed: int, scene_id: int) -> np.random.Generator:
@@ -50,8 +65,9 @@ def scene_rng(seed: int, scene_id: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(scene_id)]))
 
 
-def render_scene(library: ObjectLibrary, scene_id: int, config: GenerateConfig) -> tuple[list[Frame], SettleResult]:
-    """Build, settle and render scene ``scene_id`` from ``config.images_per_scene`` viewpoints."""
+def render_scene(library: ObjectLibrary, scene_id: int, config: GenerateConfig) -> tuple[list[Frame], dict]:
+    """Build, settle and render clutter scene ``scene_id`` from ``config.images_per_scene``
+    viewpoints; the frames and the settling summary (:func:`settle_summary`)."""
     rng = scene_rng(config.seed, scene_id)
     scene = build_scene(library, rng, config.scene, intrinsics=config.intrinsics)
     settle = scene.settle()
@@ -60,22 +76,36 @@ def render_scene(library: ObjectLibrary, scene_id: int, config: GenerateConfig) 
         for _ in range(config.images_per_scene):
             scene.set_camera(sample_viewpoint(rng, scene.clutter_centre(), config.viewpoint))
             frames.append(renderer.render())
-    return frames, settle
+    if config.depth_noise is not None:
+        noise_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))  # after every scene draw
+        frames = [frame_with_depth(f, add_depth_noise(f.depth, noise_rng, config.depth_noise)) for f in frames]
+    return frames, settle_summary(settle)
 
 
-def write_scene(library: ObjectLibrary, split_dir: Path, scene_id: int, config: GenerateConfig) -> dict:
+def settle_summary(settle: SettleResult | None) -> dict:
+    """How the physics went (``scene_sim.json``): settled, time [s], obj_ids unsettled / fallen."""
+    if settle is None:
+        return {"settled": False, "settle_time": 0.0, "fell_off": [], "unsettled": []}
+    return {"settled": bool(settle.settled), "settle_time": settle.time, "fell_off": list(settle.fell_off),
+            "unsettled": list(settle.unsettled)}
+
+
+SceneRendererFn = Callable[[ObjectLibrary, int, GenerateConfig], tuple[list[Frame], dict]]
+
+
+def write_scene(library: ObjectLibrary, split_dir: Path, scene_id: int, config: GenerateConfig,
+                render_fn: SceneRendererFn = render_scene) -> dict:
     """Render scene ``scene_id`` into ``split_dir/<scene_id:06d>`` atomically; returns a summary."""
     final = Path(split_dir) / f"{scene_id:06d}"
     tmp = Path(split_dir) / f".tmp_{scene_id:06d}_{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
-    frames, settle = render_scene(library, scene_id, config)
+    frames, sim_summary = render_fn(library, scene_id, config)
     writer = SceneWriter(tmp)
     for im_id, frame in enumerate(frames):
         writer.add(im_id, frame)
     writer.close()
-    summary = {"scene_id": scene_id, "images": len(frames), "settled": settle.settled,
-               "settle_time": settle.time, "fell_off": list(settle.fell_off), "unsettled": list(settle.unsettled)}
+    summary = {"scene_id": scene_id, "images": len(frames), **sim_summary}
     # Not part of BOP (readers ignore it): how the physics went, per scene.
     (tmp / "scene_sim.json").write_text(json.dumps(summary, indent=1), encoding="utf-8")
     os.replace(tmp, final)  # atomic on one file system; `final` must not exist
@@ -121,25 +151,27 @@ def prepare_output(out: Path, library: ObjectLibrary, config: GenerateConfig) ->
 _WORKER: dict = {}
 
 
-def _init_worker(models_dir: str | None, config: GenerateConfig, split_dir: str) -> None:
+def _init_worker(models_dir: str | None, config: GenerateConfig, split_dir: str, render_fn) -> None:
     logging.basicConfig(level=logging.WARNING)
     _WORKER["library"] = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
     _WORKER["config"] = config
     _WORKER["split_dir"] = Path(split_dir)
+    _WORKER["render_fn"] = render_fn
 
 
 def _work(scene_id: int) -> dict:
-    return write_scene(_WORKER["library"], _WORKER["split_dir"], scene_id, _WORKER["config"])
+    return write_scene(_WORKER["library"], _WORKER["split_dir"], scene_id, _WORKER["config"], _WORKER["render_fn"])
 
 
 def generate(out: Path, models_dir: str | None, n_scenes: int, config: GenerateConfig, workers: int = 1,
-             on_scene: Callable[[dict], None] | None = None) -> list[dict]:
+             on_scene: Callable[[dict], None] | None = None, render_fn: SceneRendererFn = render_scene) -> list[dict]:
     """Write scenes ``0 .. n_scenes - 1`` of a dataset into ``out``, skipping complete ones.
 
     Args:
         models_dir: object models folder (``ObjectLibrary.load``); None for the stand-ins.
         workers: processes, each rendering whole scenes (1 = in this process).
         on_scene: called with each finished scene's summary (progress bars).
+        render_fn: the scene renderer (a module-level function: workers are spawned).
     Returns:
         Summaries of the scenes written by this call.
     """
@@ -154,7 +186,7 @@ def generate(out: Path, models_dir: str | None, n_scenes: int, config: GenerateC
     summaries = []
     if workers == 1 or len(todo) <= 1:
         for scene_id in todo:
-            summaries.append(write_scene(library, split_dir, scene_id, config))
+            summaries.append(write_scene(library, split_dir, scene_id, config, render_fn))
             if on_scene:
                 on_scene(summaries[-1])
         return summaries
@@ -162,7 +194,7 @@ def generate(out: Path, models_dir: str | None, n_scenes: int, config: GenerateC
 
     # spawn, not fork: each worker makes its own OpenGL context from a clean process.
     ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(models_dir, config, str(split_dir))) as pool:
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(models_dir, config, str(split_dir), render_fn)) as pool:
         for summary in pool.imap_unordered(_work, todo):
             summaries.append(summary)
             if on_scene:

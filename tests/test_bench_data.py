@@ -1,0 +1,88 @@
+"""``t6d generate --mode bench``: dataset scenes are the benchmark's own episodes, on seeds no
+benchmark episode uses; depth noise as documented."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from envs.bench_data import DATA_SEED_BASE, dataset_episode_seed
+from envs.bench_grid import BENCH_SEED_LIMIT, EstimatorSpec, build_grid
+from sim.bop import BopDataset
+from sim.depth_noise import KINECT, add_depth_noise, axial_sigma
+from t6d.cli import main
+
+def test_dataset_seeds_never_meet_benchmark_seeds():
+    seeds = {dataset_episode_seed(s, i) for s in (0, 1, 7) for i in (0, 1, 5000)}
+    assert len(seeds) == 9 and min(seeds) >= DATA_SEED_BASE > BENCH_SEED_LIMIT
+    with pytest.raises(ValueError, match="benchmark seeds"):
+        build_grid([EstimatorSpec("oracle")], [1], [BENCH_SEED_LIMIT])
+
+
+def test_bench_mode_scene_is_the_benchmark_episode(tmp_path, monkeypatch):
+    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
+    import gymnasium
+
+    import envs  # noqa: F401
+
+    out = tmp_path / "data"
+    assert main(["generate", "--mode", "bench", "--out", str(out), "--scenes", "2", "--images-per-scene", "2",
+                 "--seed", "3"]) == 0
+    ds = BopDataset(out)
+    assert ds.scene_ids == [0, 1] and len(ds) == 4
+    env = gymnasium.make("t6d/YCBGraspTask-v0", estimator="oracle")
+    try:
+        for scene_id in (0, 1):
+            sim_info = json.loads((out / "train_synt" / f"{scene_id:06d}" / "scene_sim.json").read_text())
+            seed = dataset_episode_seed(3, scene_id)
+            assert sim_info["episode_seed"] == seed
+            obs, info = env.reset(seed=seed)  # no options: the env draws the target as the generator did
+            assert info["target_obj_id"] == sim_info["target_obj_id"]
+            image = ds.image(scene_id, 0)
+            np.testing.assert_array_equal(image.rgb(), obs["rgb"])  # the same image, bit for bit
+            frame = env.unwrapped._frame
+            gt_target = [g for g in image.objects if g.obj_id == info["target_obj_id"]][0]
+            T_true = frame.objects[0].T_cam_obj
+            np.testing.assert_allclose(gt_target.T_cam_obj.R, T_true.R, atol=1e-6)
+            np.testing.assert_allclose(gt_target.T_cam_obj.t, T_true.t, atol=1e-6)  # [m]; BOP stores mm
+            np.testing.assert_allclose(image.K, obs["K"])
+            assert not np.array_equal(ds.image(scene_id, 1).rgb(), image.rgb())  # a second viewpoint
+    finally:
+        env.close()
+
+
+def test_depth_noise_grows_with_distance_squared_and_drops_edges():
+    rng = np.random.default_rng(0)
+    depth = np.full((120, 160), 0.8, np.float32)
+    depth[:, 80:] = 1.6  # a depth edge at column 80
+    depth[:10] = 0.0  # missing rows stay missing
+    noisy = add_depth_noise(depth, rng, KINECT)
+    near, far = noisy[20:, 5:70], noisy[20:, 90:155]
+    assert abs(near.std() - axial_sigma(0.8)) < 0.1 * axial_sigma(0.8)
+    assert abs(far.std() - axial_sigma(1.6)) < 0.1 * axial_sigma(1.6)
+    assert axial_sigma(1.6) > 2.5 * axial_sigma(0.8)  # 3.9 vs 1.5 mm
+    assert np.all(noisy[:10] == 0)
+    band = noisy[20:, 78:82]
+    assert 0.2 < (band == 0).mean() < 0.8  # edge dropout, probability 0.5
+    assert (noisy[20:, 5:70] == 0).mean() == 0  # no dropout away from edges
+    np.testing.assert_array_equal(noisy, add_depth_noise(depth, np.random.default_rng(0), KINECT))
+
+
+def test_world_depth_noise_is_seeded_and_leaves_the_scene_unchanged(monkeypatch):
+    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
+    from envs.world import GraspWorld, WorldConfig
+
+    frames = {}
+    for noise in (None, KINECT, KINECT):
+        world = GraspWorld(None, WorldConfig(depth_noise=noise))
+        world.build(np.random.default_rng(11), world.library.obj_ids[0])
+        frames.setdefault(noise, []).append(world.render())
+        world.close()
+    clean, (a, b) = frames[None][0], frames[KINECT]
+    np.testing.assert_array_equal(clean.rgb, a.rgb)
+    np.testing.assert_array_equal(a.depth, b.depth)  # seeded per scene
+    valid = clean.depth > 0
+    diff = (a.depth - clean.depth)[valid & (a.depth > 0)]
+    assert 0.0005 < diff.std() < 0.01  # ~1.5-2 mm at 0.75-1.1 m
