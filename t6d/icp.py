@@ -113,6 +113,7 @@ class ModelCloud:
         points, faces = trimesh.sample.sample_surface(mesh, count, seed=seed)
         self.points = np.ascontiguousarray(points, dtype=np.float64)  # [M, 3]
         self.normals = np.asarray(mesh.face_normals, dtype=np.float64)[faces]  # [M, 3]
+        self.normal_offsets = (self.points * self.normals).sum(axis=1)  # [M] n . q
         self.tree = cKDTree(self.points)
 
 
@@ -139,7 +140,7 @@ def icp_point_to_plane(scene: np.ndarray, model: ModelCloud, T_cam_obj: np.ndarr
     for _ in range(iterations):
         R, t = T[:, :3, :3], T[:, :3, 3]
         p = np.einsum("hij,nj->hni", R, scene) + t[:, None, :]  # [H, N, 3] scene in model frame
-        q, nrm, w = _matches(p, T, model, max_dist, k)
+        q, nrm, w = match_facing(p, T, model, max_dist, k)
         r = ((p - q) * nrm).sum(axis=2)  # [H, N] point-to-plane residuals
         J = np.concatenate([np.cross(p, nrm), nrm], axis=2)  # [H, N, 6] d r / d (omega, dt)
         Jw = J * w[:, :, None]
@@ -153,20 +154,21 @@ def icp_point_to_plane(scene: np.ndarray, model: ModelCloud, T_cam_obj: np.ndarr
     return np.linalg.inv(T)
 
 
-def _matches(p: np.ndarray, T_obj_cam: np.ndarray, model: ModelCloud, max_dist: float, k: int):
+def match_facing(p: np.ndarray, T_obj_cam: np.ndarray, model: ModelCloud, max_dist: float, k: int = 4):
     """For (H, N, 3) scene points in the model frame: the matched model point (H, N, 3), its
     normal (H, N, 3), and a (H, N) weight (1 = camera-facing match within ``max_dist``)."""
     H, N, _ = p.shape
-    dist, idx = model.tree.query(p.reshape(-1, 3), k=k, distance_upper_bound=max_dist)  # [H*N, k]
-    dist, idx = dist.reshape(H, N, k), idx.reshape(H, N, k)
+    _, idx = model.tree.query(p.reshape(-1, 3), k=k, distance_upper_bound=max_dist)  # [H*N, k]
+    idx = idx.reshape(H, N, k)
     found = idx < len(model.points)
     idx = np.where(found, idx, 0)
-    # The camera centre in the model frame is T_obj_cam.t; a face is seen when its normal
-    # points toward it: n . (c - q) > 0.
-    cam = T_obj_cam[:, :3, 3][:, None, None, :]  # [H, 1, 1, 3]
-    facing = ((cam - model.points[idx]) * model.normals[idx]).sum(axis=3) > 0  # [H, N, k]
+    # The camera centre in the model frame is c = T_obj_cam.t; a model point q is seen when
+    # its normal points toward it: n . (c - q) > 0, i.e. n . c > n . q.
+    cam = T_obj_cam[:, :3, 3]  # [H, 3]
+    toward = cam @ model.normals.T - model.normal_offsets  # [H, M]
+    facing = np.take_along_axis(toward, idx.reshape(H, -1), axis=1).reshape(H, N, k) > 0
     ok = found & facing
-    first = np.argmax(ok, axis=2)  # [H, N] nearest camera-facing neighbour
-    pick = np.take_along_axis(idx, first[:, :, None], axis=2)[:, :, 0]
-    w = np.take_along_axis(ok, first[:, :, None], axis=2)[:, :, 0].astype(np.float64)
+    first = np.argmax(ok, axis=2)[:, :, None]  # [H, N, 1] nearest camera-facing neighbour
+    pick = np.take_along_axis(idx, first, axis=2)[:, :, 0]
+    w = np.take_along_axis(ok, first, axis=2)[:, :, 0].astype(np.float64)
     return model.points[pick], model.normals[pick], w

@@ -44,7 +44,7 @@ import numpy as np
 from sim.pose import Pose
 from t6d.detection import Detection
 from t6d.estimators import Estimator, _check_inputs
-from t6d.icp import ModelCloud, Plane, backproject, fit_plane_ransac, icp_point_to_plane
+from t6d.icp import ModelCloud, Plane, backproject, fit_plane_ransac, icp_point_to_plane, match_facing
 
 
 @dataclass(frozen=True)
@@ -66,12 +66,12 @@ class RefineConfig:
     tie_score: fits scoring within this of the best are ties (broken toward the estimate).
     """
 
-    max_points: int = 1500
-    coarse_points: int = 250
-    coarse_iterations: int = 10
+    max_points: int = 1000
+    coarse_points: int = 150
+    coarse_iterations: int = 8
     coarse_dist: float = 0.03
     fine_keep: int = 4
-    fine_iterations: int = 20
+    fine_iterations: int = 16
     fine_dist: float = 0.01
     yaw_steps: int = 12
     context: float = 0.5
@@ -82,7 +82,7 @@ class RefineConfig:
     min_points: int = 30
     min_inlier_fraction: float = 0.3
     max_stable_poses: int = 6
-    tie_score: float = 0.03
+    tie_score: float = 0.05
 
 
 def _turn(axis: int, angle: float) -> np.ndarray:
@@ -251,10 +251,9 @@ class DepthRefiner(Estimator):
         coarse = scene[self.rng.choice(len(scene), min(cfg.coarse_points, len(scene)), replace=False)]
         hyps = icp_point_to_plane(coarse, cloud, hyps, cfg.coarse_dist, cfg.coarse_iterations)
         score, _, _ = self._score(coarse, plane, cloud, hyps, depth, K)
-        keep = list(np.argsort(-score)[: cfg.fine_keep])
-        if R_est is not None:  # and the coarse tie nearest the estimate (see below)
-            near = np.flatnonzero(score >= score.max() - cfg.tie_score)
-            keep.append(int(near[np.argmax(np.einsum("hij,ij->h", hyps[near, :3, :3], R_est))]))
+        keep = _distinct(hyps, np.argsort(-score), cfg.fine_keep)
+        if R_est is not None:  # the estimate's own two hypotheses always get the fine pass
+            keep += [0, 1]
         top = hyps[keep]
         top = icp_point_to_plane(scene, cloud, top, cfg.coarse_dist, cfg.fine_iterations // 2)
         top = icp_point_to_plane(scene, cloud, top, cfg.fine_dist, cfg.fine_iterations - cfg.fine_iterations // 2)
@@ -276,8 +275,10 @@ class DepthRefiner(Estimator):
         cfg = self.config
         T_obj_cam = np.linalg.inv(hyps)
         p = np.einsum("hij,nj->hni", T_obj_cam[:, :3, :3], scene) + T_obj_cam[:, None, :3, 3]  # [H, N, 3]
-        d, _ = cloud.tree.query(p.reshape(-1, 3))
-        d = d.reshape(len(hyps), -1)  # [H, N]
+        # Point-to-plane distance to the camera-facing match within fine_dist (the point
+        # distance to the samples, ~5 mm apart on a large box, would blur the count).
+        q, nrm, w = match_facing(p, T_obj_cam, cloud, cfg.fine_dist)
+        d = np.where(w > 0, np.abs(((p - q) * nrm).sum(axis=2)), np.inf)  # [H, N]
         inl = d < cfg.inlier_dist
         frac = inl.mean(axis=1)
         rms = np.sqrt((np.where(inl, d, 0) ** 2).sum(axis=1) / np.maximum(inl.sum(axis=1), 1))
@@ -299,6 +300,20 @@ class DepthRefiner(Estimator):
             below = (plane.signed_distance(all_m).reshape(len(hyps), -1) < -cfg.free_space_tol).mean(axis=1)
         score = np.where(np.isfinite(frac), frac - violation - below, -np.inf)
         return score, frac, rms
+
+
+def _distinct(hyps: np.ndarray, order: np.ndarray, count: int, cos_tol: float = 0.996,
+              dist_tol: float = 0.005) -> list[int]:
+    """Up to ``count`` indices from ``order`` whose poses differ pairwise by > ~5 deg or > 5 mm
+    (many hypotheses converge to one pose; refining copies wastes the fine pass)."""
+    keep: list[int] = []
+    for i in order:
+        if all((np.trace(hyps[i, :3, :3].T @ hyps[j, :3, :3]) - 1) / 2 < cos_tol
+               or np.linalg.norm(hyps[i, :3, 3] - hyps[j, :3, 3]) > dist_tol for j in keep):
+            keep.append(int(i))
+            if len(keep) == count:
+                break
+    return keep
 
 
 def _largest_component(points: np.ndarray, link: float) -> np.ndarray:
