@@ -12,6 +12,10 @@ estimator accepts ``set_ground_truth`` (learned ones ignore it; ``uses_ground_tr
 which do), so callers need no type tests. ``reset(seed)`` reseeds the random ones; an
 environment calls it from its own ``reset(seed=...)`` so that episodes are reproducible.
 
+A name followed by ``+depth`` (``make_estimator("t6d+depth", library=...)``) wraps that
+estimator in :class:`t6d.refine_depth.DepthRefiner`, which registers the object models to the
+depth image; ``+depth_box`` is its ablation that keeps only the inner boxes and classes.
+
 This module imports no simulator and no robot code (``t6d`` never imports ``envs``).
 """
 
@@ -174,13 +178,32 @@ class T6DEstimator(Estimator):
         self.model = None
 
 
-def make_estimator(spec: str | Estimator | None, **kwargs) -> Estimator | None:
+REFINE_SUFFIXES = {"+depth": True, "+depth_box": False}  # suffix -> DepthRefiner(use_estimate_pose=...)
+
+
+def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=None, **kwargs) -> Estimator | None:
     """An estimator from a short name: ``"oracle"``, ``"noisy"`` (kwargs: translation_sigma_mm,
     rotation_sigma_deg, seed) or ``"t6d"`` (kwargs of :class:`T6DEstimator`); an Estimator or
-    None passes through."""
+    None passes through.
+
+    A name followed by ``+depth`` (``"t6d+depth"``, ``"noisy+depth"``, ``"oracle+depth"``)
+    wraps that estimator, built from ``kwargs``, in a :class:`t6d.refine_depth.DepthRefiner`;
+    ``+depth_box`` is its box-only ablation (the inner pose is ignored). Both need
+    ``library`` (the ``sim.objects.ObjectLibrary`` of the scene's objects); ``refine_config``
+    is an optional ``RefineConfig``. ``library`` is accepted, and unused, for the plain names.
+    """
     if spec is None or isinstance(spec, Estimator):
         return spec
+    for suffix, use_pose in REFINE_SUFFIXES.items():
+        if isinstance(spec, str) and spec.endswith(suffix) and len(spec) > len(suffix):
+            if library is None:
+                raise ValueError(f"estimator {spec!r} needs library=ObjectLibrary (the object models)")
+            from t6d.refine_depth import DepthRefiner
+
+            inner = make_estimator(spec[: -len(suffix)], **kwargs)
+            return DepthRefiner(inner, library, use_estimate_pose=use_pose, config=refine_config)
     names = {"oracle": OracleEstimator, "noisy": NoisyOracleEstimator, "t6d": T6DEstimator}
     if spec not in names:
-        raise ValueError(f"unknown estimator {spec!r}; valid: {sorted(names)}")
+        raise ValueError(f"unknown estimator {spec!r}; valid: {sorted(names)}, each optionally "
+                         f"followed by one of {sorted(REFINE_SUFFIXES)}")
     return names[spec](**kwargs)
