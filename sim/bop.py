@@ -5,7 +5,10 @@ and evaluation. The format is the contract between them (https://github.com/thod
 Units: BOP files hold millimetres; everything this module returns or accepts is metres.
 The conversion happens only in :func:`m_to_mm` / :func:`mm_to_m`. Rotations are row-major
 3x3 lists (``cam_R_m2c``), translations 3-lists in mm (``cam_t_m2c``), ``cam_K`` row-major.
-Depth PNGs are uint16; ``depth_mm = png * depth_scale``. Boxes are ``(x, y, w, h)`` [px].
+Depth PNGs are uint16; ``depth_mm = png * depth_scale``. Boxes are ``(x, y, w, h)`` [px] as
+bop_toolkit's ``misc.calc_2d_bbox`` makes them: w = x_max - x_min of the pixel indices, so the
+box covers pixel columns x .. x + w inclusive; ``(-1, -1, -1, -1)`` when empty. Convert with
+:func:`bbox_xywh_to_xyxy` (the only place).
 
 Layout::
 
@@ -41,6 +44,17 @@ def m_to_mm(x):
 def mm_to_m(x):
     """Convert [mm] to [m]."""
     return np.asarray(x, dtype=np.float64) / _MM_PER_M
+
+
+def bbox_xywh_to_xyxy(bbox) -> tuple[int, int, int, int] | None:
+    """BOP box ``(x, y, w, h)`` [px] -> ``(x0, y0, x1, y1)`` [px] with x1, y1 exclusive, in
+    image coordinates where pixel i spans [i, i + 1] (the network's normalised boxes and
+    ``Detection.box_xyxy``): ``(x, y, x + w + 1, y + h + 1)``, since BOP's w = x_max - x_min
+    (bop_toolkit misc.calc_2d_bbox). None for BOP's empty box (negative w or h)."""
+    x, y, w, h = (int(v) for v in bbox)
+    if w < 0 or h < 0:
+        return None
+    return (x, y, x + w + 1, y + h + 1)
 
 
 def _dump(path: Path, obj) -> None:
@@ -186,7 +200,9 @@ class SceneWriter:
 @dataclass(frozen=True)
 class BopGroundTruth:
     """One annotated object of one image. ``T_cam_obj`` in metres (OpenCV camera frame);
-    boxes (x, y, w, h) [px]; the info fields are None when scene_gt_info.json is absent."""
+    boxes BOP (x, y, w, h) [px] (w = x_max - x_min, see :func:`bbox_xywh_to_xyxy`;
+    ``bbox_obj`` may reach past the image); the info fields are None when
+    scene_gt_info.json is absent."""
 
     obj_id: int
     T_cam_obj: Pose

@@ -4,8 +4,10 @@ metres, per-object instance masks, and the ground truth of every object.
 The OpenGL backend is MuJoCo's choice, set by ``MUJOCO_GL`` (``egl`` on a machine without a
 display; with no GPU, EGL renders through Mesa's llvmpipe). Frames: poses ``T_cam_obj`` are
 in the OpenCV camera frame (x right, y down, z forward), metres. Depth is the z coordinate
-in that frame [m] (not the ray length). Boxes are BOP's ``(x, y, w, h)`` in pixels, and
-``(-1, -1, -1, -1)`` for an empty mask.
+in that frame [m] (not the ray length). Boxes are BOP's ``(x, y, w, h)`` [px] from bop_toolkit's
+``misc.calc_2d_bbox``: (x, y) the top-left pixel, ``w = x_max - x_min``, ``h = y_max - y_min``
+of the pixel indices, so the box covers columns x .. x + w and rows y .. y + h inclusive;
+``(-1, -1, -1, -1)`` for an empty mask. :func:`sim.bop.bbox_xywh_to_xyxy` converts them.
 """
 
 from __future__ import annotations
@@ -65,13 +67,15 @@ class Frame:
         return tuple(o for o in self.objects if o.px_count_visib > 0)
 
 
-def mask_bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
-    """(x, y, w, h) [px] of the True pixels of ``mask``, ``(-1, -1, -1, -1)`` if none (BOP)."""
+def mask_bbox(mask: np.ndarray, offset: tuple[int, int] = (0, 0)) -> tuple[int, int, int, int]:
+    """BOP (x, y, w, h) [px] of the True pixels of ``mask``: w = x_max - x_min and
+    h = y_max - y_min (bop_toolkit misc.calc_2d_bbox, not clipped), ``(-1, -1, -1, -1)`` if
+    none. ``offset`` (dx, dy) [px] is subtracted from x and y (a canvas's shift)."""
     ys, xs = np.nonzero(mask)
     if len(xs) == 0:
         return (-1, -1, -1, -1)
     x0, y0 = int(xs.min()), int(ys.min())
-    return (x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1)
+    return (x0 - offset[0], y0 - offset[1], int(xs.max()) - x0, int(ys.max()) - y0)
 
 
 class SceneRenderer:

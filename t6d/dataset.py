@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
-from sim.bop import BopDataset
+from sim.bop import BopDataset, bbox_xywh_to_xyxy
 from t6d.errors import T6DError
 from t6d.models.matcher import Target
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
@@ -150,11 +150,15 @@ class BopPoseDataset(Dataset):
             if obj.visib_fract is not None and obj.visib_fract < min_visib_fract:
                 continue
             box = obj.bbox_visib if obj.bbox_visib is not None else obj.bbox_obj
-            if box is None or box[2] <= 0 or box[3] <= 0:
+            xyxy = bbox_xywh_to_xyxy(box) if box is not None else None
+            if xyxy is None:
                 continue  # no visible pixels, or no box annotation
-            x, y, bw, bh = box
+            # In the image (bbox_obj may reach past it), pixel i spanning [i, i + 1].
+            x0, y0, x1, y1 = max(xyxy[0], 0), max(xyxy[1], 0), min(xyxy[2], w), min(xyxy[3], h)
+            if x1 <= x0 or y1 <= y0:
+                continue
             labels.append(label_of[obj.obj_id])
-            boxes.append([(x + bw / 2) / w, (y + bh / 2) / h, bw / w, bh / h])
+            boxes.append([(x0 + x1) / 2 / w, (y0 + y1) / 2 / h, (x1 - x0) / w, (y1 - y0) / h])  # cxcywh in [0, 1]
             Rs.append(obj.T_cam_obj.R)
             ts.append(obj.T_cam_obj.t)
             masks.append(obj.mask_visib_path)

@@ -24,14 +24,15 @@ def test_items_carry_normalised_images_and_targets_in_metres(tiny_bop_dataset):
     raw = bop.image(scene_id, im_id).rgb().astype(np.float32) / 255
     back = image * torch.tensor(IMAGENET_STD)[:, None, None] + torch.tensor(IMAGENET_MEAN)[:, None, None]
     assert torch.allclose(back.permute(1, 2, 0), torch.from_numpy(raw), atol=1e-5)
-    gts = [o for o in bop.image(scene_id, im_id).objects if o.bbox_visib[2] > 0]
+    gts = [o for o in bop.image(scene_id, im_id).objects if o.bbox_visib[2] >= 0]  # -1: not visible
     assert len(target.labels) == len(gts)
     for k, gt in enumerate(gts):
         assert TINY_BOP_OBJ_IDS[target.labels[k]] == gt.obj_id
         assert np.allclose(target.translation[k].numpy(), gt.T_cam_obj.t, atol=1e-6)  # metres
         assert np.allclose(target.rotation[k].numpy(), gt.T_cam_obj.R, atol=1e-6)
-        x, y, w, h = gt.bbox_visib
-        assert np.allclose(target.boxes[k].numpy(), [(x + w / 2) / 160, (y + h / 2) / 120, w / 160, h / 120], atol=1e-6)
+        x, y, w, h = gt.bbox_visib  # BOP: w = x_max - x_min; the box spans [x, x + w + 1) in pixel edges
+        assert np.allclose(target.boxes[k].numpy(), [(x + (w + 1) / 2) / 160, (y + (h + 1) / 2) / 120,
+                                                     (w + 1) / 160, (h + 1) / 120], atol=1e-6)
     assert ((target.boxes >= 0) & (target.boxes <= 1)).all()
 
 

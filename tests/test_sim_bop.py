@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from sim.bop import DEPTH_SCALE_MM, BopDataset, m_to_mm, mm_to_m, write_models
+from sim.bop import DEPTH_SCALE_MM, BopDataset, bbox_xywh_to_xyxy, m_to_mm, mm_to_m, write_models
 from sim.errors import BopFormatError
 from sim.generate import GenerateConfig, prepare_output, render_scene, write_scene
 from sim.objects import ObjectLibrary
@@ -29,6 +29,22 @@ def test_mm_conversion_is_exact_both_ways():
     x = np.array([0.1234567, -2.0, 0.0])
     np.testing.assert_allclose(mm_to_m(m_to_mm(x)), x, rtol=0, atol=1e-15)
     assert m_to_mm(1.0) == 1000.0
+
+
+def test_bop_box_to_xyxy_is_the_tight_exclusive_box_of_the_mask():
+    from sim.render import mask_bbox
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        m = np.zeros((30, 40), bool)
+        y, x = rng.integers(0, 30), rng.integers(0, 40)
+        m[y:y + rng.integers(1, 8), x:x + rng.integers(1, 8)] = True
+        m[rng.integers(0, 30), rng.integers(0, 40)] = True
+        x0, y0, x1, y1 = bbox_xywh_to_xyxy(mask_bbox(m))
+        assert m[y0:y1, x0:x1].sum() == m.sum()  # covers every pixel
+        assert m[y0].any() and m[y1 - 1].any() and m[:, x0].any() and m[:, x1 - 1].any()  # and is tight
+    assert bbox_xywh_to_xyxy((5, 6, 0, 0)) == (5, 6, 6, 7)  # one pixel
+    assert bbox_xywh_to_xyxy((-1, -1, -1, -1)) is None  # BOP's empty box
 
 
 def test_write_then_read_gives_the_same_poses_K_and_masks(written):

@@ -130,15 +130,21 @@ def test_rgb_depth_and_masks_have_the_documented_types(standin_library):
     assert frame.instance.dtype == np.int16 and set(np.unique(frame.instance)) <= {-1, 0}
     (gt,) = frame.objects
     assert gt.bbox_obj == mask_bbox(gt.mask) and gt.bbox_visib == mask_bbox(gt.mask_visib)
-    x, y, w, h = gt.bbox_visib
-    assert gt.mask_visib[y:y + h, x:x + w].sum() == gt.px_count_visib
+    x, y, w, h = gt.bbox_visib  # BOP: covers columns x .. x + w and rows y .. y + h inclusive
+    assert gt.mask_visib[y:y + h + 1, x:x + w + 1].sum() == gt.px_count_visib
+    assert gt.mask_visib[y, :].any() and gt.mask_visib[y + h, :].any()
+    assert gt.mask_visib[:, x].any() and gt.mask_visib[:, x + w].any()
 
 
-def test_mask_bbox_is_bop_xywh_and_empty_is_minus_one():
+def test_mask_bbox_is_bop_xywh_with_w_max_minus_min_and_empty_is_minus_one():
     m = np.zeros((10, 12), bool)
     assert mask_bbox(m) == (-1, -1, -1, -1)
-    m[2:5, 3:9] = True
-    assert mask_bbox(m) == (3, 2, 6, 3)
+    m[2:5, 3:9] = True  # rows 2..4, columns 3..8
+    assert mask_bbox(m) == (3, 2, 5, 2)  # bop_toolkit misc.calc_2d_bbox: w = max - min
+    one = np.zeros((10, 12), bool)
+    one[7, 4] = True
+    assert mask_bbox(one) == (4, 7, 0, 0)
+    assert mask_bbox(m, offset=(12, 10)) == (-9, -8, 5, 2)
 
 
 def test_full_masks_drawn_together_equal_each_object_drawn_alone(standin_library):
