@@ -9,6 +9,8 @@ Quaternions are MuJoCo's (w, x, y, z).
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -62,6 +64,8 @@ def configure_mujoco_camera(camera, intr: Intrinsics) -> None:
     MuJoCo's principal-point offset is measured from the image centre in OpenGL window
     coordinates (pixel i spans [i, i+1]), with the opposite sign to OpenCV's: checked by
     rendering spheres at known points (``tests/test_sim_render.py``), within 0.1 px.
+
+    :func:`shifted_mujoco_camera` moves the principal point of the compiled camera for a while.
     """
     pitch = 1e-5  # [m/px], arbitrary
     camera.resolution = [intr.width, intr.height]
@@ -69,6 +73,26 @@ def configure_mujoco_camera(camera, intr: Intrinsics) -> None:
     camera.focal_pixel = [intr.fx, intr.fy]
     # OpenCV centre (cx, cy) is OpenGL window coordinate (cx + 0.5, cy + 0.5).
     camera.principal_pixel = [intr.width / 2 - (intr.cx + 0.5), intr.height / 2 - (intr.cy + 0.5)]
+
+
+@contextmanager
+def shifted_mujoco_camera(model, cam_id: int, du: float, dv: float) -> Iterator[None]:
+    """Within the ``with`` block, camera ``cam_id`` of a compiled ``MjModel`` renders the image
+    of its intrinsics with the principal point moved to (cx + du, cy + dv) [px]: scene point
+    seen at pixel (u, v) is then drawn at (u + du, v + dv). Renderers pick it up at their
+    next ``update_scene``; the camera's own values are restored exactly on exit.
+
+    ``model.cam_intrinsic`` holds (fx, fy, offset_x, offset_y) in sensor length [m]; the
+    offset is :func:`configure_mujoco_camera`'s ``width / 2 - (cx + 0.5)`` times the pixel
+    pitch ``cam_sensorsize / cam_resolution``, so moving cx by du moves it by -du pitches.
+    """
+    pitch = model.cam_sensorsize[cam_id] / model.cam_resolution[cam_id]  # (2,) [m/px]
+    saved = model.cam_intrinsic[cam_id].copy()
+    model.cam_intrinsic[cam_id, 2:] = saved[2:] - np.array([du, dv]) * pitch
+    try:
+        yield
+    finally:
+        model.cam_intrinsic[cam_id] = saved
 
 
 def mujoco_camera_pose(T_world_cam: Pose) -> tuple[np.ndarray, np.ndarray]:
