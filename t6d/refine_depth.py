@@ -15,12 +15,16 @@ Per detection (poses ``T_cam_obj``, OpenCV camera frame, metres):
    (:func:`sim.stable_poses.stable_poses`) standing on the fitted plane, turned about the
    plane normal in ``yaw_steps`` steps, centred over the cloud centroid.
 3. **Registration.** Batched point-to-plane ICP, scene -> camera-facing model surface
-   (:mod:`t6d.icp`): a coarse pass on all hypotheses, a fine pass on the best few.
+   (:mod:`t6d.icp`): a coarse pass on all hypotheses (``coarse_points`` points), then a fine
+   pass on all object points for the ``fine_keep`` best distinct poses plus, in pose mode,
+   the estimate's own two hypotheses.
 4. **Scoring.** ``inlier fraction - free-space violations - plane penetration``: the share of
    cloud points within ``inlier_dist`` of the model, minus the share of camera-facing model
    points that would hide a surface the depth image sees behind them, minus the share of model
-   points below the plane; ties go to the lower inlier RMS. The best pose is kept when its
-   inlier fraction reaches ``min_inlier_fraction``.
+   points below the plane. Fits within ``tie_score`` of the best explain the depth equally
+   (a box's half turns, a can's turns): pose mode takes the one nearest the estimate's
+   rotation, box mode the lowest inlier RMS. The pose is kept when its inlier fraction
+   reaches ``min_inlier_fraction``.
 
 A detection that cannot be refined -- no box, fewer than ``min_points`` object points, a
 non-finite estimate in pose mode, no acceptable fit -- is returned **unrefined** (the inner
@@ -214,7 +218,7 @@ class DepthRefiner(Estimator):
         stride = max(1, int(np.sqrt(max((x1 - x0) * (y1 - y0), 1) / 4000)))  # ~4000 box pixels
         pts = backproject(depth, K, box, stride)
         gx, gy = cfg.context * (x1 - x0), cfg.context * (y1 - y0)
-        around = backproject(depth, K, (x0 - gx, y0 - gy, x1 + gx, y1 + gy), max(1, stride))
+        around = backproject(depth, K, (x0 - gx, y0 - gy, x1 + gx, y1 + gy), 2 * stride)  # ~4x area, 1/4 the pixels
         plane, _ = fit_plane_ransac(around, self.rng, cfg.plane_tol, min_inliers=max(50, len(around) // 5))
         if plane is not None:
             pts = pts[plane.signed_distance(pts) > cfg.plane_tol]
