@@ -1,4 +1,5 @@
-"""One scripted grasp attempt with the 2F-85 (floating, or on the Panda), and its outcome class.
+"""One scripted grasp attempt with the gripper (Menagerie's 2F-85 or the built-in parallel jaw;
+floating, or on the Panda), and its outcome class.
 
 Phases (all driven through ``handles.set_target``: the mocap of the floating 2F-85, or the
 Panda's IK; metres and seconds of simulated time):
@@ -43,7 +44,9 @@ class GraspExecConfig:
     approach_speed: float = 0.10  # [m/s]
     close_ramp: float = 0.5  # the prototype's ramp of ctrl 0 -> 255
     close_max: float = 1.2  # give up waiting for the fingers to stop after this
-    finger_still: float = 0.05  # [rad/s] driver speed under which the fingers count as stopped
+    # [m/s] pad-gap speed under which the fingers count as stopped: 0.05 rad/s of the Menagerie
+    # 2F-85's driver, whose 0.8 rad span its 85 mm stroke (0.05 x 0.085 / 0.8)
+    finger_still: float = 0.0053
     lift_height: float = 0.15
     lift_time: float = 1.0
     hold_time: float = 2.0
@@ -87,7 +90,7 @@ def _interp(T0: Pose, T1: Pose, s: float) -> Pose:
 
 
 class GraspExecutor:
-    """Runs attempts on a compiled scene with the 2F-85 (``GripperHandles`` or ``PandaHandles``).
+    """Runs attempts on a compiled scene with the gripper (``GripperHandles`` or ``PandaHandles``).
 
     Args:
         model, data: the MuJoCo model/data (``sim.scene.Scene.model`` / ``.data``).
@@ -232,12 +235,12 @@ class GraspExecutor:
             if not self._step():
                 return unstable("close")
         waited = 0.0
-        prev = float(d.qpos[h.driver_qpos])
+        prev = h.opening(d)
         while waited < cfg.close_max - cfg.close_ramp:
             if not self._step():
                 return unstable("close")
             waited += cfg.control_dt
-            cur = float(d.qpos[h.driver_qpos])
+            cur = h.opening(d)
             if abs(cur - prev) / cfg.control_dt < cfg.finger_still and waited >= 0.1:
                 break
             prev = cur

@@ -1,4 +1,11 @@
-"""The Robotiq 2F-85 (MuJoCo Menagerie) on a free-floating 6-DoF base.
+"""The 2F-85 gripper -- MuJoCo Menagerie's Robotiq 2F-85, or the built-in parallel jaw of
+:mod:`envs.builtin_gripper` when no Menagerie copy is found -- on a free-floating 6-DoF base or
+on a robot's flange, and the ids the controllers read from a compiled model.
+
+Which model: :func:`resolve_gripper` (``"auto"``: an explicit Menagerie path,
+``$MENAGERIE_ROOT``, the ``mujoco_menagerie`` package, then the built-in gripper with one
+warning saying so; ``"menagerie"``: Menagerie or an error; ``"builtin"``). Both carry the
+names :class:`GripperHandles` reads, so everything downstream is the same code.
 
 A gripper parented to a mocap body cannot lift (mocap bodies have no velocity, the pads
 slide), so the gripper hangs from its own free body ``gripper_base``, welded to the mocap
@@ -17,12 +24,15 @@ Frames (all metres, MuJoCo quaternions (w, x, y, z)):
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from envs.menagerie import ROBOTIQ_2F85, resolve_robot_folder
+from envs.errors import EnvConfigError, MenagerieNotFoundError
+from envs.menagerie import MENAGERIE_ENV_VAR, ROBOTIQ_2F85, resolve_robot_folder
 from sim.camera import mat_to_quat_wxyz
 from sim.pose import Pose
 
@@ -37,17 +47,53 @@ CTRL_OPEN, CTRL_CLOSED = 0.0, 255.0  # fingers_actuator ctrlrange (0 open .. 255
 MAX_OPENING = 0.085  # [m] 2F-85 stroke
 # Weld softness: time constant 0.01 s, critically damped (the prototype's value).
 WELD_SOLREF = (0.01, 1.0)
+DRIVER_JOINT = PREFIX + "right_driver_joint"  # its range runs from open to closed
+GRIPPER_CHOICES = ("auto", "menagerie", "builtin")
+MENAGERIE_LABEL = "robotiq_2f85 (Menagerie)"
+
+log = logging.getLogger(__name__)
 
 
-def add_floating_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLike | None = None,
-                      force_limit: float | None = None) -> None:
-    """Attach the 2F-85 to ``spec`` on a free body welded to a mocap body, both at ``T_world_base``.
+@dataclass(frozen=True)
+class GripperModel:
+    """The gripper a scene gets: ``kind`` ``"menagerie"`` (its ``folder``) or ``"builtin"``."""
 
-    Also sets the options the 2F-85 needs and that ``attach`` does not carry over from the
-    child's ``<option>``: elliptic friction cones and impratio 10 (Menagerie: "for better
-    noslip"). ``force_limit`` [N] overrides the tendon actuator's +-5 N ``forcerange``
-    (None keeps Menagerie's value).
+    kind: str
+    folder: Path | None = None
+
+    @property
+    def label(self) -> str:
+        """The name records and reports carry: ``robotiq_2f85 (Menagerie)`` or ``builtin_parallel_jaw``."""
+        from envs.builtin_gripper import LABEL
+
+        return MENAGERIE_LABEL if self.kind == "menagerie" else LABEL
+
+
+def resolve_gripper(choice: str = "auto", menagerie_path: str | os.PathLike | None = None) -> GripperModel:
+    """The gripper for ``choice`` (one of :data:`GRIPPER_CHOICES`).
+
+    ``"auto"``: Menagerie's 2F-85 when :func:`envs.menagerie.resolve_robot_folder` finds it
+    (explicit path, ``$MENAGERIE_ROOT``, the ``mujoco_menagerie`` package), else the built-in
+    gripper, with one warning saying so. ``"menagerie"``: raises
+    :class:`envs.errors.MenagerieNotFoundError` when not found. ``"builtin"``: never looks.
     """
+    if choice not in GRIPPER_CHOICES:
+        raise EnvConfigError(f"gripper must be one of {GRIPPER_CHOICES}, found {choice!r}")
+    if choice == "builtin":
+        return GripperModel("builtin")
+    try:
+        return GripperModel("menagerie", resolve_robot_folder(ROBOTIQ_2F85, menagerie_path))
+    except MenagerieNotFoundError:
+        if choice == "menagerie":
+            raise
+    log.warning("no MuJoCo Menagerie Robotiq 2F-85 found: using the built-in parallel-jaw gripper "
+                "(set %s=/path/to/mujoco_menagerie for Menagerie's)", MENAGERIE_ENV_VAR)
+    return GripperModel("builtin")
+
+
+def add_floating_gripper(spec, T_world_base: Pose, gripper: GripperModel, force_limit: float | None = None) -> None:
+    """Attach ``gripper`` to ``spec`` on a free body welded to a mocap body, both at ``T_world_base``
+    (see :func:`mount_gripper` for the options and ``force_limit`` [N])."""
     import mujoco
 
     quat = mat_to_quat_wxyz(T_world_base.R)
@@ -57,7 +103,7 @@ def add_floating_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLik
     # A small inertia of its own keeps the free body well conditioned before the mount's mass.
     base.add_geom(name="gripper_base_geom", type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0],
                   contype=0, conaffinity=0, group=4, mass=0.05)
-    mount_2f85(spec, base, menagerie_path, force_limit)
+    mount_gripper(spec, base, gripper, force_limit)
     weld = spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name=WELD_NAME, name1=MOCAP_BODY, name2=BASE_BODY,
                              objtype=mujoco.mjtObj.mjOBJ_BODY, solref=list(WELD_SOLREF))
     # Explicit data: MjSpec's default is not the XML default (relpose from qpos0) -- it left a
@@ -65,16 +111,23 @@ def add_floating_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLik
     weld.data = np.array([0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1, 1], dtype=np.float64)
 
 
-def mount_2f85(spec, parent_body, menagerie_path: str | os.PathLike | None = None,
-               force_limit: float | None = None) -> None:
-    """Attach Menagerie's 2F-85 (``base_mount``, names prefixed ``gripper/``) to ``parent_body``
-    at its origin, with ``gravcomp=1`` on its bodies, the scene options it needs (elliptic
-    cones, impratio 10: ``attach`` does not carry the child's ``<option>`` over) and an
-    optional tendon force limit [N]."""
+def mount_gripper(spec, parent_body, gripper: GripperModel, force_limit: float | None = None) -> None:
+    """Attach ``gripper`` (names prefixed ``gripper/``) to ``parent_body`` at its origin.
+
+    Menagerie's 2F-85 (``base_mount``): ``gravcomp=1`` on its bodies, the scene options it
+    needs (elliptic cones, impratio 10 -- Menagerie: "for better noslip"; ``attach`` does not
+    carry the child's ``<option>`` over), and ``force_limit`` [N] overriding the tendon
+    actuator's +-5 N ``forcerange`` (None keeps Menagerie's value). The built-in gripper:
+    :func:`envs.builtin_gripper.mount_builtin_gripper`.
+    """
     import mujoco
 
-    folder = resolve_robot_folder(ROBOTIQ_2F85, menagerie_path)
-    child = mujoco.MjSpec.from_file(str(folder / "2f85.xml"))
+    if gripper.kind == "builtin":
+        from envs.builtin_gripper import mount_builtin_gripper
+
+        mount_builtin_gripper(spec, parent_body, force_limit)
+        return
+    child = mujoco.MjSpec.from_file(str(Path(gripper.folder) / "2f85.xml"))
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
     parent_body.add_frame().attach_body(child.body("base_mount"), PREFIX, "")
@@ -87,7 +140,9 @@ def mount_2f85(spec, parent_body, menagerie_path: str | os.PathLike | None = Non
 
 @dataclass
 class GripperHandles:
-    """Ids into a compiled model with a floating 2F-85 (see :func:`add_floating_2f85`)."""
+    """Ids into a compiled model with a floating gripper (see :func:`add_floating_gripper`) or
+    one on a flange. ``opening`` maps the driver joint linearly from its range's start (open)
+    to its end (closed): 0..0.8 rad on Menagerie's 2F-85, 0..``TRAVEL`` m on the built-in one."""
 
     mocap_id: int
     base_body: int
@@ -97,8 +152,9 @@ class GripperHandles:
     pinch_site: int
     gripper_bodies: np.ndarray  # bool (nbody,): True for the gripper's bodies
     pad_bodies: tuple[int, int]
-    driver_qpos: int  # right driver joint (0 open .. 0.8 closed) [rad]
+    driver_qpos: int  # right driver joint [rad or m]
     T_base_grasp: Pose
+    driver_range: tuple[float, float] = (0.0, 0.8)  # driver qpos when open, when closed
 
     @classmethod
     def from_model(cls, model, data, base_body: str = BASE_BODY) -> GripperHandles:
@@ -126,13 +182,14 @@ class GripperHandles:
         # The pinch site's own axes are the Menagerie ``base`` body's (rotated -90 deg about z);
         # the grasp frame keeps only its position and takes the mount's axes (x = closing).
         t = (T_world_base.inverse() @ T_world_pinch).t
-        driver = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, PREFIX + "right_driver_joint")
+        driver = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, DRIVER_JOINT)
         return cls(
             mocap_id=int(model.body_mocapid[mocap]) if mocap >= 0 else -1, base_body=base,
             base_qpos=int(model.jnt_qposadr[jnt]) if free else -1, base_dof=int(model.jnt_dofadr[jnt]) if free else -1,
             actuator=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATOR),
             pinch_site=site, gripper_bodies=gripper, pad_bodies=(bid(PAD_BODIES[0]), bid(PAD_BODIES[1])),
             driver_qpos=int(model.jnt_qposadr[driver]), T_base_grasp=Pose(np.eye(3), t),
+            driver_range=(float(model.jnt_range[driver, 0]), float(model.jnt_range[driver, 1])),
         )
 
     # -- state ----------------------------------------------------------------------------
@@ -160,8 +217,11 @@ class GripperHandles:
         mujoco.mj_forward(model, data)
 
     def opening(self, data) -> float:
-        """Approximate distance between the pads [m]: linear in the driver angle (0..0.8 rad)."""
-        return float(MAX_OPENING * (1.0 - np.clip(data.qpos[self.driver_qpos] / 0.8, 0.0, 1.0)))
+        """Approximate distance between the pads [m]: ``MAX_OPENING`` at the driver range's open
+        end, 0 at its closed end, linear in between (exact for the built-in gripper)."""
+        q_open, q_closed = self.driver_range
+        frac = (data.qpos[self.driver_qpos] - q_open) / (q_closed - q_open)
+        return float(MAX_OPENING * (1.0 - np.clip(frac, 0.0, 1.0)))
 
     def pad_contacts(self, model, data, geom_filter=None) -> tuple[bool, bool]:
         """Whether the left / right pad touches any geom (or one with ``geom_filter(g)`` True)."""

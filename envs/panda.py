@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.gripper import GripperHandles, mount_2f85
+from envs.gripper import GripperHandles, GripperModel, mount_gripper, resolve_gripper
 from envs.menagerie import FRANKA_PANDA, resolve_robot_folder
 from sim.camera import mat_to_quat_wxyz
 from sim.pose import Pose
@@ -121,8 +121,11 @@ class PandaIK:
 
 
 def add_panda_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLike | None = None,
-                   force_limit: float | None = None) -> None:
-    """Attach Menagerie's ``panda_nohand.xml`` at ``T_world_base`` and the 2F-85 on its flange.
+                   force_limit: float | None = None, gripper: GripperModel | None = None) -> None:
+    """Attach Menagerie's ``panda_nohand.xml`` at ``T_world_base`` and the 2F-85 on its flange
+    (``gripper``: Menagerie's or the built-in one, None: ``resolve_gripper("auto", menagerie_path)``).
+    The Panda itself has no built-in fallback: without Menagerie this raises
+    :class:`envs.errors.MenagerieNotFoundError`.
 
     Gravity compensation (``gravcomp=1``) on the arm and gripper bodies, as the real arm's
     controller does, so the joint servos track without a steady droop; implicitfast
@@ -134,7 +137,7 @@ def add_panda_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLike |
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # before attach: no option conflict
     frame = spec.worldbody.add_frame(pos=T_world_base.t, quat=mat_to_quat_wxyz(T_world_base.R))
     frame.attach_body(arm.body("link0"), PREFIX, "")
-    mount_2f85(spec, spec.body(FLANGE_BODY), menagerie_path, force_limit)
+    mount_gripper(spec, spec.body(FLANGE_BODY), gripper or resolve_gripper("auto", menagerie_path), force_limit)
     for b in spec.bodies:
         if b.name.startswith(PREFIX):
             b.gravcomp = 1.0

@@ -1,5 +1,6 @@
-"""A sim/ scene with the robot (the floating 2F-85, or the Panda carrying it) and a viewer
-camera added before compilation.
+"""A sim/ scene with the robot (the floating gripper, or the Panda carrying it) and a viewer
+camera added before compilation. The gripper is Menagerie's 2F-85 or the built-in parallel
+jaw (:func:`envs.gripper.resolve_gripper`).
 
 ``sim.scene.scene_spec`` gives the uncompiled scene; this module adds the viewer camera and the
 gripper and compiles it with ``sim.scene.compile_scene``; the result is an ordinary
@@ -14,7 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from envs.gripper import add_floating_2f85
+from envs.gripper import GripperModel, add_floating_gripper, resolve_gripper
 from sim.camera import YCBV_INTRINSICS, Intrinsics
 from sim.errors import SceneError
 from sim.objects import ObjectLibrary
@@ -50,18 +51,21 @@ def build_grasp_scene(library: ObjectLibrary, rng: np.random.Generator, config: 
                       obj_ids: Sequence[int], poses: Sequence[Pose], T_world_gripper: Pose,
                       intrinsics: Intrinsics = YCBV_INTRINSICS, menagerie_path: str | os.PathLike | None = None,
                       force_limit: float | None = None, robot: str = "2f85",
-                      T_world_robot_base: Pose | None = None) -> Scene:
-    """:func:`assemble_spec` + the robot, compiled. ``robot="2f85"``: the floating 2F-85 with its
+                      T_world_robot_base: Pose | None = None, gripper: GripperModel | None = None) -> Scene:
+    """:func:`assemble_spec` + the robot, compiled. ``robot="2f85"``: the floating gripper with its
     base at ``T_world_gripper``; ``"panda"``: the Panda at ``T_world_robot_base`` with the
-    2F-85 on its flange (``T_world_gripper`` unused; the arm starts at its home posture)."""
+    gripper on its flange (``T_world_gripper`` unused; the arm starts at its home posture).
+    ``gripper``: which model (None: ``resolve_gripper("auto", menagerie_path)``)."""
+    if gripper is None:
+        gripper = resolve_gripper("auto", menagerie_path)
     spec = assemble_spec(library, rng, config, obj_ids, poses, intrinsics)
     # The Menagerie models' mesh paths are relative to their own folders: attach resolves them.
     if robot == "2f85":
-        add_floating_2f85(spec, T_world_gripper, menagerie_path, force_limit=force_limit)
+        add_floating_gripper(spec, T_world_gripper, gripper, force_limit=force_limit)
     elif robot == "panda":
         from envs.panda import add_panda_2f85
 
-        add_panda_2f85(spec, T_world_robot_base, menagerie_path, force_limit=force_limit)
+        add_panda_2f85(spec, T_world_robot_base, menagerie_path, force_limit=force_limit, gripper=gripper)
     else:
         raise SceneError(f"robot must be '2f85' or 'panda', found {robot!r}")
     return compile_scene(spec, library, config, obj_ids, intrinsics)

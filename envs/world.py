@@ -17,7 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from envs.errors import EnvConfigError, GraspSetError
-from envs.gripper import GripperHandles
+from envs.gripper import GRIPPER_CHOICES, GripperHandles, resolve_gripper
 from envs.grasping import GraspExecConfig, GraspExecutor, GraspTrace
 from envs.grasps import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
 from envs.placement import PlacementConfig, admissible_stable_poses, sample_placement
@@ -53,6 +53,8 @@ class WorldConfig:
     robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
         with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
         facing +x, starting from its home posture; grasps it cannot reach are skipped).
+    gripper: ``"auto"`` (Menagerie's 2F-85 when found, else the built-in parallel jaw, with a
+        warning), ``"menagerie"`` (or an error) or ``"builtin"``; see ``envs.gripper.resolve_gripper``.
     depth_noise: sensor noise added to every depth image the world renders
         (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
     """
@@ -71,12 +73,15 @@ class WorldConfig:
     shadows: bool = True
     menagerie_path: str | None = None
     robot: Literal["2f85", "panda"] = "2f85"
+    gripper: Literal["auto", "menagerie", "builtin"] = "auto"
     panda_base: tuple[float, float] = (-0.55, 0.0)
     max_reach_checks: int = 200  # Panda: ranked grasps tried for reachability before giving up
     reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
     depth_noise: DepthNoiseConfig | None = None
 
     def __post_init__(self) -> None:
+        if self.gripper not in GRIPPER_CHOICES:
+            raise EnvConfigError(f"gripper must be one of {GRIPPER_CHOICES}, found {self.gripper!r}")
         if self.robot not in ("2f85", "panda"):
             raise EnvConfigError(f"robot must be '2f85' or 'panda', found {self.robot!r}")
         if self.placement not in ("stable", "clutter"):
@@ -112,6 +117,7 @@ class GraspWorld:
             library = ObjectLibrary.load(library)
         self.library = library
         self.config = config or WorldConfig()
+        self.gripper = resolve_gripper(self.config.gripper, self.config.menagerie_path)
         self._prep: dict[int, ObjectPrep] = {}
         self.scene: Scene | None = None
         self.renderer: SceneRenderer | None = None
@@ -164,7 +170,7 @@ class GraspWorld:
         base = Pose(np.eye(3), [cfg.panda_base[0], cfg.panda_base[1], top])
         scene = build_grasp_scene(self.library, rng, cfg.scene, obj_ids, poses, park,
                                   menagerie_path=cfg.menagerie_path, force_limit=cfg.force_limit,
-                                  robot=cfg.robot, T_world_robot_base=base)
+                                  robot=cfg.robot, T_world_robot_base=base, gripper=self.gripper)
         if cfg.robot == "panda":
             from envs.panda import PandaHandles
 
@@ -207,7 +213,6 @@ class GraspWorld:
         if self.config.depth_noise is None:
             return frame
         return frame_with_depth(frame, self.noisy_depth(frame.depth))
-
 
     def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:
         """Random drop poses for the distractors, pushed out of a disc around the target."""

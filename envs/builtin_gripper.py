@@ -1,0 +1,140 @@
+"""A parallel-jaw gripper built with ``mujoco.MjSpec``: what the scenes get when no MuJoCo
+Menagerie 2F-85 is found.
+
+Written from the Robotiq 2F-85's published figures (Robotiq 2F-85/2F-140 instruction manual,
+specifications: 85 mm stroke, 20-235 N grip force, 20-150 mm/s closing speed, 0.925 kg) and
+from the grasp frame the rest of ``envs`` uses (:mod:`envs.gripper`, :mod:`envs.grasps`) --
+not from Menagerie's files. It carries the same names as the Menagerie model where the code
+reads them (``gripper/pinch``, ``gripper/left_pad``, ``gripper/right_pad``,
+``gripper/fingers_actuator`` with ctrl 0 open .. 255 closed, the driver joint
+``gripper/right_driver_joint``), so grasp sets, planning, the executor and the outcome
+classes are the same code for both.
+
+Frames (metres; the mount frame is the parent body's frame): z = approach axis (mount ->
+fingertips), x = closing axis, y = z cross x. The ``pinch`` site is :data:`PINCH_Z` along z.
+
+Design:
+- Two fingers on prismatic (slide) joints, coupled by a joint equality (left = right). Each
+  slide axis leans forward by :data:`SLANT`, so the fingertips advance from
+  ``envs.grasps.TIP_Z_OPEN`` (open) to ``TIP_Z_CLOSED`` (closed), linearly in the jaw width,
+  which is exactly how ``envs.grasps.tip_z`` models the 2F-85's four-bar fingertip path: the
+  grasp sets' contact depths and table clearances hold unchanged. The pads stay parallel.
+- One actuator on the tendon ``closure`` = sum of the fingers' x travel [m] (0 open .. 2 x
+  ``OPEN_HALF_WIDTH`` closed): a position servo, target ``closure = ctrl / 255 x full``,
+  stiff enough (:data:`SERVO_GAIN`) that 1 mm short of its target it pushes with the force
+  limit; its force is clipped to +-``force_limit`` [N], which is then the squeeze on the
+  object (the tendon's moment arm on either finger's x motion is 1).
+- Closing speed: the servo tracks its command (the executor ramps ctrl 0 -> 255 over 0.5 s,
+  85 mm at 170 mm/s, next to the published 20-150 mm/s). A joint damping that capped the
+  speed at 150 mm/s under the force limit (~240 N s/m) made the held objects chatter: MuJoCo's
+  Euler step applies joint damping implicitly, after the contact solve, which then sees a
+  finger 5x lighter than the damped one (0.8 mm limit cycle, objects walking out of the pads).
+  The light :data:`JOINT_DAMPING` keeps h x damping well below the finger's mass.
+- Box pads, 22 mm wide x 37.5 mm long (``envs.grasps.PAD_HALF_Y``, ``PAD_LENGTH``), each split
+  into :data:`PAD_SEGMENTS` boxes along the finger so a contact with a mesh gets several points
+  (one box-mesh contact has one point, which lets an object pivot about the pad normal);
+  friction :data:`PAD_FRICTION`, ``priority=1`` so the pads' contact parameters win over the
+  objects'.
+- Collision geoms are primitives (group 3) with visual twins (group 2), all inside the
+  envelope ``envs.grasps.GRIPPER_BOXES`` that planning checks; every body has ``gravcomp=1``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.grasps import OPEN_HALF_WIDTH, PAD_HALF_Y, PAD_LENGTH, TIP_Z_CLOSED, TIP_Z_OPEN
+
+LABEL = "builtin_parallel_jaw"
+PREFIX = "gripper/"
+PINCH_Z = 0.1558  # [m] mount -> pinch point, along the approach axis (the 2F-85's grasp frame)
+MASS = 0.925  # [kg] published 2F-85 mass: housing 0.725 + 2 x (finger 0.08 + pad 0.02)
+JOINT_DAMPING = 10.0  # [N s/m] per finger: 0.002 s x 10 = 0.02 kg << the 0.1 kg finger
+FULL_CLOSURE = 2 * OPEN_HALF_WIDTH  # [m] closure tendon length when the pads meet
+# The slide axes lean forward so the tips move TIP_Z_OPEN -> TIP_Z_CLOSED over a half-stroke.
+SLANT = float(np.arctan2(TIP_Z_CLOSED - TIP_Z_OPEN, OPEN_HALF_WIDTH))  # [rad] (~17 deg)
+TRAVEL = OPEN_HALF_WIDTH / np.cos(SLANT)  # [m] slide range of each finger
+# [N/m] on the closure tendon: 1 mm short of the target -> 20 N, the lowest published force.
+SERVO_GAIN = 2.0e4
+PAD_FRICTION = (0.7, 0.005, 0.0001)  # sliding, torsional [m], rolling [m]
+PAD_SEGMENTS = 2
+PAD_THICKNESS = 0.008  # [m] along x (pad + silicone)
+# Stiff, critically damped pad contacts: time constant 2 x the 2 ms timestep (the smallest
+# MuJoCo keeps stable), impedance 0.95-0.99 within 1 mm.
+PAD_SOLREF = (0.004, 1.0)
+PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
+COUPLING_SOLREF = (0.005, 1.0)  # the left = right equality
+DEFAULT_FORCE_LIMIT = 20.0  # [N] when none is given (the published minimum grip force)
+
+_COLORS = {"housing": [0.15, 0.15, 0.15, 1.0], "finger": [0.55, 0.55, 0.58, 1.0], "pad": [0.05, 0.05, 0.05, 1.0]}
+
+
+def _box(body, name: str, lo, hi, color: str, mass: float = 0.0, **contact) -> None:
+    """A collision box (group 3) spanning ``lo .. hi`` [m] in ``body``'s frame, and its visual twin
+    (group 2, no contacts, no mass)."""
+    import mujoco
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    size, pos = (hi - lo) / 2, (hi + lo) / 2
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    body.add_geom(name=PREFIX + name, type=box, size=size, pos=pos, group=3, mass=mass,
+                  rgba=_COLORS[color], **contact)
+    body.add_geom(name=PREFIX + name + "_visual", type=box, size=size, pos=pos, group=2, mass=0.0,
+                  contype=0, conaffinity=0, rgba=_COLORS[color])
+
+
+def _finger(parent, side: str, sign: float) -> None:
+    """One finger (``side`` = "right" at +x, "left" at -x) on its slanted slide joint; the
+    body frame is the grasp frame at q = 0 (open)."""
+    import mujoco
+
+    finger = parent.add_body(name=f"{PREFIX}{side}_finger", pos=[0.0, 0.0, PINCH_Z], gravcomp=1.0)
+    finger.add_joint(name=f"{PREFIX}{side}_driver_joint", type=mujoco.mjtJoint.mjJNT_SLIDE,
+                     axis=[-sign * np.cos(SLANT), 0.0, np.sin(SLANT)], range=[0.0, float(TRAVEL)], limited=1,
+                     damping=JOINT_DAMPING, armature=0.001, solref_limit=[0.004, 1.0])
+    x_in = sign * (OPEN_HALF_WIDTH + PAD_THICKNESS)  # the finger plate's inner face
+    x_out = sign * (OPEN_HALF_WIDTH + PAD_THICKNESS + 0.010)
+    _box(finger, f"{side}_finger_plate", [min(x_in, x_out), -0.0125, -0.052],
+         [max(x_in, x_out), 0.0125, TIP_Z_OPEN], "finger", mass=0.08)
+    pad = finger.add_body(name=f"{PREFIX}{side}_pad", gravcomp=1.0)
+    x0, x1 = sorted((sign * OPEN_HALF_WIDTH, x_in))
+    z_edges = np.linspace(TIP_Z_OPEN - PAD_LENGTH, TIP_Z_OPEN, PAD_SEGMENTS + 1)
+    for i in range(PAD_SEGMENTS):
+        _box(pad, f"{side}_pad{i + 1}", [x0, -PAD_HALF_Y, z_edges[i]], [x1, PAD_HALF_Y, z_edges[i + 1]], "pad",
+             mass=0.02 / PAD_SEGMENTS, friction=list(PAD_FRICTION), condim=3, priority=1,
+             solref=list(PAD_SOLREF), solimp=list(PAD_SOLIMP))
+
+
+def mount_builtin_gripper(spec, parent_body, force_limit: float | None = None) -> None:
+    """Build the gripper into ``spec`` on ``parent_body`` (mount frame = the parent's frame),
+    names prefixed ``gripper/``; ``force_limit`` [N] clips the actuator (None:
+    :data:`DEFAULT_FORCE_LIMIT`). Sets the scene options the pads are tuned with (elliptic
+    friction cones, impratio 10)."""
+    import mujoco
+
+    force = DEFAULT_FORCE_LIMIT if force_limit is None else float(force_limit)
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.impratio = 10.0
+    mount = parent_body.add_body(name=PREFIX + "base_mount", gravcomp=1.0)
+    # Coupling flange and housing (palm) below the pinch point, inside envs.grasps' palm box.
+    mount.add_geom(name=PREFIX + "coupling", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.0375, 0.005, 0],
+                   pos=[0, 0, 0.005], group=2, contype=0, conaffinity=0, mass=0.0, rgba=_COLORS["housing"])
+    _box(mount, "housing", [-0.0425, -0.0325, 0.0], [0.0425, 0.0325, PINCH_Z - 0.058], "housing", mass=0.725)
+    mount.add_site(name=PREFIX + "pinch", pos=[0.0, 0.0, PINCH_Z], size=[0.005, 0, 0], group=5)
+    _finger(mount, "right", 1.0)
+    _finger(mount, "left", -1.0)
+    for a in ("right_finger", "right_pad"):
+        for b in ("left_finger", "left_pad"):
+            spec.add_exclude(bodyname1=PREFIX + a, bodyname2=PREFIX + b)
+    spec.add_equality(type=mujoco.mjtEq.mjEQ_JOINT, name=PREFIX + "coupling", name1=PREFIX + "right_driver_joint",
+                      name2=PREFIX + "left_driver_joint", data=[0, 1, 0, 0, 0] + [0] * 7, solref=list(COUPLING_SOLREF))
+    tendon = spec.add_tendon(name=PREFIX + "closure")
+    for side in ("right", "left"):
+        tendon.wrap_joint(f"{PREFIX}{side}_driver_joint", float(np.cos(SLANT)))
+    # Position servo on the closure [m]: force = gain * ctrl - SERVO_GAIN * closure, with
+    # gain = SERVO_GAIN * FULL_CLOSURE / 255 so that ctrl 255 targets the pads meeting.
+    spec.add_actuator(name=PREFIX + "fingers_actuator", target=PREFIX + "closure",
+                      trntype=mujoco.mjtTrn.mjTRN_TENDON, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                      gainprm=[SERVO_GAIN * FULL_CLOSURE / 255.0] + [0] * 9,
+                      biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0, -SERVO_GAIN, 0] + [0] * 7,
+                      ctrlrange=[0.0, 255.0], ctrllimited=1, forcerange=[-force, force], forcelimited=1)
