@@ -38,6 +38,14 @@ def ycb_library():
     return ObjectLibrary.load(path)
 
 
+# -- envs/: MuJoCo Menagerie. The envs run without it (the built-in gripper); the tests of
+# Menagerie's own models (the Panda, the shared copy) skip when MENAGERIE_ROOT is unset.
+@pytest.fixture(scope="session")
+def menagerie():
+    if not os.environ.get("MENAGERIE_ROOT"):
+        pytest.skip("MENAGERIE_ROOT unset (a MuJoCo Menagerie model)")
+
+
 # -- t6d/: a tiny BOP dataset written by sim's generator, shared by the dataset and training tests.
 TINY_BOP_OBJ_IDS = (1, 3, 6)
 

@@ -1,5 +1,6 @@
 """The low-level env: Gymnasium's checker, actions move the grasp frame as documented, the
-fingers close on command, and the observation without images."""
+fingers close on command, and the observation without images. The gripper is whichever
+``WorldConfig(gripper="auto")`` finds (Menagerie's 2F-85, else the built-in parallel jaw)."""
 
 from __future__ import annotations
 
@@ -17,15 +18,7 @@ FAST = WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_appro
 SOUP = 4
 
 
-@pytest.fixture(scope="module")
-def menagerie():
-    import os
-
-    if not os.environ.get("MENAGERIE_ROOT"):
-        pytest.skip("MENAGERIE_ROOT unset (the 2F-85 model)")
-
-
-def test_check_env_passes(menagerie, standin_library):
+def test_check_env_passes(standin_library):
     env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
                    render_mode="rgb_array")
     check_env(env.unwrapped)
@@ -34,7 +27,7 @@ def test_check_env_passes(menagerie, standin_library):
     env.close()
 
 
-def test_translation_actions_move_the_grasp_frame_by_the_scaled_delta(menagerie, standin_library):
+def test_translation_actions_move_the_grasp_frame_by_the_scaled_delta(standin_library):
     env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
                    image_obs=False)
     obs, _ = env.reset(seed=0)
@@ -56,7 +49,7 @@ def test_translation_actions_move_the_grasp_frame_by_the_scaled_delta(menagerie,
     env.close()
 
 
-def test_same_seed_same_trajectory(menagerie, standin_library):
+def test_same_seed_same_trajectory(standin_library):
     env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
                    image_obs=False)
     poses = []
@@ -70,7 +63,7 @@ def test_same_seed_same_trajectory(menagerie, standin_library):
     env.close()
 
 
-def test_a_scripted_low_level_grasp_earns_the_reward(menagerie, standin_library):
+def test_a_scripted_low_level_grasp_earns_the_reward(standin_library):
     from scipy.spatial.transform import Rotation
 
     env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,

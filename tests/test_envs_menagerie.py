@@ -35,10 +35,6 @@ def test_missing_folder_raises_with_what_was_tried_and_the_fix(tmp_path, monkeyp
     assert "explicit path" in msg and MENAGERIE_ENV_VAR in msg and "export" in msg
 
 
-def test_shared_menagerie_copy_resolves_when_configured():
-    import os
-
-    if not os.environ.get(MENAGERIE_ENV_VAR):
-        pytest.skip("MENAGERIE_ROOT unset")
+def test_shared_menagerie_copy_resolves_when_configured(menagerie):
     assert (resolve_robot_folder("robotiq_2f85") / "2f85.xml").is_file()
     assert (resolve_robot_folder("franka_emika_panda") / "panda.xml").is_file()

@@ -3,8 +3,6 @@ joint limits, and the position servos track the IK solution under physics."""
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
@@ -13,9 +11,7 @@ from sim.scene import SceneConfig
 
 
 @pytest.fixture(scope="module")
-def panda_scene(standin_library):
-    if not os.environ.get("MENAGERIE_ROOT"):
-        pytest.skip("MENAGERIE_ROOT unset (the Panda model)")
+def panda_scene(menagerie, standin_library):
     from envs.panda import build_panda_scene
 
     cfg = SceneConfig()

@@ -1,5 +1,7 @@
 """The task env: Gymnasium's checker, seeding, the oracle lifting objects, outcome classes,
-vector envs and videos. Stand-ins always (fast grasp sets); real meshes with ``ycb``."""
+vector envs and videos. Stand-ins always (fast grasp sets); real meshes with ``ycb``. The
+gripper is whichever ``WorldConfig(gripper="auto")`` finds: Menagerie's 2F-85 with
+``MENAGERIE_ROOT`` set, else the built-in parallel jaw."""
 
 from __future__ import annotations
 
@@ -18,21 +20,13 @@ FAST = WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_appro
 SOUP, SUGAR, BRICK = 4, 3, 21  # stand-in obj_ids
 
 
-@pytest.fixture(scope="module")
-def menagerie():
-    import os
-
-    if not os.environ.get("MENAGERIE_ROOT"):
-        pytest.skip("MENAGERIE_ROOT unset (the 2F-85 model)")
-
-
 def _make(library, **kw):
     kw.setdefault("config", FAST)
     kw.setdefault("target_obj_ids", [SOUP])
     return gym.make("t6d/YCBGraspTask-v0", library=library, **kw)
 
 
-def test_check_env_passes_with_an_estimator_and_with_poses_as_actions(menagerie, standin_library):
+def test_check_env_passes_with_an_estimator_and_with_poses_as_actions(standin_library):
     env = _make(standin_library, render_mode="rgb_array")
     check_env(env.unwrapped)
     env.close()
@@ -41,7 +35,7 @@ def test_check_env_passes_with_an_estimator_and_with_poses_as_actions(menagerie,
     env.close()
 
 
-def test_same_seed_same_scene_images_grasp_and_outcome(menagerie, standin_library):
+def test_same_seed_same_scene_images_grasp_and_outcome(standin_library):
     env = _make(standin_library, target_obj_ids=[SOUP, SUGAR])
     runs = []
     for seed in (7, 7, 8):
@@ -59,7 +53,7 @@ def test_same_seed_same_scene_images_grasp_and_outcome(menagerie, standin_librar
 
 
 @pytest.mark.parametrize("obj_id,seed", [(SOUP, 0), (SUGAR, 1), (BRICK, 2)])
-def test_oracle_grasp_lifts_standins(menagerie, standin_library, obj_id, seed):
+def test_oracle_grasp_lifts_standins(standin_library, obj_id, seed):
     env = _make(standin_library, target_obj_ids=[obj_id])
     obs, info0 = env.reset(seed=seed)
     assert obs["rgb"].shape == (480, 640, 3) and obs["rgb"].dtype == np.uint8
@@ -76,7 +70,7 @@ def test_oracle_grasp_lifts_standins(menagerie, standin_library, obj_id, seed):
     env.close()
 
 
-def test_no_pose_for_the_target_is_no_detection(menagerie, standin_library):
+def test_no_pose_for_the_target_is_no_detection(standin_library):
     env = _make(standin_library, estimator=None)
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step({"detected": 0, "R_cam_obj": np.eye(3), "t_cam_obj": np.zeros(3)})
@@ -85,7 +79,7 @@ def test_no_pose_for_the_target_is_no_detection(menagerie, standin_library):
     env.close()
 
 
-def test_a_far_off_pose_fails_and_the_outcome_is_one_of_the_classes(menagerie, standin_library):
+def test_a_far_off_pose_fails_and_the_outcome_is_one_of_the_classes(standin_library):
     from envs.task_env import action_from_detections
     from sim.pose import Pose
     from t6d.detection import Detection
@@ -100,7 +94,7 @@ def test_a_far_off_pose_fails_and_the_outcome_is_one_of_the_classes(menagerie, s
     env.close()
 
 
-def test_diverging_physics_ends_with_unstable_not_an_exception(menagerie, standin_library):
+def test_diverging_physics_ends_with_unstable_not_an_exception(standin_library):
     cfg = WorldConfig(grasp_set=FAST.grasp_set, execution=GraspExecConfig(max_speed=1e-3))
     env = _make(standin_library, config=cfg)
     env.reset(seed=0)
@@ -110,7 +104,7 @@ def test_diverging_physics_ends_with_unstable_not_an_exception(menagerie, standi
     env.close()
 
 
-def test_noisy_estimator_and_closed_loop_run(menagerie, standin_library):
+def test_noisy_estimator_and_closed_loop_run(standin_library):
     env = _make(standin_library, estimator="noisy",
                 estimator_kwargs=dict(translation_sigma_mm=8.0, rotation_sigma_deg=4.0),
                 closed_loop_every=5, replan_threshold=0.002)
@@ -122,7 +116,7 @@ def test_noisy_estimator_and_closed_loop_run(menagerie, standin_library):
     env.close()
 
 
-def test_async_vector_env_with_two_envs(menagerie, standin_library):
+def test_async_vector_env_with_two_envs(standin_library):
     # spawn, not fork: a forked child inherits this process's EGL contexts and hangs in them.
     fns = [lambda: _make(standin_library) for _ in range(2)]
     venv = gym.vector.AsyncVectorEnv(fns, context="spawn")
@@ -134,7 +128,7 @@ def test_async_vector_env_with_two_envs(menagerie, standin_library):
     venv.close()
 
 
-def test_episode_video_holds_the_whole_attempt(menagerie, standin_library, tmp_path):
+def test_episode_video_holds_the_whole_attempt(standin_library, tmp_path):
     """With moviepy (a test dependency): one MP4 with every frame of the grasp, not only the
     last frame of the step's list (what RecordVideo keeps)."""
     import cv2
@@ -158,7 +152,7 @@ def test_episode_video_holds_the_whole_attempt(menagerie, standin_library, tmp_p
     assert n > 50  # ~6 s of attempt at 25 fps
 
 
-def test_record_video_on_the_low_level_env(menagerie, standin_library, tmp_path):
+def test_record_video_on_the_low_level_env(standin_library, tmp_path):
     import cv2
 
     pytest.importorskip("moviepy")
@@ -181,7 +175,7 @@ def test_record_video_on_the_low_level_env(menagerie, standin_library, tmp_path)
     cap.release()
 
 
-def test_episode_frames_are_dumped_without_a_video_encoder(menagerie, standin_library, tmp_path, monkeypatch):
+def test_episode_frames_are_dumped_without_a_video_encoder(standin_library, tmp_path, monkeypatch):
     import sys
 
     from envs.video import FrameDump, record_episodes
@@ -200,7 +194,7 @@ def test_episode_frames_are_dumped_without_a_video_encoder(menagerie, standin_li
 @pytest.mark.ycb
 @pytest.mark.slow
 @pytest.mark.parametrize("name,seed", [("005_tomato_soup_can", 0), ("011_banana", 1), ("037_scissors", 2)])
-def test_oracle_grasp_lifts_real_ycb_objects(menagerie, ycb_library, name, seed):
+def test_oracle_grasp_lifts_real_ycb_objects(ycb_library, name, seed):
     obj = ycb_library.by_name(name)
     env = gym.make("t6d/YCBGraspTask-v0", library=ycb_library, target_obj_ids=[obj.obj_id])
     env.reset(seed=seed)
@@ -210,7 +204,7 @@ def test_oracle_grasp_lifts_real_ycb_objects(menagerie, ycb_library, name, seed)
 
 
 @pytest.mark.parametrize("placement", ["stable", "clutter"])
-def test_distractors_are_placed_and_classified(menagerie, standin_library, placement):
+def test_distractors_are_placed_and_classified(standin_library, placement):
     cfg = WorldConfig(grasp_set=FAST.grasp_set, placement=placement, n_distractors=(2, 2))
     env = _make(standin_library, config=cfg, include_mask=True)
     obs, info = env.reset(seed=5)
@@ -223,7 +217,7 @@ def test_distractors_are_placed_and_classified(menagerie, standin_library, place
 
 
 @pytest.mark.slow
-def test_t6d_estimator_drives_the_task_env(menagerie, standin_library, tmp_path):
+def test_t6d_estimator_drives_the_task_env(standin_library, tmp_path):
     import torch
 
     from t6d.checkpoint import save_model
