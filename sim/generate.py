@@ -181,7 +181,8 @@ def generate(out: Path, models_dir: str | None, n_scenes: int, config: GenerateC
     library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
     split_dir, done = prepare_output(Path(out), library, config)
     todo = [i for i in range(n_scenes) if i not in done]
-    for obj in library:  # decompose once here, not in every worker (cached on disk)
+    # Decompose once here, not in every worker (cached on disk): the run's objects only.
+    for obj in (library.by_id(i) for i in (config.obj_ids or library.obj_ids)):
         obj.collision_parts(config.scene.collision)
     summaries = []
     if workers == 1 or len(todo) <= 1:
