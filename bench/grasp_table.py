@@ -5,6 +5,7 @@ same over growing injected pose noise (the noise trend).
     MUJOCO_GL=egl python bench/grasp_table.py --seeds 20                 # the 21 x 20 oracle table
     MUJOCO_GL=egl python bench/grasp_table.py --seeds 10 --noise 0,0 5,2 10,5 20,10 40,20 \\
         --objects 005_tomato_soup_can 006_mustard_bottle 011_banana      # trend: (mm, deg) levels
+    MUJOCO_GL=egl python bench/grasp_table.py --seeds 10 --gripper builtin # the built-in gripper
 
 Prints a Markdown table and writes JSON lines (one per episode) to ``--out`` if given. The
 baseline beside it is the Acceptance bar: >= 90 % per object with the oracle.
@@ -30,6 +31,11 @@ def _episodes(args):
 
 
 _ENV = {}
+_GRIPPER = {"choice": "auto"}  # set by main(); spawned workers get it through _init
+
+
+def _init(gripper: str) -> None:
+    _GRIPPER["choice"] = gripper
 
 
 def _run(job):
@@ -43,7 +49,11 @@ def _run(job):
     if "env" not in _ENV:
         lib = ObjectLibrary.from_env()
         _ENV["lib"] = lib
-        _ENV["env"] = gym.make("t6d/YCBGraspTask-v0", library=lib, estimator="oracle")
+        from envs.world import WorldConfig
+
+        _ENV["env"] = gym.make("t6d/YCBGraspTask-v0", library=lib, estimator="oracle",
+                               config=WorldConfig(gripper=_GRIPPER["choice"]))
+        _ENV["gripper"] = _ENV["env"].unwrapped.world.gripper.label
     env, lib = _ENV["env"], _ENV["lib"]
     env.unwrapped.estimator = OracleEstimator() if t_mm == 0 and r_deg == 0 else NoisyOracleEstimator(t_mm, r_deg)
     t0 = time.perf_counter()
@@ -55,7 +65,7 @@ def _run(job):
             "admits_grasp": info.get("placement_admits_grasp"), "add": e.get("add"),
             "trans_err_mm": None if e.get("translation_error") is None else 1e3 * e["translation_error"],
             "rot_err_deg": e.get("rotation_error_deg"), "wall": time.perf_counter() - t0,
-            "sim_time": info.get("sim_time")}
+            "sim_time": info.get("sim_time"), "gripper": _ENV["gripper"]}
 
 
 def main(argv=None) -> int:
@@ -65,6 +75,8 @@ def main(argv=None) -> int:
     p.add_argument("--noise", nargs="*", default=["0,0"], help="levels 'trans_mm,rot_deg'")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--out", type=Path, default=None, help="JSONL file for the episode records")
+    p.add_argument("--gripper", choices=["auto", "menagerie", "builtin"], default="auto",
+                   help="Menagerie's 2F-85 (auto: when found) or the built-in parallel jaw")
     args = p.parse_args(argv)
     args.noise = [tuple(float(v) for v in lvl.split(",")) for lvl in args.noise]
     if args.objects is None:
@@ -76,9 +88,10 @@ def main(argv=None) -> int:
     if args.workers > 1:
         import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(args.workers) as pool:
+        with mp.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(args.gripper,)) as pool:
             records = list(pool.imap(_run, jobs))
     else:
+        _init(args.gripper)
         records = [_run(j) for j in jobs]
     wall = time.perf_counter() - t0
     if args.out:
@@ -89,7 +102,8 @@ def main(argv=None) -> int:
     by = collections.defaultdict(list)
     for r in records:
         by[(r["trans_sigma_mm"], r["rot_sigma_deg"], r["object"])].append(r)
-    print(f"\n{len(records)} episodes in {wall:.0f} s wall ({wall / max(len(records), 1):.2f} s/episode)\n")
+    print(f"\ngripper: {records[0]['gripper'] if records else '-'}")
+    print(f"{len(records)} episodes in {wall:.0f} s wall ({wall / max(len(records), 1):.2f} s/episode)\n")
     for lvl in args.noise:
         print(f"### noise: translation sigma {lvl[0]:g} mm, rotation sigma {lvl[1]:g} deg\n")
         print("| object | success | rate | outcomes | grasp admitted |")

@@ -3,7 +3,8 @@
 A record (one grasp attempt) holds at least: ``estimator`` (label), ``obj_id``, ``object``,
 ``seed``, ``symmetric``, ``add``, ``adds``, ``add_s`` (ADD-S for symmetric objects, else ADD)
 [m] (None when the estimator gave no pose), ``rot_err_deg``, ``trans_err_mm``, ``outcome``,
-``success``, ``wall_time`` [s].
+``success``, ``wall_time`` [s]; and ``robot`` and ``gripper`` (``robotiq_2f85 (Menagerie)`` or
+``builtin_parallel_jaw``), which the summary (per estimator) and the report repeat.
 """
 
 from __future__ import annotations
@@ -59,6 +60,7 @@ def summarise(records: list[dict]) -> dict:
                                 "auc_adds": vocap_auc([_err(r["adds"]) for r in ors]),
                                 "auc_add_s": vocap_auc([_err(r["add_s"]) for r in ors])}
         summary[label] = {
+            "robot": _joined(r.get("robot", "2f85") for r in rs), "gripper": _joined(record_gripper(r) for r in rs),
             "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
             "outcomes": dict(Counter(r["outcome"] for r in rs)),
             "auc_adds": vocap_auc([_err(r["adds"]) for r in rs]),
@@ -67,6 +69,18 @@ def summarise(records: list[dict]) -> dict:
             "per_object": per_object,
         }
     return summary
+
+
+def record_gripper(record: dict) -> str:
+    """The gripper of a record; records written before the built-in gripper existed had Menagerie's."""
+    from envs.gripper import MENAGERIE_LABEL
+
+    return record.get("gripper", MENAGERIE_LABEL)
+
+
+def _joined(values) -> str:
+    """The distinct values, sorted, comma-separated (one, in a folder the runner wrote)."""
+    return ", ".join(sorted(set(values)))
 
 
 def _pct(x: float) -> str:
@@ -88,7 +102,9 @@ def markdown_report(records: list[dict], summary: dict) -> str:
     objects = sorted({(r["obj_id"], r["object"]) for r in records})
     lines = ["# Pose-to-task benchmark", "",
              f"{len(records)} grasp attempts: {len(summary)} estimators x {len(objects)} objects x "
-             f"{len({r['seed'] for r in records})} seeds.", "", "## Grasp success per object [%]", ""]
+             f"{len({r['seed'] for r in records})} seeds.", "",
+             f"Robot: {_joined(r.get('robot', '2f85') for r in records)}; "
+             f"gripper: {_joined(record_gripper(r) for r in records)}.", "", "## Grasp success per object [%]", ""]
     lines += _object_table(objects, summary, lambda po: f"{_pct(po['success_rate'])} ({po['episodes']})",
                            lambda s: f"**{_pct(s['success_rate'])}** [{_pct(s['success_ci95'][0])}, "
                                      f"{_pct(s['success_ci95'][1])}]")
@@ -106,7 +122,8 @@ def markdown_report(records: list[dict], summary: dict) -> str:
 
 
 def terminal_table(summary: dict) -> str:
-    rows = [f"{'estimator':28s} {'episodes':>8s} {'success':>8s} {'AUC ADD-S':>10s} {'AUC ADD(-S)':>12s}"]
+    grippers = _joined(s.get("gripper", "") for s in summary.values())
+    rows = [f"gripper: {grippers}", f"{'estimator':28s} {'episodes':>8s} {'success':>8s} {'AUC ADD-S':>10s} {'AUC ADD(-S)':>12s}"]
     for label, s in summary.items():
         rows.append(f"{label:28s} {s['episodes']:8d} {_pct(s['success_rate']):>7s}% "
                     f"{_pct(s['auc_adds']):>9s}% {_pct(s['auc_add_s']):>11s}%")

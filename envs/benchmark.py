@@ -18,12 +18,12 @@ _WORKER: dict = {}
 
 
 def init_worker(models_dir: str | None = None, device: str = "cpu", torch_threads: int = 1,
-                robot: str = "2f85") -> None:
-    """Per-process setup: the object library, the device, the robot (``envs.world.WorldConfig.robot``)
-    and few torch threads -- the renderer and the network share two cores, and oversubscribing
-    them made a forward pass 3-15x slower."""
+                robot: str = "2f85", gripper: str = "auto") -> None:
+    """Per-process setup: the object library, the device, the robot and the gripper
+    (``envs.world.WorldConfig.robot`` / ``.gripper``) and few torch threads -- the renderer and
+    the network share two cores, and oversubscribing them made a forward pass 3-15x slower."""
     _WORKER.clear()
-    _WORKER.update(models_dir=models_dir, device=device, robot=robot)
+    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper)
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import torch
@@ -51,7 +51,8 @@ def _env():
         from envs.world import WorldConfig
 
         _WORKER["env"] = gymnasium.make("t6d/YCBGraspTask-v0", library=_library(), estimator="oracle",
-                                        config=WorldConfig(robot=_WORKER.get("robot", "2f85")))
+                                        config=WorldConfig(robot=_WORKER.get("robot", "2f85"),
+                                                           gripper=_WORKER.get("gripper", "auto")))
     return _WORKER["env"]
 
 
@@ -91,7 +92,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
     return {
         "key": spec.key, "estimator": spec.estimator.label, "kind": spec.estimator.kind,
         "trans_sigma_mm": spec.estimator.trans_sigma_mm, "rot_sigma_deg": spec.estimator.rot_sigma_deg,
-        "robot": _WORKER.get("robot", "2f85"), "obj_id": spec.obj_id, "object": obj.name, "seed": spec.seed, "symmetric": bool(obj.symmetric),
+        "robot": _WORKER.get("robot", "2f85"), "gripper": task.world.gripper.label, "obj_id": spec.obj_id, "object": obj.name, "seed": spec.seed, "symmetric": bool(obj.symmetric),
         "score": info.get("score"), "add": add, "adds": adds, "add_s": adds if obj.symmetric else add,
         "rot_err_deg": errors.get("rotation_error_deg"),
         "trans_err_mm": None if errors.get("translation_error") is None else 1000 * errors["translation_error"],
@@ -106,21 +107,30 @@ def available_objects(models_dir: str | None = None) -> list[int]:
 
 def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, backend: str = "local",
                   models_dir: str | None = None, device: str = "cpu", ray_address: str | None = None,
-                  progress: bool = True, robot: str = "2f85") -> dict:
+                  progress: bool = True, robot: str = "2f85", gripper: str = "auto") -> dict:
     """Run (or resume) the grid into ``out`` and write its report; returns the summary.
-    A folder holds one robot's records: resuming it with another robot is an error."""
+
+    ``gripper`` (``envs.world.WorldConfig.gripper``) is resolved here, once: the workers get the
+    gripper found (no second lookup, no second fallback warning). A folder holds one robot's
+    and one gripper's records: resuming it with another is an error."""
     from functools import partial
 
-    from envs.bench_report import write_report
+    from envs.bench_report import record_gripper, write_report
     from envs.bench_runner import read_records, run_grid
     from envs.errors import EnvConfigError
+    from envs.gripper import resolve_gripper
 
-    others = sorted({r.get("robot", "2f85") for r in read_records(out)} - {robot})
+    found = resolve_gripper(gripper)
+    existing = read_records(out)
+    others = sorted({r.get("robot", "2f85") for r in existing} - {robot})
     if others:
         raise EnvConfigError(f"{out}: holds records of robot {others}, not {robot!r}; use another --out")
-    initializer = partial(init_worker, models_dir, device, 1, robot)
+    others = sorted({record_gripper(r) for r in existing} - {found.label})
+    if others:
+        raise EnvConfigError(f"{out}: holds records of gripper {others}, not {found.label!r}; use another --out")
+    initializer = partial(init_worker, models_dir, device, 1, robot, found.kind)
     if backend == "ray":
-        episode = partial(_ray_episode, models_dir, device, robot)
+        episode = partial(_ray_episode, models_dir, device, robot, found.kind)
     else:
         episode = run_episode
     records = run_grid(specs, out, episode, workers=workers, backend=backend, ray_address=ray_address,
@@ -128,7 +138,7 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     return write_report(records, out)
 
 
-def _ray_episode(models_dir: str | None, device: str, robot: str, spec: EpisodeSpec) -> dict:
+def _ray_episode(models_dir: str | None, device: str, robot: str, gripper: str, spec: EpisodeSpec) -> dict:
     if not _WORKER:
-        init_worker(models_dir, device, 1, robot)
+        init_worker(models_dir, device, 1, robot, gripper)
     return run_episode(spec)

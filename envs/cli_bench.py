@@ -3,7 +3,8 @@
 Runs the task env over estimators x objects x seeds, streams one record per attempt to
 ``<out>/records.jsonl`` (a rerun resumes), and writes ``summary.json``, ``report.md`` and the
 plots. On its defaults (the main job): every available object, the oracle and three noise
-levels, 2 seeds.
+levels, 2 seeds. The gripper is Menagerie's 2F-85 when found, else the built-in parallel jaw
+(``--gripper``); the records, the summary and the report name it. The Panda needs Menagerie.
 """
 
 from __future__ import annotations
@@ -28,7 +29,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="the t6d estimator keeps detections with at least this class probability")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
     parser.add_argument("--robot", choices=["2f85", "panda"], default="2f85",
-                        help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK)")
+                        help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK; "
+                             "needs MuJoCo Menagerie)")
+    parser.add_argument("--gripper", choices=["auto", "menagerie", "builtin"], default="auto",
+                        help="Menagerie's Robotiq 2F-85 ('auto': when MENAGERIE_ROOT or the mujoco_menagerie "
+                             "package has it, else the built-in parallel jaw) or the built-in gripper")
     parser.add_argument("--workers", type=int, default=2, help="worker processes (local backend)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--ray-address", help="join this Ray cluster (default: a local instance)")
@@ -65,6 +70,10 @@ def run(args: argparse.Namespace) -> int:
     if "t6d" in kinds and not args.checkpoint:
         print("t6d bench: the t6d estimator needs --checkpoint", file=sys.stderr)
         return 2
+    if args.robot == "panda" and not _panda_found():
+        print("t6d bench: --robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
+              "export MENAGERIE_ROOT=/path/to/mujoco_menagerie, or use --robot 2f85", file=sys.stderr)
+        return 2
     try:
         from sim.objects import ObjectLibrary
 
@@ -79,15 +88,30 @@ def run(args: argparse.Namespace) -> int:
                                      score_threshold=args.score_threshold)
         seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
         specs = build_grid(estimators, obj_ids, seeds)
+        from envs.gripper import resolve_gripper
+
+        gripper = resolve_gripper(args.gripper)  # the fallback warning, once, before the run
         print(f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds "
-              f"({library.source}); {args.workers} workers, {args.backend} backend")
+              f"({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
+              f"{args.backend} backend")
         start = time.perf_counter()
         summary = run_benchmark(specs, args.out, workers=args.workers, backend=args.backend,
                                 models_dir=args.models_dir, device=args.device, ray_address=args.ray_address,
-                                progress=not args.no_progress, robot=args.robot)
+                                progress=not args.no_progress, robot=args.robot, gripper=gripper.kind)
     except (KeyError, SimError, T6DError, EnvsError) as e:
         print(f"t6d bench: {e}", file=sys.stderr)
         return 2
     print(terminal_table(summary))
     print(f"{time.perf_counter() - start:.0f} s; report: {args.out}/report.md")
     return 0
+
+
+def _panda_found() -> bool:
+    from envs.errors import MenagerieNotFoundError
+    from envs.menagerie import FRANKA_PANDA, resolve_robot_folder
+
+    try:
+        resolve_robot_folder(FRANKA_PANDA)
+    except MenagerieNotFoundError:
+        return False
+    return True

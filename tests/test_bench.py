@@ -150,3 +150,44 @@ def test_t6d_score_threshold_is_part_of_the_estimator_and_its_key():
     assert default.label == "t6d" and low.label == "t6d score>=0" and low.score_threshold == 0.0
     assert EpisodeSpec(default, 4, 0).key != EpisodeSpec(low, 4, 0).key
     assert EpisodeSpec.from_dict(EpisodeSpec(low, 4, 0).to_dict()) == EpisodeSpec(low, 4, 0)
+
+
+def test_a_bench_folder_holds_one_gripper(tmp_path):
+    from envs.benchmark import run_benchmark
+    from envs.errors import EnvConfigError
+
+    # A record without a gripper field was written with Menagerie's (before the built-in one).
+    (tmp_path / "records.jsonl").write_text(json.dumps({"key": "oracle/4/0", "robot": "2f85"}) + "\n")
+    with pytest.raises(EnvConfigError, match="gripper.*robotiq_2f85 \\(Menagerie\\)"):
+        run_benchmark([], tmp_path, gripper="builtin")
+
+
+def test_records_summary_and_report_name_the_gripper(tmp_path):
+    from envs.bench_report import terminal_table
+    from envs.benchmark import init_worker, run_episode
+
+    specs = build_grid(estimator_specs(()), [4], [0])  # the oracle on the soup can stand-in
+    init_worker(gripper="builtin")
+    try:
+        records = run_grid(specs, tmp_path, run_episode, progress=False)
+    finally:
+        init_worker()
+    assert records[0]["gripper"] == "builtin_parallel_jaw" and records[0]["robot"] == "2f85"
+    assert records[0]["success"], records[0]["outcome"]
+    summary = write_report(records, tmp_path)
+    saved = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["oracle"]["gripper"] == saved["oracle"]["gripper"] == "builtin_parallel_jaw"
+    assert "gripper: builtin_parallel_jaw" in (tmp_path / "report.md").read_text()
+    assert "builtin_parallel_jaw" in terminal_table(summary)
+
+
+def test_t6d_bench_robot_panda_without_menagerie_says_what_to_set_in_one_line(tmp_path, monkeypatch, capsys):
+    import sys
+
+    from t6d.cli import main
+
+    monkeypatch.delenv("MENAGERIE_ROOT", raising=False)
+    monkeypatch.setitem(sys.modules, "mujoco_menagerie", None)
+    assert main(["bench", "--robot", "panda", "--out", str(tmp_path), "--objects", "4", "--seeds", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "MENAGERIE_ROOT" in err and "Traceback" not in err
