@@ -20,10 +20,16 @@ Design:
   which is exactly how ``envs.grasps.tip_z`` models the 2F-85's four-bar fingertip path: the
   grasp sets' contact depths and table clearances hold unchanged. The pads stay parallel.
 - One actuator on the tendon ``closure`` = sum of the fingers' x travel [m] (0 open .. 2 x
-  ``OPEN_HALF_WIDTH`` closed): a position servo, target ``closure = ctrl / 255 x full``,
-  stiff enough (:data:`SERVO_GAIN`) that 1 mm short of its target it pushes with the force
-  limit; its force is clipped to +-``force_limit`` [N], which is then the squeeze on the
-  object (the tendon's moment arm on either finger's x motion is 1).
+  ``OPEN_HALF_WIDTH`` closed), through a transmission (MuJoCo ``gear``) of
+  :data:`SQUEEZE_PER_NEWTON`: a position servo, target ``closure = ctrl / 255 x full``, its
+  force clipped to +-``force_limit`` [N] (``envs.world.DEFAULT_FORCE_LIMIT`` = 20 N), which
+  squeezes the object with ``SQUEEZE_PER_NEWTON x force_limit`` (150 N at 20 N). Why a
+  transmission: the force limit is the 2F-85 actuator's (Menagerie's tendon), not the force at
+  the pads -- on Menagerie's model 20 N of it squeezes a fixed box with 67 N (10 mm wide), 163 N
+  (40 mm) and 176 N (70 mm), inside the real gripper's published 20-235 N; a built-in gripper
+  squeezing only 20 N let the pitcher base (held by its handle) swing down in the pads (0/2
+  lifted to 10 cm; 2/2 at 150 N). The servo is stiff enough (:data:`SERVO_STIFFNESS`) to reach
+  the limit 3 mm short of its target.
 - Closing speed: the servo tracks its command (the executor ramps ctrl 0 -> 255 over 0.5 s,
   85 mm at 170 mm/s, next to the published 20-150 mm/s). A joint damping that capped the
   speed at 150 mm/s under the force limit (~240 N s/m) made the held objects chatter: MuJoCo's
@@ -54,8 +60,10 @@ FULL_CLOSURE = 2 * OPEN_HALF_WIDTH  # [m] closure tendon length when the pads me
 # The slide axes lean forward so the tips move TIP_Z_OPEN -> TIP_Z_CLOSED over a half-stroke.
 SLANT = float(np.arctan2(TIP_Z_CLOSED - TIP_Z_OPEN, OPEN_HALF_WIDTH))  # [rad] (~17 deg)
 TRAVEL = OPEN_HALF_WIDTH / np.cos(SLANT)  # [m] slide range of each finger
-# [N/m] on the closure tendon: 1 mm short of the target -> 20 N, the lowest published force.
-SERVO_GAIN = 2.0e4
+SQUEEZE_PER_NEWTON = 7.5  # [N at the pads per N of actuator force]: 150 N at the 20 N limit
+# [N/m] squeeze per metre of closure short of the target: the 150 N limit 3 mm short. Explicit
+# in MuJoCo's step: k h^2 / m = 5e4 x 0.002^2 / 0.2 kg = 1.0, well inside the stable < 4.
+SERVO_STIFFNESS = 5.0e4
 PAD_FRICTION = (0.7, 0.005, 0.0001)  # sliding, torsional [m], rolling [m]
 PAD_SEGMENTS = 2
 PAD_THICKNESS = 0.008  # [m] along x (pad + silicone)
@@ -131,10 +139,13 @@ def mount_builtin_gripper(spec, parent_body, force_limit: float | None = None) -
     tendon = spec.add_tendon(name=PREFIX + "closure")
     for side in ("right", "left"):
         tendon.wrap_joint(f"{PREFIX}{side}_driver_joint", float(np.cos(SLANT)))
-    # Position servo on the closure [m]: force = gain * ctrl - SERVO_GAIN * closure, with
-    # gain = SERVO_GAIN * FULL_CLOSURE / 255 so that ctrl 255 targets the pads meeting.
+    # Position servo. In actuator units (length G x closure, force f, G = SQUEEZE_PER_NEWTON):
+    # f = k (G FULL ctrl / 255 - G closure) with k = SERVO_STIFFNESS / G^2, so that the squeeze
+    # G f = SERVO_STIFFNESS (FULL ctrl / 255 - closure): ctrl 255 targets the pads meeting.
+    G = SQUEEZE_PER_NEWTON
     spec.add_actuator(name=PREFIX + "fingers_actuator", target=PREFIX + "closure",
-                      trntype=mujoco.mjtTrn.mjTRN_TENDON, gaintype=mujoco.mjtGain.mjGAIN_FIXED,
-                      gainprm=[SERVO_GAIN * FULL_CLOSURE / 255.0] + [0] * 9,
-                      biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0, -SERVO_GAIN, 0] + [0] * 7,
+                      trntype=mujoco.mjtTrn.mjTRN_TENDON, gear=[G, 0, 0, 0, 0, 0],
+                      gaintype=mujoco.mjtGain.mjGAIN_FIXED,
+                      gainprm=[SERVO_STIFFNESS * FULL_CLOSURE / (G * 255.0)] + [0] * 9,
+                      biastype=mujoco.mjtBias.mjBIAS_AFFINE, biasprm=[0, -SERVO_STIFFNESS / G ** 2, 0] + [0] * 7,
                       ctrlrange=[0.0, 255.0], ctrllimited=1, forcerange=[-force, force], forcelimited=1)

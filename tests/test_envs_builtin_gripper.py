@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from envs.builtin_gripper import LABEL, MASS, PINCH_Z
+from envs.builtin_gripper import LABEL, MASS, PINCH_Z, SQUEEZE_PER_NEWTON
 from envs.errors import EnvConfigError, MenagerieNotFoundError
 from envs.gripper import (CTRL_CLOSED, CTRL_OPEN, MAX_OPENING, GripperHandles, GripperModel,
                           add_floating_gripper, resolve_gripper)
@@ -68,11 +68,23 @@ def test_builtin_gripper_closes_fully_on_nothing_and_reopens_to_85_mm():
 
 
 def test_builtin_gripper_closes_on_a_box_with_the_force_limit():
+    import mujoco
+
     model, data, h = _scene(box_width=0.04)
     _run(model, data, h, CTRL_CLOSED, 1.0)
     assert h.opening(data) == pytest.approx(0.04, abs=1.5e-3)  # the pads' contact penetration
     assert h.pad_contacts(model, data) == (True, True)
     assert data.actuator_force[h.actuator] == pytest.approx(DEFAULT_FORCE_LIMIT)
+    box = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "box")
+    squeeze, f6 = {pad: 0.0 for pad in h.pad_bodies}, np.zeros(6)
+    for i in range(data.ncon):
+        c = data.contact[i]
+        if box in (c.geom1, c.geom2):
+            mujoco.mj_contactForce(model, data, i, f6)
+            squeeze[model.geom_bodyid[c.geom2 if c.geom1 == box else c.geom1]] += f6[0]
+    # Each pad presses with the actuator's limit times the transmission (the slant adds a little).
+    for f in squeeze.values():
+        assert f == pytest.approx(SQUEEZE_PER_NEWTON * DEFAULT_FORCE_LIMIT, rel=0.1)
 
 
 def test_oracle_lifts_a_standin_with_the_builtin_gripper(standin_library):
