@@ -3,6 +3,9 @@
 Order: an explicit path, ``$MENAGERIE_ROOT/<robot_name>/``, then the ``mujoco_menagerie``
 package's own lookup (which reads ``MENAGERIE_ROOT`` itself or downloads on first use --
 there is no internet on the CI machine, so a failure there is reported, not raised through).
+A folder counts as found only when its main XML is on disk. When the 2F-85 is not found,
+``envs.gripper.resolve_gripper("auto")`` falls back to the built-in parallel-jaw gripper of
+``envs.builtin_gripper``; the Panda has no fallback.
 """
 
 from __future__ import annotations
