@@ -52,12 +52,12 @@ def test_servos_track_the_ik_solution(panda_scene):
 
 
 # -- the Panda carrying the 2F-85 in the envs ------------------------------------------------
-def _panda_config():
+def _panda_config(gripper: str = "auto"):
     from envs.grasps import GraspSetConfig
     from envs.world import WorldConfig
 
-    return WorldConfig(robot="panda", grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8,
-                                                               n_cloud=1500))
+    return WorldConfig(robot="panda", gripper=gripper,
+                       grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500))
 
 
 @pytest.mark.parametrize("obj_id,seed", [(4, 0), (21, 1)])
@@ -98,4 +98,18 @@ def test_panda_low_level_env_passes_the_checker_and_follows_actions(panda_scene,
     for _ in range(15):
         obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, -1], np.float32))
     np.testing.assert_allclose(obs["gripper_pose"][:3] - p0, [0, 0, 10 * env.unwrapped.max_translation], atol=0.01)
+    env.close()
+
+
+def test_panda_carries_the_builtin_gripper_through_the_same_handles(panda_scene, standin_library):
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+
+    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[4],
+                   config=_panda_config("builtin"))
+    env.reset(seed=0)
+    assert env.unwrapped.world.gripper.label == "builtin_parallel_jaw"
+    _, reward, terminated, _, info = env.step(0)
+    assert terminated and info["outcome"] == "success" and reward == 1.0, info["detail"]
     env.close()
