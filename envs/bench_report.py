@@ -66,6 +66,7 @@ def summarise(records: list[dict]) -> dict:
             "auc_adds": vocap_auc([_err(r["adds"]) for r in rs]),
             "auc_add_s": vocap_auc([_err(r["add_s"]) for r in rs]),
             "mean_wall_time": float(np.mean([r["wall_time"] for r in rs])),
+            "median_estimate_time": float(np.median([r.get("estimate_time", 0.0) for r in rs])),
             "per_object": per_object,
         }
     return summary
@@ -104,7 +105,8 @@ def markdown_report(records: list[dict], summary: dict) -> str:
              f"{len(records)} grasp attempts: {len(summary)} estimators x {len(objects)} objects x "
              f"{len({r['seed'] for r in records})} seeds.", "",
              f"Robot: {_joined(r.get('robot', '2f85') for r in records)}; "
-             f"gripper: {_joined(record_gripper(r) for r in records)}.", "", "## Grasp success per object [%]", ""]
+             f"gripper: {_joined(record_gripper(r) for r in records)}; "
+             f"depth noise: {_joined(r.get('depth_noise', 'off') for r in records)}.", "", "## Grasp success per object [%]", ""]
     lines += _object_table(objects, summary, lambda po: f"{_pct(po['success_rate'])} ({po['episodes']})",
                            lambda s: f"**{_pct(s['success_rate'])}** [{_pct(s['success_ci95'][0])}, "
                                      f"{_pct(s['success_ci95'][1])}]")
@@ -115,6 +117,8 @@ def markdown_report(records: list[dict], summary: dict) -> str:
     lines += ["", "## Outcomes", "", "| Estimator | " + " | ".join(OUTCOMES) + " |", "|---|" + "---:|" * len(OUTCOMES)]
     for label, s in summary.items():
         lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in OUTCOMES) + " |")
+    lines += ["", "## Time per estimate", "", "| Estimator | median [ms] |", "|---|---:|"]
+    lines += [f"| {label} | {1000 * s['median_estimate_time']:.1f} |" for label, s in summary.items()]
     lines += ["", "## Plots", "", "- `pose_to_task.png`: grasp success vs. ADD(-S) error (binned, 95 % Wilson intervals),",
               "  overall and per object.", "- `accuracy_threshold.png`: ADD and ADD-S accuracy-threshold curves with their AUC.",
               "- `outcomes.png`: outcome breakdown per estimator.", ""]
@@ -123,10 +127,11 @@ def markdown_report(records: list[dict], summary: dict) -> str:
 
 def terminal_table(summary: dict) -> str:
     grippers = _joined(s.get("gripper", "") for s in summary.values())
-    rows = [f"gripper: {grippers}", f"{'estimator':28s} {'episodes':>8s} {'success':>8s} {'AUC ADD-S':>10s} {'AUC ADD(-S)':>12s}"]
+    rows = [f"gripper: {grippers}", f"{'estimator':28s} {'episodes':>8s} {'success':>8s} {'AUC ADD-S':>10s} "
+                                    f"{'AUC ADD(-S)':>12s} {'estimate ms':>12s}"]
     for label, s in summary.items():
         rows.append(f"{label:28s} {s['episodes']:8d} {_pct(s['success_rate']):>7s}% "
-                    f"{_pct(s['auc_adds']):>9s}% {_pct(s['auc_add_s']):>11s}%")
+                    f"{_pct(s['auc_adds']):>9s}% {_pct(s['auc_add_s']):>11s}% {1000 * s['median_estimate_time']:12.1f}")
     return "\n".join(rows)
 
 

@@ -42,18 +42,22 @@ def _library():
     return _WORKER["library"]
 
 
-def _env():
-    if "env" not in _WORKER:
+def _env(depth_noise: str = "off"):
+    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label), built once."""
+    envs_by_noise = _WORKER.setdefault("envs", {})
+    if depth_noise not in envs_by_noise:
         import gymnasium
 
         import envs  # noqa: F401  (registers the ids)
 
         from envs.world import WorldConfig
+        from sim.depth_noise import parse_depth_noise
 
-        _WORKER["env"] = gymnasium.make("t6d/YCBGraspTask-v0", library=_library(), estimator="oracle",
-                                        config=WorldConfig(robot=_WORKER.get("robot", "2f85"),
-                                                           gripper=_WORKER.get("gripper", "auto")))
-    return _WORKER["env"]
+        config = WorldConfig(robot=_WORKER.get("robot", "2f85"), gripper=_WORKER.get("gripper", "auto"),
+                             depth_noise=parse_depth_noise(depth_noise))
+        envs_by_noise[depth_noise] = gymnasium.make("t6d/YCBGraspTask-v0", library=_library(), estimator="oracle",
+                                                    config=config)
+    return envs_by_noise[depth_noise]
 
 
 def _estimator(spec: EstimatorSpec):
@@ -61,27 +65,44 @@ def _estimator(spec: EstimatorSpec):
     if spec not in cache:
         from t6d.estimators import make_estimator
 
-        if spec.kind == "oracle":
-            cache[spec] = make_estimator("oracle")
-        elif spec.kind == "noisy":
-            cache[spec] = make_estimator("noisy", translation_sigma_mm=spec.trans_sigma_mm,
-                                         rotation_sigma_deg=spec.rot_sigma_deg)
-        else:
+        kwargs: dict = {"library": _library()}
+        if spec.kind == "noisy":
+            kwargs.update(translation_sigma_mm=spec.trans_sigma_mm, rotation_sigma_deg=spec.rot_sigma_deg)
+        elif spec.kind == "t6d":
             from t6d.checkpoint import load_model
 
-            model = load_model(spec.checkpoint, device=_WORKER.get("device", "cpu"))
-            cache[spec] = make_estimator("t6d", model=model, device=_WORKER.get("device", "cpu"),
-                                         score_threshold=spec.score_threshold)
+            device = _WORKER.get("device", "cpu")
+            kwargs.update(model=load_model(spec.checkpoint, device=device), device=device,
+                          score_threshold=spec.score_threshold)
+        cache[spec] = make_estimator(spec.name, **kwargs)
     return cache[spec]
+
+
+class _TimedEstimator:
+    """Forwards to an estimator and adds up the wall time of its ``estimate`` calls [s]
+    (kept out of the env's info, which must be identical across identical episodes)."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.seconds = inner, 0.0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def estimate(self, rgb, depth, K):
+        start = time.perf_counter()
+        try:
+            return self.inner.estimate(rgb, depth, K)
+        finally:
+            self.seconds += time.perf_counter() - start
 
 
 def run_episode(spec: EpisodeSpec) -> dict:
     """One grasp attempt -> its record (see ``envs.bench_report``)."""
     if not _WORKER:
         init_worker()
-    env = _env()
+    env = _env(spec.depth_noise)
     task = env.unwrapped
-    task.estimator = _estimator(spec.estimator)
+    task.estimator = timed = _TimedEstimator(_estimator(spec.estimator))
     obj = _library().by_id(spec.obj_id)
     start = time.perf_counter()
     env.reset(seed=spec.seed, options={"target_obj_id": spec.obj_id})
@@ -91,12 +112,15 @@ def run_episode(spec: EpisodeSpec) -> dict:
     add, adds = errors.get("add"), errors.get("adds")
     return {
         "key": spec.key, "estimator": spec.estimator.label, "kind": spec.estimator.kind,
+        "refine": spec.estimator.refine, "depth_noise": spec.depth_noise,
         "trans_sigma_mm": spec.estimator.trans_sigma_mm, "rot_sigma_deg": spec.estimator.rot_sigma_deg,
-        "robot": _WORKER.get("robot", "2f85"), "gripper": task.world.gripper.label, "obj_id": spec.obj_id, "object": obj.name, "seed": spec.seed, "symmetric": bool(obj.symmetric),
+        "robot": _WORKER.get("robot", "2f85"), "gripper": task.world.gripper.label, "obj_id": spec.obj_id,
+        "object": obj.name, "seed": spec.seed, "symmetric": bool(obj.symmetric),
         "score": info.get("score"), "add": add, "adds": adds, "add_s": adds if obj.symmetric else add,
         "rot_err_deg": errors.get("rotation_error_deg"),
         "trans_err_mm": None if errors.get("translation_error") is None else 1000 * errors["translation_error"],
-        "outcome": info["outcome"], "success": bool(reward > 0), "wall_time": round(wall, 3),
+        "outcome": info["outcome"], "success": bool(reward > 0), "estimate_time": round(timed.seconds, 4),
+        "wall_time": round(wall, 3),
     }
 
 

@@ -20,11 +20,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, default=2, help="seeds 0 .. N-1 per (estimator, object)")
     parser.add_argument("--seed-offset", type=int, default=0, help="first seed")
     parser.add_argument("--estimator", default="oracle,noisy",
-                        help="comma-separated: oracle, noisy (the noise sweep), t6d (needs --checkpoint)")
+                        help="comma-separated: oracle, noisy (the noise sweep), t6d (--checkpoint, else the shipped "
+                             "one when it knows the objects); any of them + '+depth' (refined on the depth image, "
+                             "t6d.refine_depth) or '+depth_box' (the refiner from the detection box alone)")
     parser.add_argument("--noise", default="quick",
                         help="'quick' (3 levels), 'full' (11: translation and rotation alone and combined), "
                              "or 't_mm,r_deg;t_mm,r_deg'")
-    parser.add_argument("--checkpoint", help="T6D-Direct checkpoint for the t6d estimator")
+    parser.add_argument("--checkpoint", help="T6D-Direct checkpoint for the t6d estimator (default: the shipped one)")
+    parser.add_argument("--depth-noise", choices=["kinect", "off"], default="kinect",
+                        help="depth-sensor noise on the estimator's depth images (sim.depth_noise; part of the "
+                             "episode key): a Kinect-like sensor (default) or exact rendered depth")
     parser.add_argument("--score-threshold", type=float, default=0.5,
                         help="the t6d estimator keeps detections with at least this class probability")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
@@ -62,13 +67,13 @@ def run(args: argparse.Namespace) -> int:
     from sim.errors import SimError
     from t6d.errors import T6DError
 
-    kinds = {k.strip() for k in args.estimator.split(",") if k.strip()}
-    unknown = kinds - {"oracle", "noisy", "t6d"}
-    if unknown:
-        print(f"t6d bench: unknown estimators {sorted(unknown)}; choose from oracle, noisy, t6d", file=sys.stderr)
-        return 2
-    if "t6d" in kinds and not args.checkpoint:
-        print("t6d bench: the t6d estimator needs --checkpoint", file=sys.stderr)
+    names = [k.strip() for k in args.estimator.split(",") if k.strip()]
+    bases = {n.partition("+")[0] for n in names}
+    unknown = [n for n in names if n.partition("+")[0] not in ("oracle", "noisy", "t6d")
+               or n.partition("+")[2] not in ("", "depth", "depth_box")]
+    if unknown or not names:
+        print(f"t6d bench: unknown estimators {unknown or names}; choose from oracle, noisy, t6d, each optionally "
+              "followed by +depth or +depth_box", file=sys.stderr)
         return 2
     if args.robot == "panda" and not _panda_found():
         print("t6d bench: --robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
@@ -82,12 +87,19 @@ def run(args: argparse.Namespace) -> int:
             obj_ids = available_objects(args.models_dir)
         else:
             obj_ids = [library[int(o) if o.strip().isdigit() else o.strip()].obj_id for o in args.objects.split(",")]
+        checkpoint = ""
+        if "t6d" in bases:
+            checkpoint = args.checkpoint
+            if not checkpoint:
+                from t6d.shipped import shipped_checkpoint_for
+
+                checkpoint = str(shipped_checkpoint_for({i: library.by_id(i).name for i in obj_ids}))
+                print(f"t6d: the shipped checkpoint {checkpoint}")
         # The oracle is the reference every other estimator is read against: always on the same seeds.
-        estimators = estimator_specs(noise_levels(args.noise) if "noisy" in kinds else (),
-                                     checkpoint=args.checkpoint if "t6d" in kinds else "", oracle=True,
-                                     score_threshold=args.score_threshold)
+        estimators = estimator_specs(noise_levels(args.noise) if "noisy" in bases else (), checkpoint=checkpoint,
+                                     score_threshold=args.score_threshold, names=tuple(names))
         seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
-        specs = build_grid(estimators, obj_ids, seeds)
+        specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise)
         from envs.gripper import resolve_gripper
 
         gripper = resolve_gripper(args.gripper)  # the fallback warning, once, before the run

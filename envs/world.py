@@ -22,6 +22,7 @@ from envs.grasping import GraspExecConfig, GraspExecutor, GraspTrace
 from envs.grasps import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
 from envs.placement import PlacementConfig, admissible_stable_poses, sample_placement
 from envs.scene import VIEWER_CAMERA, build_grasp_scene
+from sim.bop import bbox_xywh_to_xyxy
 from sim.camera import ViewpointConfig, sample_viewpoint
 from sim.depth_noise import DepthNoiseConfig, add_depth_noise, frame_with_depth
 from sim.objects import ObjectLibrary
@@ -247,8 +248,8 @@ class GraspWorld:
         for gt in frame.objects:
             if gt.px_count_visib <= 0:
                 continue
-            x, y, w, h = gt.bbox_visib
-            out.append(Detection(gt.obj_id, 1.0, gt.T_cam_obj, np.array([x, y, x + w, y + h], dtype=np.float64)))
+            box = np.array(bbox_xywh_to_xyxy(gt.bbox_visib), dtype=np.float64)
+            out.append(Detection(gt.obj_id, 1.0, gt.T_cam_obj, box))
         return out
 
     def render_viewer(self, width: int = 640, height: int = 480) -> np.ndarray:

@@ -6,7 +6,7 @@ import os
 
 import pytest
 
-from envs.bench_grid import EstimatorSpec, build_grid, estimator_specs
+from envs.bench_grid import TIMING_FIELDS, EstimatorSpec, build_grid, estimator_specs
 from envs.bench_report import success_by_error, summarise, wilson_interval, write_report
 from envs.bench_runner import RECORDS, read_records, run_grid
 
@@ -18,7 +18,7 @@ def grid(seeds=3):
 
 
 def strip(records):
-    return sorted(({k: v for k, v in r.items() if k != "wall_time"} for r in records), key=lambda r: r["key"])
+    return sorted(({k: v for k, v in r.items() if k not in TIMING_FIELDS} for r in records), key=lambda r: r["key"])
 
 
 def test_grid_covers_estimators_objects_and_seeds_once():
