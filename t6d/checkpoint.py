@@ -109,12 +109,16 @@ def load_torchvision_resnet(model: T6DDirect, source: str | os.PathLike | dict) 
     return report
 
 
-def save_model(model: T6DDirect, path: str | os.PathLike) -> Path:
-    """Write weights + config; ``.safetensors`` or torch format by suffix. Written atomically."""
+def save_model(model: T6DDirect, path: str | os.PathLike, dtype: torch.dtype | None = None) -> Path:
+    """Write weights + config; ``.safetensors`` or torch format by suffix. Written atomically.
+    ``dtype`` (e.g. ``torch.float16``, half the size) stores the floating-point tensors in it;
+    :func:`load_model` loads them into the model's float32 parameters."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     state = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
+    if dtype is not None:
+        state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}
     if path.suffix == ".safetensors":
         from safetensors.torch import save_file
         save_file(state, str(tmp), metadata={"t6d_config": model.config.to_json(), "format": "pt"})
