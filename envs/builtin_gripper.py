@@ -30,12 +30,13 @@ Design:
   squeezing only 20 N let the pitcher base (held by its handle) swing down in the pads (0/2
   lifted to 10 cm; 2/2 at 150 N). The servo is stiff enough (:data:`SERVO_STIFFNESS`) to reach
   the limit 3 mm short of its target.
-- Closing speed: the servo tracks its command (the executor ramps ctrl 0 -> 255 over 0.5 s,
-  85 mm at 170 mm/s, next to the published 20-150 mm/s). A joint damping that capped the
-  speed at 150 mm/s under the force limit (~240 N s/m) made the held objects chatter: MuJoCo's
-  Euler step applies joint damping implicitly, after the contact solve, which then sees a
-  finger 5x lighter than the damped one (0.8 mm limit cycle, objects walking out of the pads).
-  The light :data:`JOINT_DAMPING` keeps h x damping well below the finger's mass.
+- Closing speed: the drive's viscous damping caps it at :data:`CLOSING_SPEED` under the force
+  limit (damping c = 2 F cos^2(slant) / v per slide joint, F the squeeze), and the drive's
+  reflected inertia (:data:`FINGER_ARMATURE`) keeps that damping stable. Without a cap a jump of
+  the command to 255 threw the fingers together at ~10 m/s, through a 10 mm box. Without the
+  inertia the damping made held objects chatter: MuJoCo's Euler step applies joint damping
+  implicitly, after the contact solve, which then sees a joint h c / m times lighter than the
+  damped one (0.8 mm limit cycle at h c / m = 5, objects walking out of the pads; none at 0.7).
 - Box pads, 22 mm wide x 37.5 mm long (``envs.grasps.PAD_HALF_Y``, ``PAD_LENGTH``), each split
   into :data:`PAD_SEGMENTS` boxes along the finger so a contact with a mesh gets several points
   (one box-mesh contact has one point, which lets an object pivot about the pad normal);
@@ -55,15 +56,19 @@ LABEL = "builtin_parallel_jaw"
 PREFIX = "gripper/"
 PINCH_Z = 0.1558  # [m] mount -> pinch point, along the approach axis (the 2F-85's grasp frame)
 MASS = 0.925  # [kg] published 2F-85 mass: housing 0.725 + 2 x (finger 0.08 + pad 0.02)
-JOINT_DAMPING = 10.0  # [N s/m] per finger: 0.002 s x 10 = 0.02 kg << the 0.1 kg finger
+CLOSING_SPEED = 0.150  # [m/s] jaw closing speed at the force limit: the published maximum
 FULL_CLOSURE = 2 * OPEN_HALF_WIDTH  # [m] closure tendon length when the pads meet
 # The slide axes lean forward so the tips move TIP_Z_OPEN -> TIP_Z_CLOSED over a half-stroke.
 SLANT = float(np.arctan2(TIP_Z_CLOSED - TIP_Z_OPEN, OPEN_HALF_WIDTH))  # [rad] (~17 deg)
 TRAVEL = OPEN_HALF_WIDTH / np.cos(SLANT)  # [m] slide range of each finger
 SQUEEZE_PER_NEWTON = 7.5  # [N at the pads per N of actuator force]: 150 N at the 20 N limit
-# [N/m] squeeze per metre of closure short of the target: the 150 N limit 3 mm short. Explicit
-# in MuJoCo's step: k h^2 / m = 5e4 x 0.002^2 / 0.2 kg = 1.0, well inside the stable < 4.
+# [N/m] squeeze per metre of closure short of the target: the 150 N limit 3 mm short. The
+# stiffness is explicit in MuJoCo's step: k h^2 / m_closure = 5e4 x 0.002^2 / 2.8 kg = 0.07
+# (stable below 4), m_closure = (finger + pad + armature) / (2 cos^2 slant).
 SERVO_STIFFNESS = 5.0e4
+# [kg] per slide joint, the drive's reflected inertia: h c / m = 0.002 s x 1830 N s/m / 5.1 kg
+# = 0.7 at the 150 N squeeze (see the module docstring).
+FINGER_ARMATURE = 5.0
 PAD_FRICTION = (0.7, 0.005, 0.0001)  # sliding, torsional [m], rolling [m]
 PAD_SEGMENTS = 2
 PAD_THICKNESS = 0.008  # [m] along x (pad + silicone)
@@ -91,7 +96,7 @@ def _box(body, name: str, lo, hi, color: str, mass: float = 0.0, **contact) -> N
                   contype=0, conaffinity=0, rgba=_COLORS[color])
 
 
-def _finger(parent, side: str, sign: float) -> None:
+def _finger(parent, side: str, sign: float, damping: float) -> None:
     """One finger (``side`` = "right" at +x, "left" at -x) on its slanted slide joint; the
     body frame is the grasp frame at q = 0 (open)."""
     import mujoco
@@ -99,7 +104,7 @@ def _finger(parent, side: str, sign: float) -> None:
     finger = parent.add_body(name=f"{PREFIX}{side}_finger", pos=[0.0, 0.0, PINCH_Z], gravcomp=1.0)
     finger.add_joint(name=f"{PREFIX}{side}_driver_joint", type=mujoco.mjtJoint.mjJNT_SLIDE,
                      axis=[-sign * np.cos(SLANT), 0.0, np.sin(SLANT)], range=[0.0, float(TRAVEL)], limited=1,
-                     damping=JOINT_DAMPING, armature=0.001, solref_limit=[0.004, 1.0])
+                     damping=float(damping), armature=FINGER_ARMATURE, solref_limit=[0.004, 1.0])
     x_in = sign * (OPEN_HALF_WIDTH + PAD_THICKNESS)  # the finger plate's inner face
     x_out = sign * (OPEN_HALF_WIDTH + PAD_THICKNESS + 0.010)
     _box(finger, f"{side}_finger_plate", [min(x_in, x_out), -0.0125, -0.052],
@@ -129,8 +134,9 @@ def mount_builtin_gripper(spec, parent_body, force_limit: float | None = None) -
                    pos=[0, 0, 0.005], group=2, contype=0, conaffinity=0, mass=0.0, rgba=_COLORS["housing"])
     _box(mount, "housing", [-0.0425, -0.0325, 0.0], [0.0425, 0.0325, PINCH_Z - 0.058], "housing", mass=0.725)
     mount.add_site(name=PREFIX + "pinch", pos=[0.0, 0.0, PINCH_Z], size=[0.005, 0, 0], group=5)
-    _finger(mount, "right", 1.0)
-    _finger(mount, "left", -1.0)
+    damping = 2 * SQUEEZE_PER_NEWTON * force * np.cos(SLANT) ** 2 / CLOSING_SPEED  # [N s/m] per joint
+    _finger(mount, "right", 1.0, damping)
+    _finger(mount, "left", -1.0, damping)
     for a in ("right_finger", "right_pad"):
         for b in ("left_finger", "left_pad"):
             spec.add_exclude(bodyname1=PREFIX + a, bodyname2=PREFIX + b)
