@@ -16,9 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from envs.grasping import OUTCOMES
 from t6d.metrics import vocap_auc, vocap_curve
-
-OUTCOMES = ("success", "missed", "wrong_object", "slipped", "collision", "no_detection", "unstable")
 
 
 def _err(value) -> float:

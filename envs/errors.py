@@ -20,3 +20,7 @@ class GraspSetError(EnvsError):
 
 class EnvConfigError(EnvsError, ValueError):
     """An environment or estimator was configured with an invalid value."""
+
+
+class ActionError(EnvsError, ValueError):
+    """An action is not in the env's action space (shape, key, dtype, non-finite values)."""

@@ -8,7 +8,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.errors import EnvConfigError
+from envs.errors import ActionError, EnvConfigError
+from envs.grasping import Outcome, clear_instability_warnings, instability_warned
 from envs.gripper import CTRL_CLOSED, CTRL_OPEN, MAX_OPENING
 from envs.task_env import image_spaces
 from envs.world import GraspWorld, WorldConfig, choose_target
@@ -54,7 +55,11 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     gripper starts open, pointing down, ``start_height`` above the target's centre.
 
     ## Episode End
-    Terminates on success or when physics diverges (``info["outcome"] == "unstable"``);
+    Terminates on success or when physics diverges (``info["outcome"] == "unstable"``: NaN or
+    exploding velocities, or any MuJoCo divergence warning in ``data.warning``, after which
+    MuJoCo has reset the state); ``info["outcome"]`` is ``"running"`` otherwise. A step after
+    an unstable end raises ``RuntimeError`` (call ``reset``); a non-finite, wrongly shaped or non-numeric
+    action raises ``ValueError`` (``envs.errors.ActionError``);
     truncated by the ``TimeLimit`` of the registration (300 steps = 15 s).
 
     ## Arguments
@@ -100,6 +105,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.control_dt))}
         self._T_cmd: Pose | None = None
+        self._done = True
 
     def _obs(self) -> dict:
         w = self.world
@@ -129,6 +135,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         w.handles.teleport(w.scene.model, w.scene.data, start)
         w.scene.data.ctrl[w.handles.actuator] = CTRL_OPEN
         self._T_cmd = start
+        self._done = False
         self._rest_com_z = float(w.scene.data.xipos[w.scene.body_ids[w.target_k]][2])
         return self._obs(), {"target_obj_id": int(target), "target_name": w.scene.objects[0].name,
                              **w.placement_info}
@@ -137,30 +144,43 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         import mujoco
         from scipy.spatial.transform import Rotation
 
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        if self._done:
+            raise RuntimeError("step() called before reset() or after the episode ended as unstable; call reset() first")
+        a = np.asarray(action)
+        if a.dtype.kind not in "biuf":
+            raise ActionError(f"the action must be a real number array of shape (7,), found dtype {a.dtype}")
         if a.shape != (7,):
-            raise EnvConfigError(f"Action dimension mismatch. Expected (7,), found {np.asarray(action).shape}")
+            raise ActionError(f"Action dimension mismatch. Expected (7,), found {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ActionError(f"the action must be finite, found {a.tolist()} (NaN/inf at "
+                              f"{np.flatnonzero(~np.isfinite(a)).tolist()})")
+        a = np.clip(a.astype(np.float64), -1.0, 1.0)
         w = self.world
         m, d = w.scene.model, w.scene.data
         dR = Rotation.from_rotvec(a[3:6] * self.max_rotation).as_matrix()
         self._T_cmd = Pose(dR @ self._T_cmd.R, self._T_cmd.t + a[:3] * self.max_translation)
         w.handles.set_target(d, self._T_cmd)
         d.ctrl[w.handles.actuator] = CTRL_OPEN + (CTRL_CLOSED - CTRL_OPEN) * (a[6] + 1.0) / 2.0
+        clear_instability_warnings(d)
         mujoco.mj_step(m, d, nstep=self.n_substeps)
-        ok = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
+        # A MuJoCo divergence warning means it has reset the state itself (time 0, the
+        # gripper back at its initial pose): finite, but not this episode's state any more.
+        ok = bool(not instability_warned(d) and np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))
                   and np.abs(d.qvel).max(initial=0.0) <= w.config.execution.max_speed)
         info: dict[str, Any] = {"target_obj_id": int(w.scene.objects[w.target_k].obj_id)}
         if not ok:
             mujoco.mj_resetData(m, d)  # keep the observation finite; the episode is over
             mujoco.mj_forward(m, d)
-            info.update(outcome="unstable", target_height=float("nan"), reward_success=0.0, is_success=False)
+            self._done = True
+            info.update(outcome=Outcome.UNSTABLE.value, target_height=float("nan"), reward_success=0.0,
+                        is_success=False)
             return self._obs(), 0.0, True, False, info
         obs = self._obs()
         height = self._target_height()
         touching = bool(obs["contacts"].any()) and self._touches_target()
         success = height >= w.config.execution.success_height and touching
         reward = 1.0 if success else 0.0
-        info.update(outcome="success" if success else "running", target_height=height,
+        info.update(outcome=Outcome.SUCCESS.value if success else "running", target_height=height,
                     reward_success=reward, is_success=success)
         return obs, reward, success, False, info
 

@@ -13,13 +13,16 @@ Outcomes (exactly one per attempt, :data:`OUTCOMES`): ``success`` (target's cent
 nothing), ``wrong_object`` (closed on / lifted another object, not the target), ``slipped``
 (held the target after closing, lost it during lift or hold), ``collision`` (target pushed
 > ``push_tolerance`` or tilted > ``topple_angle`` before closing), ``no_detection`` (set by the
-caller when the estimator gave no pose for the target), ``unstable`` (NaN or exploding
-velocities: the attempt stops there, never raises). Following the prototype, contacts are
+caller when the estimator gave no pose for the target), ``invalid_estimate`` (set by the
+caller when the pose given is non-finite or not a rotation, ``t6d.detection.pose_problem``:
+nothing is executed), ``unstable`` (NaN or exploding velocities, or a MuJoCo instability
+warning: the attempt stops there, never raises). Following the prototype, contacts are
 sampled during the lift and hold, not only at the end of closing.
 """
 
 from __future__ import annotations
 
+import enum
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,7 +32,43 @@ from envs.gripper import CTRL_CLOSED, CTRL_OPEN, GripperHandles
 from sim.pose import Pose
 from t6d.metrics import rotation_error_deg
 
-OUTCOMES = ("success", "missed", "wrong_object", "slipped", "collision", "no_detection", "unstable")
+
+
+class Outcome(enum.StrEnum):
+    """How a grasp attempt ended (exactly one per attempt); members are their strings, so
+    ``info["outcome"] == "success"`` and records hold plain strings."""
+
+    SUCCESS = "success"
+    MISSED = "missed"
+    WRONG_OBJECT = "wrong_object"
+    SLIPPED = "slipped"
+    COLLISION = "collision"
+    NO_DETECTION = "no_detection"
+    INVALID_ESTIMATE = "invalid_estimate"
+    UNSTABLE = "unstable"
+
+
+OUTCOMES: tuple[str, ...] = tuple(o.value for o in Outcome)
+
+# MuJoCo's warnings that it found the state diverged (and, by default, reset it).
+_INSTABILITY_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")
+
+
+def clear_instability_warnings(data) -> None:
+    """Zero the counters of MuJoCo's divergence warnings (before a step is checked)."""
+    import mujoco
+
+    for name in _INSTABILITY_WARNINGS:
+        data.warning[int(getattr(mujoco.mjtWarning, name))].number = 0
+
+
+def instability_warned(data) -> bool:
+    """Whether MuJoCo warned of a diverged state since :func:`clear_instability_warnings`:
+    it then resets ``data`` (time back to 0, bodies at their initial poses) and goes on, so
+    a finite state after the step proves nothing."""
+    import mujoco
+
+    return any(data.warning[int(getattr(mujoco.mjtWarning, name))].number > 0 for name in _INSTABILITY_WARNINGS)
 
 
 @dataclass(frozen=True)
@@ -63,7 +102,7 @@ class GraspExecConfig:
 class GraspTrace:
     """What happened during an attempt (world frame). ``phase_end_time`` maps phase -> time [s]."""
 
-    outcome: str
+    outcome: Outcome
     detail: str = ""
     target_rest_z: float = float("nan")
     target_final_height: float = float("nan")  # above the resting height [m]
@@ -117,12 +156,16 @@ class GraspExecutor:
         """One control step; False when physics diverged."""
         import mujoco
 
+        clear_instability_warnings(self.d)
         mujoco.mj_step(self.m, self.d, nstep=self.nsub)
+        if instability_warned(self.d):
+            return False
         if self.on_control_step is not None:
             self.on_control_step()
         return self.physics_ok()
 
     def physics_ok(self) -> bool:
+        """Finite positions and velocities, all speeds below ``max_speed``."""
         d = self.d
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
             return False
@@ -187,10 +230,10 @@ class GraspExecutor:
         # Heights are those of the centres of mass (``xipos``): an object hanging rotated in the
         # grasp has been lifted even if its model origin swung down.
         heights0 = np.array([d.xipos[b][2] for b in self.body_ids])
-        trace = GraspTrace(outcome="unstable", target_rest_z=float(heights0[target]))
+        trace = GraspTrace(outcome=Outcome.UNSTABLE, target_rest_z=float(heights0[target]))
 
         def unstable(phase: str) -> GraspTrace:
-            trace.outcome, trace.detail = "unstable", f"physics diverged during {phase}"
+            trace.outcome, trace.detail = Outcome.UNSTABLE, f"physics diverged during {phase}"
             trace.sim_time = float(d.time) - t0 if np.isfinite(d.time) else float("nan")
             return trace
 
@@ -223,7 +266,7 @@ class GraspExecutor:
         trace.target_push = float(np.linalg.norm(now.t - rest.t))
         trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, rest.R)))
         if trace.target_push > cfg.push_tolerance or trace.target_tilt > cfg.topple_angle:
-            trace.outcome = "collision"
+            trace.outcome = Outcome.COLLISION
             trace.detail = f"target pushed {trace.target_push * 1e3:.0f} mm, tilted {np.rad2deg(trace.target_tilt):.0f} deg"
             trace.sim_time = float(d.time) - t0
             return trace
@@ -277,14 +320,14 @@ class GraspExecutor:
         touched_end = self._pad_touch()
         lifted = np.array([d.xipos[b][2] for b in self.body_ids]) - heights0 >= cfg.success_height
         if height >= cfg.success_height and target in (touched_end | self._any_gripper_touch()):
-            trace.outcome = "success"
+            trace.outcome = Outcome.SUCCESS
         elif (closed_on_other and not trace.closed_on_target) or any(
                 lifted[k] for k in range(len(lifted)) if k != target):
-            trace.outcome, trace.detail = "wrong_object", f"held {sorted(touched_end - {target})}"
+            trace.outcome, trace.detail = Outcome.WRONG_OBJECT, f"held {sorted(touched_end - {target})}"
         elif ever_held_target:
-            trace.outcome = "slipped"
+            trace.outcome = Outcome.SLIPPED
             trace.detail = f"target {height * 1e3:.0f} mm above rest at the end, held {held_steps}/{steps} hold steps"
         else:
-            trace.outcome = "missed"
+            trace.outcome = Outcome.MISSED
             trace.detail = f"closed to {trace.opening_after_close * 1e3:.0f} mm on nothing"
         return trace

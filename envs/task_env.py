@@ -2,17 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from envs.errors import EnvConfigError
+from envs.errors import ActionError, EnvConfigError
 from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
-from t6d.detection import Detection
+from t6d.detection import Detection, nearest_rotation, pose_problem, select_target_detection
 from t6d.estimators import Estimator, make_estimator
 from t6d.metrics import rotation_error_deg
 
@@ -52,6 +53,11 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     | `R_cam_obj` | (3, 3) | [-1, 1] | rotation, object in camera (projected to SO(3)) | -  |
     | `t_cam_obj` | (3,)   | [-3, 3] | translation, object in camera (OpenCV axes)  | position (m) |
 
+    A malformed action (not a dict, a key missing or unknown, another shape, a non-numeric
+    dtype, ``detected`` not 0/1) raises a ``ValueError`` naming the key. A pose that is
+    non-finite or not within ``t6d.detection.ROTATION_TOLERANCE`` of a rotation is an invalid
+    estimate: the episode ends with ``info["outcome"] == "invalid_estimate"``, nothing executed.
+
     ## Observation Space
     | Key             | Shape        | Dtype   | Meaning                                   | Unit |
     |-----------------|--------------|---------|-------------------------------------------|------|
@@ -75,7 +81,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
     ## Episode End
     Terminates after the single step. ``info["outcome"]`` is one of ``success``, ``missed``,
-    ``wrong_object``, ``slipped``, ``collision``, ``no_detection``, ``unstable`` (physics
+    ``wrong_object``, ``slipped``, ``collision``, ``no_detection``, ``invalid_estimate`` (the
+    pose was non-finite or not a rotation: nothing executed, errors None), ``unstable`` (physics
     diverged -- the attempt ends there, no exception). ``info`` also carries the pose used
     (``T_cam_obj_used``, 4x4, None without a detection), the ground truth (``T_cam_obj_gt``),
     the pose errors (``errors``: ``add``, ``adds`` [m], ``rotation_error_deg`` [deg],
@@ -166,11 +173,10 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         w = self.world
         frame = w.render(full_masks=False)  # visible masks suffice for the ground truth; 2-5x faster
         dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
-        obj_id = w.scene.objects[w.target_k].obj_id
-        cands = [d for d in dets if d.obj_id == obj_id]
-        if not cands:
-            return None
-        T_new = w.scene.T_world_cam @ max(cands, key=lambda d: d.score).T_cam_obj
+        det = select_target_detection(dets, w.scene.objects[w.target_k].obj_id)
+        if det is None or pose_problem(det.T_cam_obj) is not None:
+            return None  # keep going on the last valid estimate
+        T_new = w.scene.T_world_cam @ Pose(nearest_rotation(det.R), det.t)
         T_old = self._T_world_obj_used
         dR = np.deg2rad(rotation_error_deg(T_new.R, T_old.R))
         if np.linalg.norm(T_new.t - T_old.t) <= self.replan_threshold and dR <= self.replan_threshold_rad:
@@ -205,11 +211,11 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
         else:
             dets = detections_from_action(action, w.scene.objects[w.target_k].obj_id)
-        obj_id = w.scene.objects[w.target_k].obj_id
-        cands = [d for d in dets if d.obj_id == obj_id]
-        if cands:
-            self._T_world_obj_used = w.scene.T_world_cam @ max(cands, key=lambda d: d.score).T_cam_obj
-        replan = self._replan if (self.closed_loop_every > 0 and self.estimator is not None and cands) else None
+        det = select_target_detection(dets, w.scene.objects[w.target_k].obj_id)
+        valid = det is not None and pose_problem(det.T_cam_obj) is None
+        if valid:
+            self._T_world_obj_used = w.scene.T_world_cam @ Pose(nearest_rotation(det.R), det.t)
+        replan = self._replan if (self.closed_loop_every > 0 and self.estimator is not None and valid) else None
         grab_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * w.config.execution.control_dt))))
         counter = {"n": 0}
 
@@ -241,27 +247,49 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             self.estimator.close()
 
 
+ACTION_KEYS = ("detected", "R_cam_obj", "t_cam_obj")
+
+
+def _action_array(action, key: str, shape: tuple[int, ...]) -> np.ndarray:
+    """``action[key]`` as a float64 array of ``shape``, or a ``ValueError`` naming the key."""
+    value = np.asarray(action[key])
+    if value.dtype.kind not in "biuf":
+        raise ActionError(f"action[{key!r}] must be a real number array of shape {shape}, found dtype {value.dtype}")
+    if value.shape != shape:
+        raise ActionError(f"action[{key!r}] must have shape {shape}, found {value.shape}")
+    return value.astype(np.float64)
+
+
 def detections_from_action(action, obj_id: int) -> list[Detection]:
-    """The task env's Dict action -> a list with one Detection of ``obj_id`` (or none)."""
+    """The task env's Dict action -> a list with one Detection of ``obj_id`` (or none).
+
+    Raises ``ActionError`` (a ``ValueError``) naming the key for a malformed action: not a
+    mapping, a key missing or unknown, a shape other than the space's, a non-numeric dtype,
+    ``detected`` not 0 or 1. Non-finite or non-rotation poses are not malformed: they reach
+    the attempt, which ends as ``invalid_estimate`` (``t6d.detection.pose_problem``)."""
     if isinstance(action, (list, tuple)) and all(isinstance(d, Detection) for d in action):
         return list(action)
-    if not int(np.asarray(action["detected"])):
+    if not isinstance(action, Mapping):
+        raise ActionError(f"the action must be a dict with keys {ACTION_KEYS} (or a list of Detections), "
+                          f"found {type(action).__name__}")
+    missing = [k for k in ACTION_KEYS if k not in action]
+    unknown = sorted(str(k) for k in action if k not in ACTION_KEYS)
+    if missing or unknown:
+        raise ActionError(f"the action must have exactly the keys {ACTION_KEYS}; missing {missing}, unknown {unknown}")
+    detected = _action_array(action, "detected", ())
+    if detected not in (0.0, 1.0):
+        raise ActionError(f"action['detected'] must be 0 or 1, found {detected}")
+    R = _action_array(action, "R_cam_obj", (3, 3))
+    t = _action_array(action, "t_cam_obj", (3,))
+    if not detected:
         return []
-    R = np.asarray(action["R_cam_obj"], dtype=np.float64).reshape(3, 3)
-    t = np.asarray(action["t_cam_obj"], dtype=np.float64).reshape(3)
-    return [Detection(int(obj_id), 1.0, Pose(_project(R), t))]
+    return [Detection(int(obj_id), 1.0, Pose(R, t))]
 
 
 def action_from_detections(detections: list[Detection], obj_id: int) -> dict:
-    """The best detection of ``obj_id`` as the task env's Dict action (``detected=0`` if none)."""
-    cands = [d for d in detections if d.obj_id == obj_id]
-    if not cands:
+    """The target's detection (``t6d.detection.select_target_detection``) as the task env's Dict
+    action (``detected=0`` if none)."""
+    d = select_target_detection(detections, obj_id)
+    if d is None:
         return {"detected": 0, "R_cam_obj": np.eye(3), "t_cam_obj": np.zeros(3)}
-    d = max(cands, key=lambda d: d.score)
     return {"detected": 1, "R_cam_obj": d.R.copy(), "t_cam_obj": d.t.copy()}
-
-
-def _project(R: np.ndarray) -> np.ndarray:
-    from envs.world import _orthonormal
-
-    return _orthonormal(R)

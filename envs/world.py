@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from envs.errors import EnvConfigError, GraspSetError
 from envs.gripper import GRIPPER_CHOICES, GripperHandles, resolve_gripper
-from envs.grasping import GraspExecConfig, GraspExecutor, GraspTrace
+from envs.grasping import GraspExecConfig, GraspExecutor, GraspTrace, Outcome
 from envs.grasps import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
 from envs.placement import PlacementConfig, admissible_stable_poses, sample_placement
 from envs.scene import VIEWER_CAMERA, build_grasp_scene
@@ -30,7 +31,7 @@ from sim.pose import Pose
 from sim.render import SceneRenderer
 from sim.scene import Scene, SceneConfig, drop_poses
 from sim.stable_poses import StablePose, center_of_mass, stable_poses
-from t6d.detection import Detection
+from t6d.detection import Detection, nearest_rotation, pose_problem, select_target_detection
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +59,8 @@ class WorldConfig:
         warning), ``"menagerie"`` (or an error) or ``"builtin"``; see ``envs.gripper.resolve_gripper``.
     depth_noise: sensor noise added to every depth image the world renders
         (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
+    prep_cache_size: how many objects' :class:`ObjectPrep` (grasp set, stable poses) a world keeps, least recently used evicted: 32 holds all 21 YCB-Video objects
+        (a benchmark never recomputes one) and bounds a world's memory on larger libraries.
     """
 
     scene: SceneConfig = field(default_factory=lambda: SceneConfig(n_objects=(1, 10)))
@@ -79,6 +82,7 @@ class WorldConfig:
     max_reach_checks: int = 200  # Panda: ranked grasps tried for reachability before giving up
     reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
     depth_noise: DepthNoiseConfig | None = None
+    prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
 
     def __post_init__(self) -> None:
         if self.gripper not in GRIPPER_CHOICES:
@@ -87,6 +91,8 @@ class WorldConfig:
             raise EnvConfigError(f"robot must be '2f85' or 'panda', found {self.robot!r}")
         if self.placement not in ("stable", "clutter"):
             raise EnvConfigError(f"placement must be 'stable' or 'clutter', found {self.placement!r}")
+        if self.prep_cache_size < 1:
+            raise EnvConfigError(f"prep_cache_size must be >= 1, found {self.prep_cache_size}")
         lo, hi = self.n_distractors
         if not 0 <= lo <= hi:
             raise EnvConfigError(f"n_distractors must satisfy 0 <= min <= max, found {self.n_distractors}")
@@ -119,7 +125,7 @@ class GraspWorld:
         self.library = library
         self.config = config or WorldConfig()
         self.gripper = resolve_gripper(self.config.gripper, self.config.menagerie_path)
-        self._prep: dict[int, ObjectPrep] = {}
+        self._prep: OrderedDict[int, ObjectPrep] = OrderedDict()  # LRU, config.prep_cache_size entries
         self.scene: Scene | None = None
         self.renderer: SceneRenderer | None = None
         self._viewer = None
@@ -129,7 +135,11 @@ class GraspWorld:
 
     # -- objects ------------------------------------------------------------------------
     def prep(self, obj_id: int) -> ObjectPrep:
-        if obj_id not in self._prep:
+        """The object's grasp set, centre of mass and stable poses, computed on first use and
+        kept in an LRU of ``config.prep_cache_size`` objects."""
+        if obj_id in self._prep:
+            self._prep.move_to_end(obj_id)
+        else:
             obj = self.library.by_id(obj_id)
             com = center_of_mass(obj, self.config.scene.collision)
             try:
@@ -143,6 +153,8 @@ class GraspWorld:
             adm = admissible_stable_poses(obj, gs, com, pc, self.config.rank, frequent) if gs is not None else []
             poses = adm or frequent or every
             self._prep[obj_id] = ObjectPrep(gs, com, poses, bool(adm))
+            while len(self._prep) > self.config.prep_cache_size:
+                self._prep.popitem(last=False)
         return self._prep[obj_id]
 
     # -- scene --------------------------------------------------------------------------
@@ -285,7 +297,9 @@ class GraspWorld:
 
     def attempt(self, detections: list[Detection], on_control_step=None, replan=None,
                 replan_every: int | None = None) -> dict[str, Any]:
-        """Pick the target's best detection, plan from it, execute, classify; the info dict."""
+        """Pick the target's detection (``t6d.detection.select_target_detection``), plan from it,
+        execute, classify; the info dict. An estimate that is not a usable pose
+        (``t6d.detection.pose_problem``) ends as ``invalid_estimate`` with its errors as misses."""
         from t6d import metrics
 
         scene, k = self.scene, self.target_k
@@ -295,18 +309,23 @@ class GraspWorld:
         info: dict[str, Any] = {"target_obj_id": obj.obj_id, "target_name": obj.name,
                                 "T_cam_obj_gt": T_cam_gt.as_matrix(), "T_cam_obj_used": None,
                                 "n_detections": len(detections), **{k2: v for k2, v in self.placement_info.items()}}
-        cands = [d for d in detections if d.obj_id == obj.obj_id]
+        det = select_target_detection(detections, obj.obj_id)
         errs = dict(add=float("nan"), adds=float("nan"), rotation_error_deg=float("nan"),
-                    translation_error=float("nan"))
-        if not cands:
-            info.update(outcome="no_detection", detail="the estimator returned no pose for the target",
-                        errors=errs, n_feasible_grasps=0, grasp_width=float("nan"),
-                        T_world_grasp=None, sim_time=0.0, target_final_height=0.0)
+                    translation_error=float("nan"))  # misses: None in the info, inf in the AUCs
+        miss = dict(errors=errs, n_feasible_grasps=0, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
+                    target_final_height=0.0)
+        if det is None:
+            info.update(outcome=Outcome.NO_DETECTION.value, detail="the estimator returned no pose for the target",
+                        **miss)
             return nan_to_none(info)
-        det = max(cands, key=lambda d: d.score)
-        T_est = Pose(_orthonormal(det.T_cam_obj.R), det.T_cam_obj.t)
-        info["T_cam_obj_used"] = T_est.as_matrix()
         info["score"] = float(det.score)
+        problem = pose_problem(det.T_cam_obj)
+        if problem is not None:
+            log.info("invalid estimate of object %d: %s; nothing executed", obj.obj_id, problem)
+            info.update(outcome=Outcome.INVALID_ESTIMATE.value, detail=f"invalid estimate: {problem}", **miss)
+            return nan_to_none(info)
+        T_est = Pose(nearest_rotation(det.T_cam_obj.R), det.T_cam_obj.t)
+        info["T_cam_obj_used"] = T_est.as_matrix()
         pts = obj.points
         errs = dict(add=metrics.add(T_est.R, T_est.t, T_cam_gt.R, T_cam_gt.t, pts),
                     adds=metrics.adds(T_est.R, T_est.t, T_cam_gt.R, T_cam_gt.t, pts),
@@ -316,7 +335,7 @@ class GraspWorld:
         idx, R, t, _ = self.plan(T_world_cam @ T_est)
         info["n_feasible_grasps"] = int(len(idx))
         if len(idx) == 0:
-            info.update(outcome="missed", detail="no feasible grasp for the estimated pose (nothing closed)",
+            info.update(outcome=Outcome.MISSED.value, detail="no feasible grasp for the estimated pose (nothing closed)",
                         grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0, target_final_height=0.0)
             return nan_to_none(info)
         prep = self.prep(obj.obj_id)
@@ -329,7 +348,7 @@ class GraspWorld:
         ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
                            exec_cfg, on_control_step=on_control_step)
         trace: GraspTrace = ex.run(k, T_grasp, replan=replan)
-        info.update(outcome=trace.outcome, detail=trace.detail, sim_time=trace.sim_time,
+        info.update(outcome=Outcome(trace.outcome).value, detail=trace.detail, sim_time=trace.sim_time,
                     target_final_height=trace.target_final_height, target_push=trace.target_push,
                     closed_on_target=trace.closed_on_target, n_replans=trace.n_replans,
                     T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None)
@@ -357,16 +376,6 @@ def nan_to_none(info: dict[str, Any]) -> dict[str, Any]:
             v = None
         out[k] = v
     return out
-
-
-def _orthonormal(R: np.ndarray) -> np.ndarray:
-    """The rotation closest to ``R`` (SVD projection; estimates may be slightly off SO(3))."""
-    R = np.asarray(R, dtype=np.float64)
-    if not np.all(np.isfinite(R)):
-        return np.eye(3)
-    U, _, Vt = np.linalg.svd(R)
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
-    return U @ D @ Vt
 
 
 __all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "DEFAULT_FORCE_LIMIT", "choose_target"]

@@ -1,12 +1,24 @@
-"""What every pose estimator returns: one ``Detection`` per object it found in an image."""
+"""What every pose estimator returns: one ``Detection`` per object it found in an image, the
+one rule that picks the detection a grasp is planned from, and the check that an estimated
+pose is usable at all."""
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
 from sim.pose import Pose
+
+# An estimated rotation is accepted when ||R^T R - I||_F <= ROTATION_TOLERANCE and det(R) > 0;
+# it is then projected onto SO(3) (SVD). 1e-2 admits a rotation printed with 4 decimals or
+# stored as float16, and refuses anything a projection would change visibly (a matrix 1 %
+# off orthonormal moves a point 10 cm away by ~1 mm).
+ROTATION_TOLERANCE = 1e-2
+# [m] an estimate farther than this from the camera is not a pose of a graspable object.
+MAX_TRANSLATION = 100.0
 
 
 @dataclass(frozen=True)
@@ -26,3 +38,43 @@ class Detection:
     @property
     def t(self) -> np.ndarray:
         return self.T_cam_obj.t
+
+
+def select_target_detection(detections: Iterable[Detection], obj_id: int) -> Detection | None:
+    """The detection of ``obj_id`` with the highest score (the first among equal scores; a NaN
+    score ranks below every number), or None when there is none. The one place that decides
+    which estimate a grasp is planned from."""
+    best, best_score = None, -math.inf
+    for d in detections:
+        if d.obj_id != obj_id:
+            continue
+        score = float(d.score) if np.isfinite(d.score) else -math.inf
+        if best is None or score > best_score:
+            best, best_score = d, score
+    return best
+
+
+def pose_problem(T_cam_obj: Pose) -> str | None:
+    """Why ``T_cam_obj`` is not a usable estimate (non-finite, not close to a rotation, see
+    :data:`ROTATION_TOLERANCE`, or farther than :data:`MAX_TRANSLATION`), or None when it is."""
+    R, t = T_cam_obj.R, T_cam_obj.t
+    if not np.all(np.isfinite(t)):
+        return f"non-finite translation {np.array2string(t, precision=4)}"
+    if not np.all(np.isfinite(R)):
+        return "non-finite rotation"
+    if float(np.linalg.norm(t)) > MAX_TRANSLATION:
+        return f"translation {np.linalg.norm(t):.3g} m from the camera (more than {MAX_TRANSLATION:g} m)"
+    off = float(np.linalg.norm(R.T @ R - np.eye(3)))
+    if off > ROTATION_TOLERANCE:
+        return f"rotation not orthonormal: ||R^T R - I|| = {off:.3g} > {ROTATION_TOLERANCE:g}"
+    if np.linalg.det(R) <= 0:
+        return "rotation is a reflection (det(R) < 0)"
+    return None
+
+
+def nearest_rotation(R: np.ndarray) -> np.ndarray:
+    """The rotation closest to ``R`` (3, 3) in the Frobenius norm (SVD projection): cleans
+    the rounding of a valid estimate (:func:`pose_problem` is None), changes nothing else."""
+    U, _, Vt = np.linalg.svd(np.asarray(R, dtype=np.float64))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    return U @ D @ Vt

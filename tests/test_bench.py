@@ -191,3 +191,23 @@ def test_t6d_bench_robot_panda_without_menagerie_says_what_to_set_in_one_line(tm
     assert main(["bench", "--robot", "panda", "--out", str(tmp_path), "--objects", "4", "--seeds", "1"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "MENAGERIE_ROOT" in err and "Traceback" not in err
+
+
+def test_a_nan_estimator_finishes_the_run_and_the_report_counts_invalid_estimates(tmp_path, capsys):
+    """Issue #14: ``t6d bench --estimator noisy --noise nan,0`` used to abort on scipy's "data must
+    be finite"; now each such episode is an ``invalid_estimate`` scored as a miss, and a rerun resumes."""
+    from t6d.cli import main
+
+    out = tmp_path / "nan"
+    argv = ["bench", "--out", str(out), "--objects", "4", "--seeds", "1", "--workers", "1", "--estimator", "noisy",
+            "--noise", "nan,0", "--depth-noise", "off", "--no-progress"]
+    assert main(argv) == 0
+    records = read_records(out)
+    broken = [r for r in records if r["kind"] == "noisy"]
+    assert len(records) == 2 and len(broken) == 1
+    assert broken[0]["outcome"] == "invalid_estimate" and broken[0]["add"] is None and not broken[0]["success"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["noise tnanmm r0deg"]["outcomes"] == {"invalid_estimate": 1}
+    assert summary["noise tnanmm r0deg"]["auc_adds"] == 0.0
+    assert "invalid_estimate" in (out / "report.md").read_text()
+    assert main(argv) == 0 and len(read_records(out)) == 2  # the rerun resumes: nothing to redo

@@ -90,3 +90,38 @@ def test_a_scripted_low_level_grasp_earns_the_reward(standin_library):
             break
     assert terminated and rewards[-1] == 1.0 and info["is_success"]
     env.close()
+
+
+@pytest.mark.parametrize("action, words", [
+    (np.full(7, np.nan, np.float32), "finite"),
+    (np.array([0, 0, np.inf, 0, 0, 0, 0], np.float32), "finite"),
+    (np.zeros(6, np.float32), "Expected (7,)"),
+    (np.zeros((1, 7), np.float32), "Expected (7,)"),
+    (np.array(["a"] * 7), "dtype"),
+])
+def test_a_non_finite_or_malformed_action_raises_a_value_error(standin_library, action, words):
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+                   image_obs=False)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=__import__("re").escape(words)):
+        env.step(action)
+    env.close()
+
+
+def test_a_mujoco_instability_warning_ends_the_episode_as_unstable(standin_library):
+    """MuJoCo resets a diverged state itself (time 0, finite again): the env must not go on."""
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+                   image_obs=False)
+    env.reset(seed=0)
+    env.step(np.zeros(7, np.float32))
+    d = env.unwrapped.world.scene.data
+    d.qvel[:] = 1e12  # beyond MuJoCo's mjMAXVAL: it warns (BADQVEL) and resets
+    obs, reward, terminated, truncated, info = env.step(np.zeros(7, np.float32))
+    assert terminated and not truncated and reward == 0.0 and info["outcome"] == "unstable"
+    assert env.observation_space.contains(obs) and np.all(np.isfinite(obs["gripper_pose"]))
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(7, np.float32))
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(np.zeros(7, np.float32))
+    assert not terminated and info["outcome"] == "running"
+    env.close()

@@ -94,6 +94,69 @@ def test_a_far_off_pose_fails_and_the_outcome_is_one_of_the_classes(standin_libr
     env.close()
 
 
+def _gt_action(env):
+    w = env.unwrapped.world
+    T = w.scene.T_world_cam.inverse() @ w.T_world_target_rest
+    return {"detected": 1, "R_cam_obj": T.R.copy(), "t_cam_obj": T.t.copy()}
+
+
+@pytest.mark.parametrize("key, value", [
+    ("t_cam_obj", np.array([np.nan, 0.0, 0.8])), ("t_cam_obj", np.array([0.0, np.inf, 0.8])),
+    ("R_cam_obj", np.full((3, 3), np.nan)), ("R_cam_obj", np.zeros((3, 3))),
+    ("R_cam_obj", np.diag([1.0, 1.0, 0.0])),  # rank-deficient
+])
+def test_a_non_finite_or_non_rotation_pose_ends_as_invalid_estimate_and_scores_as_a_miss(standin_library, key,
+                                                                                         value):
+    env = _make(standin_library, estimator=None)
+    env.reset(seed=0)
+    action = {**_gt_action(env), key: value}
+    _, reward, terminated, truncated, info = env.step(action)
+    assert terminated and not truncated and reward == 0.0
+    assert info["outcome"] == "invalid_estimate" and "invalid estimate" in info["detail"]
+    assert all(v is None for v in info["errors"].values()) and info["T_world_grasp"] is None
+    env.close()
+
+
+def test_an_estimator_returning_nan_gives_invalid_estimate_not_an_exception(standin_library):
+    from sim.pose import Pose
+    from t6d.detection import Detection
+    from t6d.estimators import Estimator
+
+    class Broken(Estimator):
+        def estimate(self, rgb, depth, K):
+            return [Detection(SOUP, 0.9, Pose(np.eye(3), [np.nan, 0.0, 0.7]))]
+
+    env = _make(standin_library, estimator=Broken(), closed_loop_every=5)
+    env.reset(seed=0)
+    _, reward, terminated, _, info = env.step(0)
+    assert terminated and reward == 0.0 and info["outcome"] == "invalid_estimate"
+    env.close()
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"detected": np.nan}, "'detected'"),
+    ({"detected": 3}, "'detected'"),
+    ({"R_cam_obj": np.eye(4)}, "'R_cam_obj'"),
+    ({"R_cam_obj": np.eye(3).ravel()}, "'R_cam_obj'"),
+    ({"t_cam_obj": np.zeros(2)}, "'t_cam_obj'"),
+    ({"t_cam_obj": np.array(["a", "b", "c"])}, "'t_cam_obj'"),
+    ({"t_cam_obj": None}, "'t_cam_obj'"),
+    ({"score": 1.0}, "unknown ['score']"),
+])
+def test_a_malformed_action_raises_a_value_error_naming_the_key(standin_library, change, words):
+    env = _make(standin_library, estimator=None)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=__import__("re").escape(words)):
+        env.step({**_gt_action(env), **change})
+    action = _gt_action(env)
+    del action["t_cam_obj"]
+    with pytest.raises(ValueError, match=r"missing \['t_cam_obj'\]"):
+        env.step(action)
+    with pytest.raises(ValueError, match="must be a dict"):
+        env.step(np.zeros(3))
+    env.close()
+
+
 def test_diverging_physics_ends_with_unstable_not_an_exception(standin_library):
     cfg = WorldConfig(grasp_set=FAST.grasp_set, execution=GraspExecConfig(max_speed=1e-3))
     env = _make(standin_library, config=cfg)
