@@ -10,27 +10,33 @@ levels, 2 seeds. The gripper is Menagerie's 2F-85 when found, else the built-in 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
+
+from envs.bench_grid import BENCH_SEED_LIMIT
+from t6d.cli_args import finite_float, int_range, positive_int, writable_folder
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default="runs/bench", help="output folder (a rerun resumes it)")
     parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")
-    parser.add_argument("--seeds", type=int, default=2, help="seeds 0 .. N-1 per (estimator, object)")
-    parser.add_argument("--seed-offset", type=int, default=0, help="first seed")
+    parser.add_argument("--seeds", type=positive_int, default=2, help="seeds 0 .. N-1 per (estimator, object)")
+    parser.add_argument("--seed-offset", type=int_range(0, BENCH_SEED_LIMIT), default=0,
+                        help=f"first seed (seeds lie in [0, {BENCH_SEED_LIMIT}))")
     parser.add_argument("--estimator", default="oracle,noisy",
                         help="comma-separated: oracle, noisy (the noise sweep), t6d (--checkpoint, else the shipped "
                              "one when it knows the objects); any of them + '+depth' (refined on the depth image, "
                              "t6d.refine_depth) or '+depth_box' (the refiner from the detection box alone)")
-    parser.add_argument("--noise", default="quick",
+    parser.add_argument("--noise", type=noise_levels, default="quick",
                         help="'quick' (3 levels), 'full' (11: translation and rotation alone and combined), "
-                             "or 't_mm,r_deg;t_mm,r_deg'")
+                             "or 't_mm,r_deg;t_mm,r_deg' (sigmas >= 0; 'nan' makes a deliberately broken estimator "
+                             "whose poses are NaN, to test that invalid estimates are counted)")
     parser.add_argument("--checkpoint", help="T6D-Direct checkpoint for the t6d estimator (default: the shipped one)")
     parser.add_argument("--depth-noise", choices=["kinect", "off"], default="kinect",
                         help="depth-sensor noise on the estimator's depth images (sim.depth_noise; part of the "
                              "episode key): a Kinect-like sensor (default) or exact rendered depth")
-    parser.add_argument("--score-threshold", type=float, default=0.5,
+    parser.add_argument("--score-threshold", type=finite_float(0.0), default=0.5,
                         help="the t6d estimator keeps detections with at least this class probability")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
     parser.add_argument("--robot", choices=["2f85", "panda"], default="2f85",
@@ -39,24 +45,38 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--gripper", choices=["auto", "menagerie", "builtin"], default="auto",
                         help="Menagerie's Robotiq 2F-85 ('auto': when MENAGERIE_ROOT or the mujoco_menagerie "
                              "package has it, else the built-in parallel jaw) or the built-in gripper")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes (local backend)")
+    parser.add_argument("--workers", type=positive_int, default=2, help="worker processes (local backend)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local")
     parser.add_argument("--ray-address", help="join this Ray cluster (default: a local instance)")
     parser.add_argument("--device", default="cpu", help="torch device of the t6d estimator")
     parser.add_argument("--no-progress", action="store_true")
 
 
-def noise_levels(text: str):
+def noise_levels(text: str) -> tuple[tuple[float, float], ...]:
+    """``--noise``: ``quick``, ``full`` or ``t_mm,r_deg;...`` -> the noise levels, or an
+    ``argparse.ArgumentTypeError`` saying what is wrong (argparse prints it in one line)."""
     from envs.bench_grid import DEFAULT_NOISE_LEVELS, QUICK_NOISE_LEVELS
 
     if text == "quick":
         return QUICK_NOISE_LEVELS
     if text == "full":
         return DEFAULT_NOISE_LEVELS
-    try:
-        return tuple(tuple(float(v) for v in level.split(",")) for level in text.split(";") if level)
-    except ValueError:
-        raise SystemExit(f"t6d bench: --noise must be quick, full or 't_mm,r_deg;...', found {text!r}") from None
+    levels = []
+    for level in (part for part in text.split(";") if part.strip()):
+        values = level.split(",")
+        try:
+            sigmas = tuple(float(v) for v in values)
+        except ValueError:
+            sigmas = ()
+        if len(sigmas) != 2:
+            raise argparse.ArgumentTypeError(f"each level is 't_mm,r_deg' (two numbers), found {level!r}; "
+                                             "or use quick or full")
+        if any(math.isinf(v) or v < 0 for v in sigmas):
+            raise argparse.ArgumentTypeError(f"noise sigmas must be finite and >= 0 (or nan), found {level!r}")
+        levels.append(sigmas)
+    if not levels:
+        raise argparse.ArgumentTypeError(f"expected quick, full or 't_mm,r_deg;...', found {text!r}")
+    return tuple(levels)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -67,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.errors import SimError
     from t6d.errors import T6DError
 
+    writable_folder(args.out)
     names = [k.strip() for k in args.estimator.split(",") if k.strip()]
     bases = {n.partition("+")[0] for n in names}
     unknown = [n for n in names if n.partition("+")[0] not in ("oracle", "noisy", "t6d")
@@ -96,8 +117,12 @@ def run(args: argparse.Namespace) -> int:
                 checkpoint = str(shipped_checkpoint_for({i: library.by_id(i).name for i in obj_ids}))
                 print(f"t6d: the shipped checkpoint {checkpoint}")
         # The oracle is the reference every other estimator is read against: always on the same seeds.
-        estimators = estimator_specs(noise_levels(args.noise) if "noisy" in bases else (), checkpoint=checkpoint,
+        estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
                                      score_threshold=args.score_threshold, names=tuple(names))
+        if args.seed_offset + args.seeds > BENCH_SEED_LIMIT:
+            print(f"t6d bench: seeds {args.seed_offset} .. {args.seed_offset + args.seeds - 1} pass the benchmark's "
+                  f"limit {BENCH_SEED_LIMIT - 1} (larger seeds are training data's)", file=sys.stderr)
+            return 2
         seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
         specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise)
         from envs.gripper import resolve_gripper

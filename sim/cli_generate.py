@@ -5,18 +5,20 @@ from __future__ import annotations
 import argparse
 import os
 
+from t6d.cli_args import non_negative_int, positive_int, writable_folder
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output dataset folder (created; reruns resume it)")
-    parser.add_argument("--scenes", type=int, default=10, help="number of scenes")
-    parser.add_argument("--images-per-scene", type=int, default=10, help="camera viewpoints per scene")
-    parser.add_argument("--workers", type=int, default=1, help="processes, each rendering its own scenes")
-    parser.add_argument("--seed", type=int, default=0, help="run seed; scene i uses SeedSequence([seed, i])")
+    parser.add_argument("--scenes", type=non_negative_int, default=10, help="number of scenes")
+    parser.add_argument("--images-per-scene", type=positive_int, default=10, help="camera viewpoints per scene")
+    parser.add_argument("--workers", type=positive_int, default=1, help="processes, each rendering its own scenes")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="run seed; scene i uses SeedSequence([seed, i])")
     parser.add_argument("--split", default="train_synt", help="BOP split folder name")
     parser.add_argument("--models-dir", default=None,
                         help="object models folder (default: $T6D_MODELS_DIR; unset: primitive stand-ins)")
-    parser.add_argument("--min-objects", type=int, default=1, help="fewest objects per scene")
-    parser.add_argument("--max-objects", type=int, default=10, help="most objects per scene")
+    parser.add_argument("--min-objects", type=positive_int, default=1, help="fewest objects per scene")
+    parser.add_argument("--max-objects", type=positive_int, default=10, help="most objects per scene")
     parser.add_argument("--no-shadows", action="store_true", help="no shadow-casting lights (faster)")
     parser.add_argument("--mode", choices=["clutter", "bench"], default="clutter",
                         help="clutter: 1-10 objects dropped and settled; bench: the grasp benchmark's own scenes "
@@ -44,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from sim.scene import SceneConfig
 
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    writable_folder(args.out)
     models_dir = args.models_dir or os.environ.get(MODELS_ENV_VAR) or None
     try:
         render_fn, obj_ids = render_scene, ()

@@ -26,8 +26,16 @@ VERBS: dict[str, tuple[str, str]] = {
 }
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """Reports a bad argument in one line on stderr (argparse's own message, no usage block),
+    exit status 2; the verbs' sub-parsers inherit it."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="t6d",
         description="t6d-grasp: 6D pose estimation (T6D-Direct) scored by ADD/ADD-S/AUC "
         "and by whether the grasp it drives lifts the object.",
@@ -51,7 +59,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.verb is None:
         parser.print_help()
         return 0
-    return int(args.func(args) or 0)
+    try:
+        return int(args.func(args) or 0)
+    except OSError as e:
+        path = user_path_of(e, args)
+        if path is None:
+            raise  # not about a path the user gave: a bug to see in full
+        print(f"t6d {args.verb}: {e.strerror or e}: {path}", file=sys.stderr)
+        return 2
+
+
+def user_path_of(error: OSError, args: argparse.Namespace) -> str | None:
+    """The path of ``error`` when it is one the user gave on the command line (an argument's
+    value) or lies inside one, else None: an ``OSError`` on any other path (a cache, the
+    package's own files) is a bug of the project's and is not turned into a one-liner."""
+    from pathlib import Path
+
+    given = [Path(v).absolute() for v in vars(args).values() if isinstance(v, str) and v and "\0" not in v]
+    for name in (error.filename, error.filename2):
+        if not isinstance(name, (str, os.PathLike)):
+            continue
+        path = Path(os.fsdecode(name)).absolute()
+        if any(path == g or g in path.parents for g in given):
+            return str(name)
+    return None
 
 
 if __name__ == "__main__":

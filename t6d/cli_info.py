@@ -6,14 +6,16 @@ import argparse
 import json
 import time
 
+from t6d.cli_args import positive_int
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backbone", default="resnet50", choices=["resnet18", "resnet34", "resnet50"])
-    parser.add_argument("--num-classes", type=int, default=21, help="object classes, without 'no object'")
-    parser.add_argument("--height", type=int, default=480, help="input height for the timed forward [px]")
-    parser.add_argument("--width", type=int, default=640, help="input width for the timed forward [px]")
+    parser.add_argument("--num-classes", type=positive_int, default=21, help="object classes, without 'no object'")
+    parser.add_argument("--height", type=positive_int, default=480, help="input height for the timed forward [px]")
+    parser.add_argument("--width", type=positive_int, default=640, help="input width for the timed forward [px]")
     parser.add_argument("--device", default="cpu", help="torch device, e.g. cpu or cuda")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's)")
+    parser.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads (default: torch's)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,6 +11,8 @@ import dataclasses
 import json
 import sys
 
+from t6d.cli_args import non_negative_int, positive_int, writable_folder
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", required=True, help="BOP dataset root (with camera.json, models/, the splits)")
@@ -21,12 +23,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="JSON file of TrainConfig fields, applied over the preset")
     parser.add_argument("--train-split", help="default train_synt")
     parser.add_argument("--val-split", help="held-out split to validate on")
-    parser.add_argument("--val-scenes", type=int, help="hold out this many of the last training scenes instead")
+    parser.add_argument("--val-scenes", type=non_negative_int, help="hold out this many of the last training scenes instead")
     parser.add_argument("--objects", help="comma-separated BOP object ids (default: all in the dataset)")
-    parser.add_argument("--iterations", type=int)
-    parser.add_argument("--lr-drop", type=int, help="iteration from which the lr is x 0.1")
-    parser.add_argument("--batch-size", type=int, help="global batch")
-    parser.add_argument("--micro-batch", type=int, help="images per forward pass (gradient accumulation)")
+    parser.add_argument("--iterations", type=positive_int)
+    parser.add_argument("--lr-drop", type=non_negative_int, help="iteration from which the lr is x 0.1")
+    parser.add_argument("--batch-size", type=positive_int, help="global batch")
+    parser.add_argument("--micro-batch", type=positive_int, help="images per forward pass (gradient accumulation)")
     parser.add_argument("--pose-loss", choices=["disentangled", "point_matching", "ploss"])
     parser.add_argument("--pose-cost", action="store_true", help="add the pose cost to the matching (ablation)")
     parser.add_argument("--allocentric", action="store_true", help="regress allocentric rotations (ablation)")
@@ -35,25 +37,37 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--init-detr", help="DETR checkpoint to initialise from (e.g. detr-r50-e632da11.pth)")
     parser.add_argument("--init-imagenet", help="torchvision ImageNet ResNet state dict for the backbone")
     parser.add_argument("--init-model", help="a T6D-Direct checkpoint to start from")
-    parser.add_argument("--pretrain-iterations", type=int,
+    parser.add_argument("--pretrain-iterations", type=non_negative_int,
                         help="first train the backbone on per-cell segmentation of the training masks for this "
                              "many iterations (no pretrained weights at hand; the cpu preset's default)")
-    parser.add_argument("--workers", type=int, help="data loader processes")
-    parser.add_argument("--checkpoint-every", type=int)
-    parser.add_argument("--val-every", type=int)
-    parser.add_argument("--seed", type=int)
+    parser.add_argument("--workers", type=non_negative_int, help="data loader processes")
+    parser.add_argument("--checkpoint-every", type=positive_int)
+    parser.add_argument("--val-every", type=positive_int)
+    parser.add_argument("--seed", type=non_negative_int)
     parser.add_argument("--resume", action="store_true", help="continue the run in --out exactly where it stopped")
     parser.add_argument("--device", default="cpu", help="cpu or cuda")
-    parser.add_argument("--threads", type=int, help="torch CPU threads")
+    parser.add_argument("--threads", type=positive_int, help="torch CPU threads")
 
 
 def config_from_args(args: argparse.Namespace):
+    """The TrainConfig of the command line; ``ConfigFileError`` for a bad ``--config`` file."""
+    from t6d.errors import ConfigFileError
     from t6d.train import TrainConfig, cpu_config
 
     config = cpu_config() if args.preset == "cpu" else TrainConfig()
     if args.config:
         with open(args.config) as f:
-            config = TrainConfig.from_dict({**config.to_dict(), **json.load(f)})
+            try:
+                overrides = json.load(f)
+            except json.JSONDecodeError as e:
+                raise ConfigFileError(f"--config {args.config}: not valid JSON: {e}") from None
+        if not isinstance(overrides, dict):
+            raise ConfigFileError(f"--config {args.config}: expected a JSON object of TrainConfig fields, "
+                                  f"found {type(overrides).__name__}")
+        try:
+            config = TrainConfig.from_dict({**config.to_dict(), **overrides})
+        except (TypeError, ValueError) as e:
+            raise ConfigFileError(f"--config {args.config}: {e}") from None
     fields = {"data": args.data, "train_split": args.train_split, "val_split": args.val_split,
               "val_scenes": args.val_scenes, "iterations": args.iterations, "lr_drop": args.lr_drop,
               "batch_size": args.batch_size, "micro_batch": args.micro_batch, "pose_loss": args.pose_loss,
@@ -85,10 +99,11 @@ def run(args: argparse.Namespace) -> int:
     from t6d.train import train
 
     logging.basicConfig(level=logging.INFO, format="%(message)s")
+    writable_folder(args.out)
     if args.threads:
         torch.set_num_threads(args.threads)
-    config = config_from_args(args)
     try:
+        config = config_from_args(args)
         final = train(config, args.out, device=args.device, resume=args.resume)
     except (T6DError, SimError) as e:
         print(f"t6d train: {e}", file=sys.stderr)

@@ -11,3 +11,7 @@ class CheckpointError(T6DError):
 
 class ConfigMismatchError(CheckpointError):
     """A checkpoint was saved with a model configuration that differs from the one asked for."""
+
+
+class ConfigFileError(T6DError):
+    """A configuration file given on the command line is not valid JSON or has unknown fields."""
