@@ -11,6 +11,7 @@ from gymnasium import spaces
 from envs.errors import ActionError, EnvConfigError
 from envs.grasping import Outcome, clear_instability_warnings, instability_warned
 from envs.gripper import CTRL_CLOSED, CTRL_OPEN, MAX_OPENING
+from envs.rl_camera import depth_to_uint8
 from envs.task_env import image_spaces
 from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS, mat_to_quat_wxyz
@@ -46,6 +47,12 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     | `gripper_opening` | (1,)          | float64 | distance between the pads                | position (m) |
     | `contacts`        | (2,)          | int8    | left / right pad touches an object       | -    |
 
+    With ``camera_size=(h, w)`` (learning images, e.g. (128, 128), for RL libraries; the
+    estimator's 640 x 480 camera is unchanged elsewhere): ``rgb`` (h, w, 3) uint8 and ``depth``
+    (h, w, 1) uint8 (0 = no surface, k = k x 2.0 / 255 m, ``envs.rl_camera``) of the same
+    viewpoint and vertical field of view, ``K`` (9,) float64 (row-major, that image's
+    intrinsics); no ``mask``. Stable-Baselines3's ``check_env`` passes it without warnings.
+
     ## Rewards
     ``reward = reward_success``: 1 on the step the target's centre of mass is >= 0.10 m above its
     resting height while a pad touches it, else 0.
@@ -65,7 +72,8 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     ## Arguments
     ``library``, ``target_obj_ids``, ``config`` (``envs.world.WorldConfig``), ``control_dt`` [s],
     ``max_translation`` [m/step], ``max_rotation`` [rad/step], ``image_obs`` (render the scene
-    camera every step), ``include_mask``, ``start_height`` [m], ``render_mode`` (``"rgb_array"``:
+    camera every step), ``include_mask``, ``start_height`` [m], ``camera_size`` ((height, width)
+    [px] of the learning images, None = the estimator's camera), ``render_mode`` (``"rgb_array"``:
     the free viewer camera).
 
     ## Version History
@@ -77,7 +85,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     def __init__(self, library=None, target_obj_ids=None, config: WorldConfig | None = None,
                  control_dt: float = 0.05, max_translation: float = 0.02, max_rotation: float = 0.1,
                  image_obs: bool = True, include_mask: bool = False, start_height: float = 0.25,
-                 render_mode: str | None = None) -> None:
+                 camera_size: tuple[int, int] | None = None, render_mode: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise EnvConfigError(f"render_mode must be 'rgb_array' or None, found {render_mode!r}")
         self.render_mode = render_mode
@@ -92,10 +100,21 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         self.max_translation, self.max_rotation = float(max_translation), float(max_rotation)
         self.image_obs, self.include_mask = image_obs, include_mask
         self.start_height = float(start_height)
-        intr = YCBV_INTRINSICS
-        obs = image_spaces(intr.height, intr.width, include_mask) if image_obs else {}
-        if not image_obs:
-            obs["K"] = spaces.Box(0.0, np.inf, (3, 3), np.float64)
+        self.camera_size = None if camera_size is None else (int(camera_size[0]), int(camera_size[1]))
+        if self.camera_size is not None:
+            if min(self.camera_size) < 1 or len(camera_size) != 2:
+                raise EnvConfigError(f"camera_size must be (height, width) > 0, found {camera_size!r}")
+            if include_mask:
+                raise EnvConfigError("include_mask is not available with camera_size (the learning images)")
+            h, w = self.camera_size
+            obs = {"rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
+                   "depth": spaces.Box(0, 255, (h, w, 1), np.uint8)} if image_obs else {}
+            obs["K"] = spaces.Box(0.0, np.inf, (9,), np.float64)
+        else:
+            intr = YCBV_INTRINSICS
+            obs = image_spaces(intr.height, intr.width, include_mask) if image_obs else {}
+            if not image_obs:
+                obs["K"] = spaces.Box(0.0, np.inf, (3, 3), np.float64)
         obs.update(
             gripper_pose=spaces.Box(-np.inf, np.inf, (7,), np.float64),
             gripper_opening=spaces.Box(0.0, MAX_OPENING, (1,), np.float64),
@@ -106,11 +125,18 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.control_dt))}
         self._T_cmd: Pose | None = None
         self._done = True
+        self._camera = None  # envs.rl_camera.SmallCamera of the scene, with camera_size
 
     def _obs(self) -> dict:
         w = self.world
-        out: dict[str, Any] = {"K": w.scene.intrinsics.K.astype(np.float64)}
-        if self.image_obs:
+        if self._camera is not None:
+            out: dict[str, Any] = {"K": self._camera.intrinsics.K.ravel()}
+            if self.image_obs:
+                out["rgb"] = self._camera.render_rgb()
+                out["depth"] = depth_to_uint8(w.noisy_depth(self._camera.render_depth()))
+        else:
+            out = {"K": w.scene.intrinsics.K.astype(np.float64)}
+        if self.image_obs and self._camera is None:
             out["rgb"] = w.renderer.render_rgb()
             out["depth"] = w.noisy_depth(w.renderer.render_depth()).astype(np.float32)
             if self.include_mask:
@@ -129,8 +155,13 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         target, scene_rng = choose_target(self.np_random, self.target_obj_ids, options)
+        self._close_camera()
         self.world.build(scene_rng, target)
         w = self.world
+        if self.camera_size is not None:
+            from envs.rl_camera import SmallCamera
+
+            self._camera = SmallCamera(w.scene, *self.camera_size)
         start = Pose(np.diag([1.0, -1.0, -1.0]), w.T_world_target_rest.t + np.array([0.0, 0.0, self.start_height]))
         w.handles.teleport(w.scene.model, w.scene.data, start)
         w.scene.data.ctrl[w.handles.actuator] = CTRL_OPEN
@@ -195,5 +226,11 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
             return None
         return self.world.render_viewer()
 
+    def _close_camera(self) -> None:
+        if self._camera is not None:
+            self._camera.close()
+            self._camera = None
+
     def close(self) -> None:
+        self._close_camera()
         self.world.close()
