@@ -47,7 +47,7 @@ def summarise(records: list[dict]) -> dict:
 
     def order(item):  # oracle, then increasing noise, then learned estimators
         r = item[1][0]
-        return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("trans_sigma_mm", 0), r.get("rot_sigma_deg", 0),
+        return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0,
                 item[0])
 
     for (label,), rs in sorted(_by(records, "estimator").items(), key=order):

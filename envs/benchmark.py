@@ -8,6 +8,7 @@ whichever worker runs it.
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from pathlib import Path
@@ -113,7 +114,9 @@ def run_episode(spec: EpisodeSpec) -> dict:
     return {
         "key": spec.key, "estimator": spec.estimator.label, "kind": spec.estimator.kind,
         "refine": spec.estimator.refine, "depth_noise": spec.depth_noise,
-        "trans_sigma_mm": spec.estimator.trans_sigma_mm, "rot_sigma_deg": spec.estimator.rot_sigma_deg,
+        # strict JSON: the deliberately broken 'nan' noise level is recorded as null (its label says nan)
+        "trans_sigma_mm": _finite_or_none(spec.estimator.trans_sigma_mm),
+        "rot_sigma_deg": _finite_or_none(spec.estimator.rot_sigma_deg),
         "robot": _WORKER.get("robot", "2f85"), "gripper": task.world.gripper.label, "obj_id": spec.obj_id,
         "object": obj.name, "seed": spec.seed, "symmetric": bool(obj.symmetric),
         "score": info.get("score"), "add": add, "adds": adds, "add_s": adds if obj.symmetric else add,
@@ -122,6 +125,10 @@ def run_episode(spec: EpisodeSpec) -> dict:
         "outcome": info["outcome"], "success": bool(reward > 0), "estimate_time": round(timed.seconds, 4),
         "wall_time": round(wall, 3),
     }
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None
 
 
 def available_objects(models_dir: str | None = None) -> list[int]:

@@ -78,6 +78,8 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
 
     ## Version History
     - v0: initial version.
+    - v0, issue #14: non-finite actions raise ``ValueError``; a MuJoCo divergence warning ends the
+      episode as ``unstable``; the ``camera_size`` option; ``make_vec`` uses forkserver workers.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}

@@ -105,6 +105,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
     ## Version History
     - v0: initial version.
+    - v0, issue #14: the ``invalid_estimate`` outcome (a non-finite or non-rotation pose no longer
+      raises); a malformed action raises ``ValueError``; ``make_vec`` uses forkserver workers.
     """
 
     metadata = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 25}

@@ -206,6 +206,7 @@ def test_a_nan_estimator_finishes_the_run_and_the_report_counts_invalid_estimate
     broken = [r for r in records if r["kind"] == "noisy"]
     assert len(records) == 2 and len(broken) == 1
     assert broken[0]["outcome"] == "invalid_estimate" and broken[0]["add"] is None and not broken[0]["success"]
+    assert broken[0]["trans_sigma_mm"] is None and "NaN" not in (out / RECORDS).read_text()  # strict JSON
     summary = json.loads((out / "summary.json").read_text())
     assert summary["noise tnanmm r0deg"]["outcomes"] == {"invalid_estimate": 1}
     assert summary["noise tnanmm r0deg"]["auc_adds"] == 0.0
