@@ -197,6 +197,7 @@ class GraspWorld:
         self.scene, self.target_k = scene, 0
         self.aim_camera(rng)
         self.T_world_target_rest = scene.T_world_obj(0)
+        check_not_forked_after_rendering()
         self.renderer = SceneRenderer(scene, shadows=cfg.shadows)
         # Drawn after everything above, so the scene does not depend on the noise setting.
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
@@ -269,6 +270,7 @@ class GraspWorld:
         import mujoco
 
         if self._viewer is None:
+            check_not_forked_after_rendering()
             self._viewer = mujoco.Renderer(self.scene.model, height=height, width=width)
         self._viewer.update_scene(self.scene.data, camera=VIEWER_CAMERA)
         return self._viewer.render().copy()
@@ -353,6 +355,26 @@ class GraspWorld:
                     closed_on_target=trace.closed_on_target, n_replans=trace.n_replans,
                     T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None)
         return nan_to_none(info)
+
+
+# The process that first made an OpenGL context through a GraspWorld. A forked child inherits
+# this value (and the EGL state, in which its first context hangs for ever); a spawned or
+# forkserver child starts with None.
+_RENDERING_PID: int | None = None
+
+
+def check_not_forked_after_rendering() -> None:
+    """Raise instead of hanging when this process was forked from one that had rendered with
+    EGL (``gymnasium.make_vec(..., vectorization_mode="async")`` forks on Linux); else note
+    that this process renders."""
+    global _RENDERING_PID
+    pid = os.getpid()
+    if _RENDERING_PID not in (None, pid) and os.environ.get("MUJOCO_GL", "egl") == "egl":
+        raise EnvConfigError(
+            f"this process ({pid}) was forked from process {_RENDERING_PID} after it had rendered with EGL, "
+            "where a new OpenGL context hangs: use gymnasium.make_vec(id, num_envs) (forkserver workers, "
+            "envs.vector) or vector_kwargs={'context': 'forkserver'}")
+    _RENDERING_PID = pid
 
 
 def choose_target(np_random: np.random.Generator, target_obj_ids: list[int],

@@ -58,3 +58,32 @@ def test_the_vector_entry_point_refuses_fork():
 
     with pytest.raises(ValueError, match="fork"):
         make_vector_env("t6d/YCBGrasp-v0", 2, context="fork")
+
+
+FORKED = textwrap.dedent("""
+    import os
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import gymnasium as gym
+    import numpy as np
+
+    import envs
+    from envs.grasps import GraspSetConfig
+    from envs.world import WorldConfig
+    from sim.objects import ObjectLibrary
+
+    kw = dict(library=ObjectLibrary.standins(), target_obj_ids=[4], image_obs=False,
+              config=WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500)))
+    env = gym.make("t6d/YCBGrasp-v0", **kw)
+    env.reset(seed=0)  # renders (the scene camera's context)
+    venv = gym.make_vec("t6d/YCBGrasp-v0", num_envs=2, vectorization_mode="async", **kw)  # forks
+    try:
+        venv.reset(seed=[0, 1])
+    except Exception as e:
+        print("REFUSED:", e)
+    venv.close(terminate=True)
+""")
+
+
+def test_an_explicitly_forked_worker_after_rendering_fails_loudly_instead_of_hanging():
+    proc = subprocess.run([sys.executable, "-c", FORKED], capture_output=True, text=True, timeout=300)
+    assert "REFUSED:" in proc.stdout and "forkserver" in proc.stdout, (proc.stdout[-2000:], proc.stderr[-3000:])
