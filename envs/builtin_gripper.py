@@ -77,7 +77,6 @@ PAD_THICKNESS = 0.008  # [m] along x (pad + silicone)
 PAD_SOLREF = (0.004, 1.0)
 PAD_SOLIMP = (0.95, 0.99, 0.001, 0.5, 2.0)
 COUPLING_SOLREF = (0.005, 1.0)  # the left = right equality
-DEFAULT_FORCE_LIMIT = 20.0  # [N] when none is given (the published minimum grip force)
 
 _COLORS = {"housing": [0.15, 0.15, 0.15, 1.0], "finger": [0.55, 0.55, 0.58, 1.0], "pad": [0.05, 0.05, 0.05, 1.0]}
 
@@ -121,11 +120,13 @@ def _finger(parent, side: str, sign: float, damping: float) -> None:
 def mount_builtin_gripper(spec, parent_body, force_limit: float | None = None) -> None:
     """Build the gripper into ``spec`` on ``parent_body`` (mount frame = the parent's frame),
     names prefixed ``gripper/``; ``force_limit`` [N] clips the actuator (None:
-    :data:`DEFAULT_FORCE_LIMIT`). Sets the scene options the pads are tuned with (elliptic
+    ``envs.world.DEFAULT_FORCE_LIMIT``). Sets the scene options the pads are tuned with (elliptic
     friction cones, impratio 10)."""
     import mujoco
 
-    force = DEFAULT_FORCE_LIMIT if force_limit is None else float(force_limit)
+    if force_limit is None:
+        from envs.world import DEFAULT_FORCE_LIMIT as force_limit
+    force = float(force_limit)
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     spec.option.impratio = 10.0
     mount = parent_body.add_body(name=PREFIX + "base_mount", gravcomp=1.0)
