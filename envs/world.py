@@ -38,8 +38,10 @@ log = logging.getLogger(__name__)
 # The tendon actuator's force limit [N]. Menagerie's +-5 N let the 0.6-1.1 kg objects (mustard,
 # drill, bleach) slide out in 8 of 10 probe lifts; with 10 N they held in 10/10, but the
 # pitcher base -- held only by its handle, 81 mm or more off its centre of mass -- swung in
-# the pads (centre of mass 98 mm up after the 150 mm lift, 0/20). 20 N, the real 2F-85's lowest
-# grip force (its range is 20-235 N), holds it.
+# the pads (centre of mass 98 mm up after the 150 mm lift, 0/20); 20 N holds it. This is the
+# limit of the actuator, not the force at the pads: through the 2F-85's linkage Menagerie's model
+# squeezes 67-176 N across the stroke at 20 N (measured on a fixed box), inside the real
+# gripper's published 20-235 N; the built-in gripper's transmission gives 150 N (envs.builtin_gripper).
 DEFAULT_FORCE_LIMIT = 20.0
 
 
