@@ -7,15 +7,17 @@ same over growing injected pose noise (the noise trend).
         --objects 005_tomato_soup_can 006_mustard_bottle 011_banana      # trend: (mm, deg) levels
     MUJOCO_GL=egl python bench/grasp_table.py --seeds 10 --gripper builtin # the built-in gripper
 
-Prints a Markdown table and writes JSON lines (one per episode) to ``--out`` if given. The
-baseline beside it is the Acceptance bar: >= 90 % per object with the oracle.
+Prints a Markdown table. The episodes are ``t6d bench``'s (``envs.benchmark.run_episode``, the
+one way an episode becomes a record, ``envs.bench_record.EpisodeRecord``: ``detail``,
+``admits_grasp``, ``sim_time`` are record fields), run on exact depth; their records go to
+``--out``/records.jsonl (a rerun resumes; default a temporary folder). The baseline beside it
+is the Acceptance bar: >= 90 % per object with the oracle.
 """
 
 from __future__ import annotations
 
 import argparse
 import collections
-import json
 import os
 import sys
 import time
@@ -25,47 +27,16 @@ os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
-def _episodes(args):
-    # Seed-major: parallel workers start on different objects (each grasp set is computed once).
-    return [(name, seed, lvl) for lvl in args.noise for seed in range(args.seeds) for name in args.objects]
+def _specs(args, library):
+    """The grid as benchmark episodes: the oracle for level (0, 0), the noisy oracle otherwise;
+    seed-major, so parallel workers start on different objects."""
+    from envs.bench_grid import EpisodeSpec, EstimatorSpec
 
+    def estimator(t_mm, r_deg):
+        return EstimatorSpec("oracle") if t_mm == 0 and r_deg == 0 else EstimatorSpec("noisy", t_mm, r_deg)
 
-_ENV = {}
-_GRIPPER = {"choice": "auto"}  # set by main(); spawned workers get it through _init
-
-
-def _init(gripper: str) -> None:
-    _GRIPPER["choice"] = gripper
-
-
-def _run(job):
-    import gymnasium as gym
-
-    import envs  # noqa: F401
-    from sim.objects import ObjectLibrary
-    from t6d.estimators import NoisyOracleEstimator, OracleEstimator
-
-    name, seed, (t_mm, r_deg) = job
-    if "env" not in _ENV:
-        lib = ObjectLibrary.from_env()
-        _ENV["lib"] = lib
-        from envs.world import WorldConfig
-
-        _ENV["env"] = gym.make("t6d/YCBGraspTask-v0", library=lib, estimator="oracle",
-                               config=WorldConfig(gripper=_GRIPPER["choice"]))
-        _ENV["gripper"] = _ENV["env"].unwrapped.world.gripper.label
-    env, lib = _ENV["env"], _ENV["lib"]
-    env.unwrapped.estimator = OracleEstimator() if t_mm == 0 and r_deg == 0 else NoisyOracleEstimator(t_mm, r_deg)
-    t0 = time.perf_counter()
-    env.reset(seed=seed, options={"target_obj_id": lib.by_name(name).obj_id})
-    _, reward, _, _, info = env.step(0)
-    e = info.get("errors") or {}
-    return {"object": name, "seed": seed, "trans_sigma_mm": t_mm, "rot_sigma_deg": r_deg,
-            "outcome": info["outcome"], "success": bool(reward), "detail": info.get("detail", ""),
-            "admits_grasp": info.get("placement_admits_grasp"), "add": e.get("add"),
-            "trans_err_mm": None if e.get("translation_error") is None else 1e3 * e["translation_error"],
-            "rot_err_deg": e.get("rotation_error_deg"), "wall": time.perf_counter() - t0,
-            "sim_time": info.get("sim_time"), "gripper": _ENV["gripper"]}
+    return [EpisodeSpec(estimator(*lvl), library.by_name(name).obj_id, seed, "off")
+            for lvl in args.noise for seed in range(args.seeds) for name in args.objects]
 
 
 def main(argv=None) -> int:
@@ -74,31 +45,31 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=20)
     p.add_argument("--noise", nargs="*", default=["0,0"], help="levels 'trans_mm,rot_deg'")
     p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--out", type=Path, default=None, help="JSONL file for the episode records")
+    p.add_argument("--out", type=Path, default=None, help="folder of the episode records (records.jsonl; resumes)")
     p.add_argument("--gripper", choices=["auto", "menagerie", "builtin"], default="auto",
                    help="Menagerie's 2F-85 (auto: when found) or the built-in parallel jaw")
     args = p.parse_args(argv)
     args.noise = [tuple(float(v) for v in lvl.split(",")) for lvl in args.noise]
+    import tempfile
+    from functools import partial
+
+    from envs.bench_runner import run_grid
+    from envs.benchmark import init_worker, run_episode
+    from envs.gripper import resolve_gripper
+    from sim.objects import ObjectLibrary
+
+    library = ObjectLibrary.from_env()
     if args.objects is None:
-        from sim.objects import ObjectLibrary
-
-        args.objects = ObjectLibrary.from_env().names
-    jobs = _episodes(args)
+        args.objects = library.names
+    specs = _specs(args, library)
+    out = args.out or Path(tempfile.mkdtemp(prefix="grasp_table_"))
+    gripper = resolve_gripper(args.gripper).kind
     t0 = time.perf_counter()
-    if args.workers > 1:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(args.workers, initializer=_init, initargs=(args.gripper,)) as pool:
-            records = list(pool.imap(_run, jobs))
-    else:
-        _init(args.gripper)
-        records = [_run(j) for j in jobs]
+    records = run_grid(specs, out, run_episode, workers=args.workers, progress=False,
+                       initializer=partial(init_worker, None, "cpu", 1, "2f85", gripper))
     wall = time.perf_counter() - t0
-    if args.out:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        with open(args.out, "w") as f:
-            for r in records:
-                f.write(json.dumps(r) + "\n")
+    for r in records:  # the table's keys: the oracle is level (0, 0)
+        r["trans_sigma_mm"], r["rot_sigma_deg"] = r["trans_sigma_mm"] or 0.0, r["rot_sigma_deg"] or 0.0
     by = collections.defaultdict(list)
     for r in records:
         by[(r["trans_sigma_mm"], r["rot_sigma_deg"], r["object"])].append(r)

@@ -26,6 +26,11 @@ QUICK_NOISE_LEVELS: tuple[tuple[float, float], ...] = ((10.0, 0.0), (0.0, 10.0),
 
 
 REFINERS = ("", "depth", "depth_box")  # EstimatorSpec.refine: none, t6d.refine_depth pose / box-only mode
+BUILTIN_KINDS = ("oracle", "noisy", "t6d")
+# Estimators named by ``source``: a plug-in (``package.module:factory`` or an entry-point name of
+# ``t6d.estimators.ENTRY_POINT_GROUP``), a replayed BOP results CSV (``bop:PATH``), a served one
+# (``remote:tcp://HOST:PORT``).
+SOURCE_KINDS = ("plugin", "bop", "remote")
 
 
 @dataclass(frozen=True)
@@ -35,7 +40,12 @@ class EstimatorSpec:
     (T6D-Direct from ``checkpoint``, keeping detections whose class probability is at least
     ``score_threshold``). ``refine``: ``"depth"`` wraps it in ``t6d.refine_depth.DepthRefiner``
     (name ``X+depth``), ``"depth_box"`` in its box-only ablation (``X+depth_box``: the refiner
-    uses the detection's box and class, not its pose)."""
+    uses the detection's box and class, not its pose).
+
+    ``plugin``, ``bop``, ``remote`` (:data:`SOURCE_KINDS`): the estimator named by ``source``
+    (an import path ``package.module:factory`` or a registered name, a results CSV, a server
+    address); ``args``: a plug-in factory's ``key=value`` keyword arguments; ``display``: the
+    plug-in's ``name`` attribute when it has one (the label; else ``source``)."""
 
     kind: str
     trans_sigma_mm: float = 0.0
@@ -43,10 +53,17 @@ class EstimatorSpec:
     checkpoint: str = ""
     score_threshold: float = 0.5
     refine: str = ""
+    source: str = ""
+    args: tuple[str, ...] = ()
+    display: str = ""
 
     def __post_init__(self) -> None:
-        if self.kind not in ("oracle", "noisy", "t6d"):
-            raise ValueError(f"estimator kind must be oracle, noisy or t6d, found {self.kind!r}")
+        object.__setattr__(self, "args", tuple(self.args))  # a list after a JSON round trip
+        if self.kind not in BUILTIN_KINDS + SOURCE_KINDS:
+            raise ValueError(f"estimator kind must be one of {BUILTIN_KINDS + SOURCE_KINDS}, found {self.kind!r}")
+        if (self.kind in SOURCE_KINDS) != bool(self.source):
+            raise ValueError(f"estimator kind {self.kind!r}: a source is needed by {SOURCE_KINDS} and only by them, "
+                             f"found {self.source!r}")
         if self.kind == "t6d" and not self.checkpoint:
             raise ValueError("the t6d estimator needs a checkpoint path")
         if min(self.trans_sigma_mm, self.rot_sigma_deg) < 0:
@@ -57,6 +74,9 @@ class EstimatorSpec:
     @property
     def base_label(self) -> str:
         """The label of the unrefined estimator."""
+        if self.kind in SOURCE_KINDS:
+            head = self.display or (self.source if self.kind == "plugin" else f"{self.kind}:{self.source}")
+            return head + (f"[{','.join(self.args)}]" if self.args else "")
         if self.kind == "noisy":
             return f"noise t{self.trans_sigma_mm:g}mm r{self.rot_sigma_deg:g}deg"
         if self.kind == "t6d" and self.score_threshold != 0.5:
@@ -69,8 +89,10 @@ class EstimatorSpec:
 
     @property
     def name(self) -> str:
-        """The ``t6d.estimators.make_estimator`` name (``t6d+depth`` ...)."""
-        return self.kind + (f"+{self.refine}" if self.refine else "")
+        """The ``t6d.estimators.make_estimator`` name (``t6d+depth``, ``pkg.mod:factory+depth`` ...)."""
+        base = {"plugin": self.source, "bop": f"bop:{self.source}", "remote": f"remote:{self.source}"}.get(
+            self.kind, self.kind)
+        return base + (f"+{self.refine}" if self.refine else "")
 
 
 @dataclass(frozen=True)
@@ -96,25 +118,52 @@ class EpisodeSpec:
         return cls(EstimatorSpec(**d["estimator"]), int(d["obj_id"]), int(d["seed"]), d.get("depth_noise", "off"))
 
 
+def split_refine(name: str) -> tuple[str, str]:
+    """``"t6d+depth"`` -> ``("t6d", "depth")``; a name without a refiner suffix -> ``(name, "")``."""
+    for refine in REFINERS[1:]:
+        if name.endswith("+" + refine) and len(name) > len(refine) + 1:
+            return name[: -len(refine) - 1], refine
+    return name, ""
+
+
+def source_spec(base: str) -> tuple[str, str]:
+    """An estimator name without its refiner -> ``(kind, source)``: a built-in kind (source ""),
+    ``bop:PATH`` -> ``("bop", PATH)``, ``remote:URL`` -> ``("remote", URL)``, anything else a
+    plug-in (``package.module:factory`` or a registered entry-point name)."""
+    if base in BUILTIN_KINDS:
+        return base, ""
+    for kind in ("bop", "remote"):
+        if base.startswith(kind + ":"):
+            return kind, base[len(kind) + 1:]
+    return "plugin", base
+
+
 def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracle: bool = True,
-                    score_threshold: float = 0.5, names: tuple[str, ...] | None = None) -> list[EstimatorSpec]:
+                    score_threshold: float = 0.5, names: tuple[str, ...] | None = None,
+                    plugin_args: tuple[str, ...] = (), displays: dict[str, str] | None = None) -> list[EstimatorSpec]:
     """The benchmark's estimators, the oracle first (it is what the others are read against).
 
     ``names`` (``t6d bench --estimator``): ``oracle``, ``noisy`` (one per noise level), ``t6d``
-    (needs ``checkpoint``), each optionally ``+depth`` / ``+depth_box`` (``EstimatorSpec.refine``).
+    (needs ``checkpoint``), a plug-in, ``bop:CSV``, ``remote:URL`` (:func:`source_spec`), each
+    optionally ``+depth`` / ``+depth_box`` (``EstimatorSpec.refine``). ``plugin_args``: the
+    plug-ins' ``key=value`` arguments; ``displays``: base name -> label (a plug-in's ``name``).
     None: the oracle, every noise level, and ``t6d`` when a checkpoint is given.
     """
     if names is None:
         names = ("noisy",) + (("t6d",) if checkpoint else ())
     specs = [EstimatorSpec("oracle")] if oracle else []
     for name in names:
-        kind, _, refine = name.partition("+")
+        base, refine = split_refine(name)
+        kind, source = source_spec(base)
         if kind == "noisy":
             cands = [EstimatorSpec("noisy", t, r) for t, r in noise_levels]
         elif kind == "t6d":
             cands = [EstimatorSpec("t6d", checkpoint=checkpoint, score_threshold=score_threshold)]
+        elif kind == "plugin":
+            cands = [EstimatorSpec(kind, source=source, args=tuple(plugin_args),
+                                   display=(displays or {}).get(base, ""))]
         else:
-            cands = [EstimatorSpec(kind)]
+            cands = [EstimatorSpec(kind, source=source, display=(displays or {}).get(base, ""))]
         specs += [replace(c, refine=refine) for c in cands if replace(c, refine=refine) not in specs]
     return specs
 

@@ -8,7 +8,6 @@ whichever worker runs it.
 
 from __future__ import annotations
 
-import math
 import os
 import time
 from pathlib import Path
@@ -64,7 +63,7 @@ def _env(depth_noise: str = "off"):
 def _estimator(spec: EstimatorSpec):
     cache = _WORKER.setdefault("estimators", {})
     if spec not in cache:
-        from t6d.estimators import make_estimator
+        from t6d.estimators import make_estimator, parse_estimator_args
 
         kwargs: dict = {"library": _library()}
         if spec.kind == "noisy":
@@ -75,13 +74,21 @@ def _estimator(spec: EstimatorSpec):
             device = _WORKER.get("device", "cpu")
             kwargs.update(model=load_model(spec.checkpoint, device=device), device=device,
                           score_threshold=spec.score_threshold)
+        elif spec.kind == "plugin":
+            kwargs.update(parse_estimator_args(spec.args))
         cache[spec] = make_estimator(spec.name, **kwargs)
     return cache[spec]
 
 
+class EstimatorCallError(Exception):
+    """The estimator raised inside an episode (``__cause__`` is what it raised)."""
+
+
 class _TimedEstimator:
     """Forwards to an estimator and adds up the wall time of its ``estimate`` calls [s]
-    (kept out of the env's info, which must be identical across identical episodes)."""
+    (kept out of the env's info, which must be identical across identical episodes); what
+    the estimator raises comes out as :class:`EstimatorCallError`, so an episode tells an
+    estimator's failure (recorded, the run goes on) from the harness's own (a bug: raised)."""
 
     def __init__(self, inner) -> None:
         self.inner, self.seconds = inner, 0.0
@@ -93,42 +100,38 @@ class _TimedEstimator:
         start = time.perf_counter()
         try:
             return self.inner.estimate(rgb, depth, K)
+        except Exception as e:
+            raise EstimatorCallError(str(e)) from e
         finally:
             self.seconds += time.perf_counter() - start
 
 
 def run_episode(spec: EpisodeSpec) -> dict:
-    """One grasp attempt -> its record (see ``envs.bench_report``)."""
+    """One grasp attempt -> its record (``envs.bench_record.EpisodeRecord``, as a dict). The
+    estimator learns the episode's BOP ids first (``Estimator.set_frame_id``: scene_id = obj_id,
+    im_id = seed, the mapping of ``t6d bench export``); when it raises, the record's outcome is
+    ``estimator_error``."""
+    from envs.bench_record import EpisodeRecord
+
     if not _WORKER:
         init_worker()
     env = _env(spec.depth_noise)
     task = env.unwrapped
-    task.estimator = timed = _TimedEstimator(_estimator(spec.estimator))
+    inner = _estimator(spec.estimator)
+    inner.set_frame_id(spec.obj_id, spec.seed)
+    task.estimator = timed = _TimedEstimator(inner)
     obj = _library().by_id(spec.obj_id)
+    ident = dict(label=spec.estimator.label, robot=_WORKER.get("robot", "2f85"), gripper=task.world.gripper.label,
+                 obj=obj)
     start = time.perf_counter()
     env.reset(seed=spec.seed, options={"target_obj_id": spec.obj_id})
-    _, reward, _, _, info = env.step(0)
-    wall = time.perf_counter() - start
-    errors = info.get("errors") or {}
-    add, adds = errors.get("add"), errors.get("adds")
-    return {
-        "key": spec.key, "estimator": spec.estimator.label, "kind": spec.estimator.kind,
-        "refine": spec.estimator.refine, "depth_noise": spec.depth_noise,
-        # strict JSON: the deliberately broken 'nan' noise level is recorded as null (its label says nan)
-        "trans_sigma_mm": _finite_or_none(spec.estimator.trans_sigma_mm),
-        "rot_sigma_deg": _finite_or_none(spec.estimator.rot_sigma_deg),
-        "robot": _WORKER.get("robot", "2f85"), "gripper": task.world.gripper.label, "obj_id": spec.obj_id,
-        "object": obj.name, "seed": spec.seed, "symmetric": bool(obj.symmetric),
-        "score": info.get("score"), "add": add, "adds": adds, "add_s": adds if obj.symmetric else add,
-        "rot_err_deg": errors.get("rotation_error_deg"),
-        "trans_err_mm": None if errors.get("translation_error") is None else 1000 * errors["translation_error"],
-        "outcome": info["outcome"], "success": bool(reward > 0), "estimate_time": round(timed.seconds, 4),
-        "wall_time": round(wall, 3),
-    }
-
-
-def _finite_or_none(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
+    try:
+        _, reward, _, _, info = env.step(0)
+    except EstimatorCallError as e:
+        return EpisodeRecord.failed(spec, e.__cause__, estimate_time=timed.seconds,
+                                    wall_time=time.perf_counter() - start, **ident).to_dict()
+    return EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
+                                   wall_time=time.perf_counter() - start, **ident).to_dict()
 
 
 def available_objects(models_dir: str | None = None) -> list[int]:

@@ -19,6 +19,9 @@ from t6d.cli_args import finite_float, int_range, positive_int, writable_folder
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("action", nargs="?", choices=["run", "export"], default="run",
+                        help="run the benchmark (default), or export its episodes as a BOP split "
+                             "(envs.bench_export: scene_id = obj_id, im_id = seed) for an estimator elsewhere")
     parser.add_argument("--out", default="runs/bench", help="output folder (a rerun resumes it)")
     parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")
     parser.add_argument("--seeds", type=positive_int, default=2, help="seeds 0 .. N-1 per (estimator, object)")
@@ -26,8 +29,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"first seed (seeds lie in [0, {BENCH_SEED_LIMIT}))")
     parser.add_argument("--estimator", default="oracle,noisy",
                         help="comma-separated: oracle, noisy (the noise sweep), t6d (--checkpoint, else the shipped "
-                             "one when it knows the objects); any of them + '+depth' (refined on the depth image, "
-                             "t6d.refine_depth) or '+depth_box' (the refiner from the detection box alone)")
+                             "one when it knows the objects), a plug-in 'package.module:factory' or registered name "
+                             "(--list-estimators), 'bop:results.csv' (replay a BOP19 results CSV of 't6d bench "
+                             "export'), 'remote:tcp://HOST:PORT' ('t6d serve'); any of them + '+depth' (refined on "
+                             "the depth image, t6d.refine_depth) or '+depth_box' (the refiner from the box alone)")
+    parser.add_argument("--estimator-arg", action="append", default=[], metavar="KEY=VALUE",
+                        help="keyword argument of the plug-in factories (repeatable; Python literals, else strings)")
+    parser.add_argument("--list-estimators", action="store_true",
+                        help="print the built-in and the registered (entry point t6d_grasp.estimators) names, exit")
     parser.add_argument("--noise", type=noise_levels, default="quick",
                         help="'quick' (3 levels), 'full' (11: translation and rotation alone and combined), "
                              "or 't_mm,r_deg;t_mm,r_deg' (sigmas >= 0; 'nan' makes a deliberately broken estimator "
@@ -80,21 +89,26 @@ def noise_levels(text: str) -> tuple[tuple[float, float], ...]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from envs.bench_grid import build_grid, estimator_specs
+    from envs.bench_grid import build_grid, estimator_specs, split_refine
     from envs.bench_report import terminal_table
     from envs.benchmark import available_objects, run_benchmark
     from envs.errors import EnvsError
     from sim.errors import SimError
     from t6d.errors import T6DError
 
+    if args.list_estimators:
+        return _list_estimators()
     writable_folder(args.out)
     names = [k.strip() for k in args.estimator.split(",") if k.strip()]
-    bases = {n.partition("+")[0] for n in names}
-    unknown = [n for n in names if n.partition("+")[0] not in ("oracle", "noisy", "t6d")
-               or n.partition("+")[2] not in ("", "depth", "depth_box")]
-    if unknown or not names:
-        print(f"t6d bench: unknown estimators {unknown or names}; choose from oracle, noisy, t6d, each optionally "
-              "followed by +depth or +depth_box", file=sys.stderr)
+    if not names:
+        print("t6d bench: --estimator is empty; choose from oracle, noisy, t6d, a plug-in, bop:CSV, remote:URL",
+              file=sys.stderr)
+        return 2
+    bases = {split_refine(n)[0] for n in names}
+    try:
+        displays = _check_sources(names, args.estimator_arg)
+    except (T6DError, ValueError) as e:
+        print(f"t6d bench: {e}", file=sys.stderr)
         return 2
     if args.robot == "panda" and not _panda_found():
         print("t6d bench: --robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
@@ -118,7 +132,8 @@ def run(args: argparse.Namespace) -> int:
                 print(f"t6d: the shipped checkpoint {checkpoint}")
         # The oracle is the reference every other estimator is read against: always on the same seeds.
         estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
-                                     score_threshold=args.score_threshold, names=tuple(names))
+                                     score_threshold=args.score_threshold, names=tuple(names),
+                                     plugin_args=tuple(args.estimator_arg), displays=displays)
         if args.seed_offset + args.seeds > BENCH_SEED_LIMIT:
             print(f"t6d bench: seeds {args.seed_offset} .. {args.seed_offset + args.seeds - 1} pass the benchmark's "
                   f"limit {BENCH_SEED_LIMIT - 1} (larger seeds are training data's)", file=sys.stderr)
@@ -126,6 +141,15 @@ def run(args: argparse.Namespace) -> int:
         seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
         specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise)
         from envs.gripper import resolve_gripper
+
+        if args.action == "export":
+            from envs.bench_export import export_episodes
+
+            export_episodes(args.out, obj_ids, seeds, models_dir=args.models_dir, depth_noise=args.depth_noise,
+                            robot=args.robot, gripper=args.gripper)
+            print(f"exported {len(obj_ids) * len(seeds)} episodes to {args.out} (BOP split 'test': scene_id = obj_id, "
+                  f"im_id = seed)")
+            return 0
 
         gripper = resolve_gripper(args.gripper)  # the fallback warning, once, before the run
         print(f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds "
@@ -152,3 +176,48 @@ def _panda_found() -> bool:
     except MenagerieNotFoundError:
         return False
     return True
+
+
+def _list_estimators() -> int:
+    from t6d.estimators import BUILTIN_ESTIMATORS
+    from t6d.plugins import ENTRY_POINT_GROUP, registered_estimators
+
+    print("built-in: " + ", ".join(sorted(BUILTIN_ESTIMATORS)) + " (each optionally +depth or +depth_box)")
+    registered = registered_estimators()
+    print(f"registered ({ENTRY_POINT_GROUP}): " + (", ".join(f"{n} ({ep.value})" for n, ep in sorted(registered.items()))
+                                                   or "none"))
+    print("also: package.module:factory, bop:results.csv, remote:tcp://HOST:PORT")
+    return 0
+
+
+def _check_sources(names: list[str], plugin_args: list[str]) -> dict[str, str]:
+    """Check every non-built-in estimator before the run, so a bad one is one line at the start:
+    a plug-in is built once (its ``name`` becomes the label), a CSV is read, a server asked for
+    its name. Returns base name -> label for the plug-ins that have a name."""
+    from envs.bench_grid import source_spec, split_refine
+    from t6d.estimators import parse_estimator_args
+
+    kwargs = parse_estimator_args(plugin_args)
+    displays = {}
+    for name in names:
+        base, _ = split_refine(name)
+        kind, source = source_spec(base)
+        if kind == "plugin":
+            from t6d.plugins import load_plugin, plugin_label
+
+            estimator = load_plugin(source, **kwargs)
+            try:
+                label = plugin_label(estimator, source)
+            finally:
+                estimator.close()
+            if label != source:
+                displays[base] = label
+        elif kind == "bop":
+            from t6d.bop_replay import BopReplayEstimator
+
+            BopReplayEstimator(source)
+        elif kind == "remote":
+            from t6d.remote import RemoteEstimator
+
+            RemoteEstimator(source).close()
+    return displays

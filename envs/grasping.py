@@ -16,7 +16,9 @@ nothing), ``wrong_object`` (closed on / lifted another object, not the target), 
 caller when the estimator gave no pose for the target), ``invalid_estimate`` (set by the
 caller when the pose given is non-finite or not a rotation, ``t6d.detection.pose_problem``:
 nothing is executed), ``unstable`` (NaN or exploding velocities, or a MuJoCo instability
-warning: the attempt stops there, never raises). Following the prototype, contacts are
+warning: the attempt stops there, never raises), ``estimator_error`` (set by the benchmark,
+``envs.bench_record``, when the estimator raised -- a served estimator that is gone -- so the
+run goes on; the task env itself lets the exception through). Following the prototype, contacts are
 sampled during the lift and hold, not only at the end of closing.
 """
 
@@ -46,6 +48,7 @@ class Outcome(enum.StrEnum):
     NO_DETECTION = "no_detection"
     INVALID_ESTIMATE = "invalid_estimate"
     UNSTABLE = "unstable"
+    ESTIMATOR_ERROR = "estimator_error"
 
 
 OUTCOMES: tuple[str, ...] = tuple(o.value for o in Outcome)

@@ -314,8 +314,7 @@ class GraspWorld:
                                 "T_cam_obj_gt": T_cam_gt.as_matrix(), "T_cam_obj_used": None,
                                 "n_detections": len(detections), **{k2: v for k2, v in self.placement_info.items()}}
         det = select_target_detection(detections, obj.obj_id)
-        errs = dict(add=float("nan"), adds=float("nan"), rotation_error_deg=float("nan"),
-                    translation_error=float("nan"))  # misses: None in the info, inf in the AUCs
+        errs = metrics.PoseErrors.miss(float("nan")).as_info()  # misses: None in the info, inf in the AUCs
         miss = dict(errors=errs, n_feasible_grasps=0, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
                     target_final_height=0.0)
         if det is None:
@@ -330,12 +329,7 @@ class GraspWorld:
             return nan_to_none(info)
         T_est = Pose(nearest_rotation(det.T_cam_obj.R), det.T_cam_obj.t)
         info["T_cam_obj_used"] = T_est.as_matrix()
-        pts = obj.points
-        errs = dict(add=metrics.add(T_est.R, T_est.t, T_cam_gt.R, T_cam_gt.t, pts),
-                    adds=metrics.adds(T_est.R, T_est.t, T_cam_gt.R, T_cam_gt.t, pts),
-                    rotation_error_deg=metrics.rotation_error_deg(T_est.R, T_cam_gt.R),
-                    translation_error=metrics.translation_error(T_est.t, T_cam_gt.t))
-        info["errors"] = {k2: float(v) for k2, v in errs.items()}
+        info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points).as_info()
         idx, R, t, _ = self.plan(T_world_cam @ T_est)
         info["n_feasible_grasps"] = int(len(idx))
         if len(idx) == 0:

@@ -15,3 +15,18 @@ class ConfigMismatchError(CheckpointError):
 
 class ConfigFileError(T6DError):
     """A configuration file given on the command line is not valid JSON or has unknown fields."""
+
+
+class EstimatorPluginError(T6DError):
+    """A plug-in estimator (``package.module:factory`` or an entry point) cannot be loaded: the
+    module does not import, the attribute is missing, the factory raised, or it returned
+    something that is not an ``Estimator``."""
+
+
+class BopResultsError(T6DError):
+    """A BOP results CSV to replay has rows that cannot be used (each named by its line number)."""
+
+
+class RemoteEstimatorError(T6DError):
+    """A served estimator (``remote:tcp://HOST:PORT``) did not answer in time, is gone, speaks
+    another protocol version, or reported an error."""

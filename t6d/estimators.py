@@ -16,6 +16,11 @@ A name followed by ``+depth`` (``make_estimator("t6d+depth", library=...)``) wra
 estimator in :class:`t6d.refine_depth.DepthRefiner`, which registers the object models to the
 depth image; ``+depth_box`` is its ablation that keeps only the inner boxes and classes.
 
+Estimators from outside (issue #12): a plug-in ``package.module:factory`` or a name registered
+under the entry-point group :data:`t6d.plugins.ENTRY_POINT_GROUP` (:mod:`t6d.plugins`), a
+replayed BOP results CSV ``bop:PATH`` (:mod:`t6d.bop_replay`), a served estimator
+``remote:tcp://HOST:PORT`` (:mod:`t6d.remote`).
+
 This module imports no simulator and no robot code (``t6d`` never imports ``envs``).
 """
 
@@ -52,6 +57,11 @@ class Estimator:
 
     def set_ground_truth(self, ground_truth: GroundTruth) -> None:
         """The true detections of the image about to be estimated (ignored by default)."""
+
+    def set_frame_id(self, scene_id: int, im_id: int) -> None:
+        """The BOP ids of the images about to be estimated (ignored by default; a replay of a
+        results CSV, :class:`t6d.bop_replay.BopReplayEstimator`, looks its poses up by them).
+        The benchmark calls it once per episode with scene_id = obj_id, im_id = seed."""
 
     def estimate(self, rgb: np.ndarray, depth: np.ndarray | None, K: np.ndarray) -> list[Detection]:
         """Detections in one image.
@@ -190,7 +200,8 @@ def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=
     wraps that estimator, built from ``kwargs``, in a :class:`t6d.refine_depth.DepthRefiner`;
     ``+depth_box`` is its box-only ablation (the inner pose is ignored). Both need
     ``library`` (the ``sim.objects.ObjectLibrary`` of the scene's objects); ``refine_config``
-    is an optional ``RefineConfig``. ``library`` is accepted, and unused, for the plain names.
+    is an optional ``RefineConfig``. ``library`` is accepted, and unused, for the plain names
+    (and not passed to a plug-in's factory, which gets the other ``kwargs``).
     """
     if spec is None or isinstance(spec, Estimator):
         return spec
@@ -202,8 +213,43 @@ def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=
 
             inner = make_estimator(spec[: -len(suffix)], **kwargs)
             return DepthRefiner(inner, library, use_estimate_pose=use_pose, config=refine_config)
-    names = {"oracle": OracleEstimator, "noisy": NoisyOracleEstimator, "t6d": T6DEstimator}
-    if spec not in names:
-        raise ValueError(f"unknown estimator {spec!r}; valid: {sorted(names)}, each optionally "
-                         f"followed by one of {sorted(REFINE_SUFFIXES)}")
-    return names[spec](**kwargs)
+    if spec.startswith("bop:"):
+        from t6d.bop_replay import BopReplayEstimator
+
+        return BopReplayEstimator(spec[len("bop:"):])
+    if spec.startswith("remote:"):
+        from t6d.remote import RemoteEstimator
+
+        remote_kwargs = {k: kwargs[k] for k in ("timeout",) if k in kwargs}
+        return RemoteEstimator(spec[len("remote:"):], **remote_kwargs)
+    if spec not in BUILTIN_ESTIMATORS:
+        from t6d.plugins import is_plugin_spec, load_plugin, registered_estimators
+
+        if is_plugin_spec(spec) or spec in registered_estimators():
+            return load_plugin(spec, **kwargs)
+        raise ValueError(f"unknown estimator {spec!r}; valid: {sorted(BUILTIN_ESTIMATORS)}, registered plug-ins "
+                         f"{sorted(registered_estimators())}, 'package.module:factory', 'bop:results.csv' or "
+                         f"'remote:tcp://HOST:PORT', each optionally followed by one of {sorted(REFINE_SUFFIXES)}")
+    return BUILTIN_ESTIMATORS[spec](**kwargs)
+
+
+BUILTIN_ESTIMATORS: dict[str, type[Estimator]] = {"oracle": OracleEstimator, "noisy": NoisyOracleEstimator,
+                                                  "t6d": T6DEstimator}
+
+
+def parse_estimator_args(pairs) -> dict:
+    """``["k=v", ...]`` (``--estimator-arg``) -> keyword arguments: a value that reads as a Python
+    literal (``3``, ``0.5``, ``True``, ``None``, ``'x'``, ``[1, 2]``) becomes it, any other stays a
+    string. Raises ``ValueError`` for an item without ``=`` or with an empty key."""
+    import ast
+
+    out = {}
+    for pair in pairs:
+        key, sep, value = str(pair).partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ValueError(f"an estimator argument is key=value with key an identifier, found {pair!r}")
+        try:
+            out[key.strip()] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key.strip()] = value
+    return out

@@ -12,6 +12,9 @@ This module imports numpy and scipy only.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -162,6 +165,45 @@ def translation_error(t_est, t_gt) -> float:
     _, t_est = _check_pose(np.eye(3), t_est)
     _, t_gt = _check_pose(np.eye(3), t_gt)
     return float(np.linalg.norm(t_gt - t_est))
+
+
+@dataclass(frozen=True)
+class PoseErrors:
+    """The four errors of one estimated pose against its ground truth, computed in one place
+    (:meth:`between`) for the benchmark's records, the task env's info and the evaluation tables.
+
+    ``add``, ``adds`` and ``trans_err`` in [m], ``rot_err_deg`` in [deg]; a miss (no usable
+    estimate) has every error equal to ``fill`` (inf for the AUCs, NaN for the env's info).
+    """
+
+    add: float
+    adds: float
+    rot_err_deg: float
+    trans_err: float
+
+    @classmethod
+    def between(cls, T_est, T_gt, pts: np.ndarray) -> PoseErrors:
+        """Errors of ``T_est`` against ``T_gt`` (``sim.pose.Pose``, object in camera) on the
+        model points ``pts`` (N, 3) [m]."""
+        return cls(add=add(T_est.R, T_est.t, T_gt.R, T_gt.t, pts),
+                   adds=adds(T_est.R, T_est.t, T_gt.R, T_gt.t, pts),
+                   rot_err_deg=rotation_error_deg(T_est.R, T_gt.R),
+                   trans_err=translation_error(T_est.t, T_gt.t))
+
+    @classmethod
+    def miss(cls, fill: float = math.inf) -> PoseErrors:
+        return cls(fill, fill, fill, fill)
+
+    def add_or_adds(self, symmetric: bool) -> float:
+        """ADD(-S) [m]: ADD-S for a symmetric object, ADD otherwise."""
+        return self.adds if symmetric else self.add
+
+    def as_info(self) -> dict[str, float]:
+        """The task env's ``info["errors"]``: ``add``, ``adds`` [m], ``rotation_error_deg`` [deg],
+        ``translation_error`` [m]."""
+        return {"add": float(self.add), "adds": float(self.adds), "rotation_error_deg": float(self.rot_err_deg),
+                "translation_error": float(self.trans_err)}
+
 
 
 def vocap_curve(

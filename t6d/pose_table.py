@@ -162,19 +162,10 @@ def evaluate_poses(
                         R_est.reshape(-1).tolist(), t_est.tolist())
             records.append(PoseRecord.miss(gt))
             continue
-        R_gt, t_gt = gt.T_cam_obj.R, gt.T_cam_obj.t
-        records.append(
-            PoseRecord(
-                scene_id=gt.scene_id,
-                im_id=gt.im_id,
-                obj_id=gt.obj_id,
-                score=float(est.score),
-                add=metrics.add(R_est, t_est, R_gt, t_gt, pts),
-                adds=metrics.adds(R_est, t_est, R_gt, t_gt, pts),
-                rot_err_deg=metrics.rotation_error_deg(R_est, R_gt),
-                trans_err=metrics.translation_error(t_est, t_gt),
-            )
-        )
+        errs = metrics.PoseErrors.between(est.T_cam_obj, gt.T_cam_obj, pts)
+        records.append(PoseRecord(scene_id=gt.scene_id, im_id=gt.im_id, obj_id=gt.obj_id, score=float(est.score),
+                                  add=errs.add, adds=errs.adds, rot_err_deg=errs.rot_err_deg,
+                                  trans_err=errs.trans_err))
     return records
 
 

@@ -147,6 +147,9 @@ class DepthRefiner(Estimator):
     def set_ground_truth(self, ground_truth) -> None:
         self.inner.set_ground_truth(ground_truth)  # forwarded only; never read here
 
+    def set_frame_id(self, scene_id: int, im_id: int) -> None:
+        self.inner.set_frame_id(scene_id, im_id)
+
     def reset(self, seed: int | None = None) -> None:
         self.inner.reset(seed)
         self.rng = np.random.default_rng(self._seed if seed is None else seed)

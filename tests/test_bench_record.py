@@ -1,0 +1,58 @@
+"""One typed path from estimate to record (#12 part 4): PoseErrors, EpisodeRecord, estimator_error."""
+
+import math
+
+import numpy as np
+
+from envs.bench_grid import EpisodeSpec, EstimatorSpec
+from envs.bench_record import EpisodeRecord
+from envs.grasping import OUTCOMES, Outcome
+from sim.pose import Pose
+from t6d.metrics import PoseErrors
+
+
+def test_pose_errors_are_zero_at_ground_truth_and_fill_for_a_miss():
+    pts = np.random.default_rng(0).normal(size=(50, 3)) * 0.05
+    T = Pose(np.eye(3), np.array([0.0, 0.0, 0.8]))
+    e = PoseErrors.between(T, T, pts)
+    assert e.add == e.adds == e.rot_err_deg == e.trans_err == 0.0
+    assert math.isinf(PoseErrors.miss().add) and PoseErrors.miss(float("nan")).as_info()["add"] != 0.0
+    assert set(e.as_info()) == {"add", "adds", "rotation_error_deg", "translation_error"}
+
+
+def test_estimator_error_is_an_outcome():
+    assert Outcome.ESTIMATOR_ERROR in OUTCOMES
+
+
+def test_a_record_round_trips_through_its_dict():
+    class Obj:
+        name, symmetric = "can", False
+
+    spec = EpisodeSpec(EstimatorSpec("noisy", 10.0, 5.0), 4, 3)
+    info = {"outcome": "slipped", "errors": {"add": 0.02, "adds": 0.01, "rotation_error_deg": 3.0,
+                                             "translation_error": 0.005},
+            "score": 1.0, "detail": "lost it", "placement_admits_grasp": True, "n_feasible_grasps": 12, "sim_time": 5.0}
+    r = EpisodeRecord.from_info(spec, info, 0.0, label=spec.estimator.label, robot="2f85", gripper="g", obj=Obj(),
+                                estimate_time=0.1, wall_time=1.0)
+    assert r.add_s == 0.02 and r.trans_err_mm == 5.0 and r.outcome == "slipped" and not r.success
+    assert EpisodeRecord.from_dict(r.to_dict()) == r
+    failed = EpisodeRecord.failed(spec, RuntimeError("server gone"), label="x", robot="2f85", gripper="g", obj=Obj(),
+                                  estimate_time=0.0, wall_time=0.1)
+    assert failed.outcome == "estimator_error" and failed.add is None and "server gone" in failed.detail
+
+
+def test_an_episode_whose_estimator_raises_is_recorded_as_estimator_error(monkeypatch):
+    from envs import benchmark
+    from t6d.estimators import Estimator
+
+    class Broken(Estimator):
+        def estimate(self, rgb, depth, K):
+            raise ConnectionError("the estimator is gone")
+
+    benchmark.init_worker()
+    obj_id = benchmark._library().obj_ids[0]
+    spec = EpisodeSpec(EstimatorSpec("oracle"), obj_id, 0)
+    monkeypatch.setattr(benchmark, "_estimator", lambda s: Broken())
+    record = benchmark.run_episode(spec)
+    assert record["outcome"] == "estimator_error" and "the estimator is gone" in record["detail"]
+    assert record["success"] is False and record["add"] is None
