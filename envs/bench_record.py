@@ -32,7 +32,9 @@ class EpisodeRecord:
     Task: ``outcome`` (an ``envs.grasping.Outcome`` value), ``success``, ``detail``,
     ``admits_grasp`` (the target's resting pose admits a grasp), ``n_feasible_grasps``,
     ``sim_time`` [s] simulated.
-    Timings: ``estimate_time`` (the estimator's calls) and ``wall_time`` (the attempt) [s].
+    Timings: ``estimate_time`` (the estimator's calls) and ``wall_time`` (the attempt) [s];
+    ``reported_time``: the time the estimator reports itself [s] (a replayed CSV's time column;
+    a function of the episode, so not a timing field), None when it reports none.
     """
 
     key: str
@@ -63,6 +65,7 @@ class EpisodeRecord:
     sim_time: float
     estimate_time: float
     wall_time: float
+    reported_time: float | None = None
 
     @classmethod
     def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
@@ -74,7 +77,8 @@ class EpisodeRecord:
 
     @classmethod
     def from_info(cls, spec: EpisodeSpec, info: dict[str, Any], reward: float, *, label: str, robot: str,
-                  gripper: str, obj, estimate_time: float, wall_time: float) -> EpisodeRecord:
+                  gripper: str, obj, estimate_time: float, wall_time: float,
+                  reported_time: float | None = None) -> EpisodeRecord:
         """The record of an attempt from the task env's ``info`` and ``reward``; ``obj`` is the
         target's ``sim.objects.ObjectModel``."""
         errors = info.get("errors") or {}
@@ -88,7 +92,8 @@ class EpisodeRecord:
                    admits_grasp=None if admits is None else bool(admits),
                    n_feasible_grasps=int(info.get("n_feasible_grasps") or 0),
                    sim_time=float(info.get("sim_time") or 0.0),
-                   estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3))
+                   estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
+                   reported_time=None if reported_time is None else float(reported_time))
 
     @classmethod
     def failed(cls, spec: EpisodeSpec, error: Exception, *, label: str, robot: str, gripper: str, obj,

@@ -131,7 +131,8 @@ def run_episode(spec: EpisodeSpec) -> dict:
         return EpisodeRecord.failed(spec, e.__cause__, estimate_time=timed.seconds,
                                     wall_time=time.perf_counter() - start, **ident).to_dict()
     return EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
-                                   wall_time=time.perf_counter() - start, **ident).to_dict()
+                                   wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
+                                   **ident).to_dict()
 
 
 def available_objects(models_dir: str | None = None) -> list[int]:

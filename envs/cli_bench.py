@@ -5,6 +5,13 @@ Runs the task env over estimators x objects x seeds, streams one record per atte
 plots. On its defaults (the main job): every available object, the oracle and three noise
 levels, 2 seeds. The gripper is Menagerie's 2F-85 when found, else the built-in parallel jaw
 (``--gripper``); the records, the summary and the report name it. The Panda needs Menagerie.
+
+Estimators from outside (issue #12): a plug-in (``--estimator package.module:factory`` or a
+registered name, ``--estimator-arg key=value``, ``--list-estimators``); ``t6d bench export
+--out D`` writes the grid's episodes as a BOP split (``envs.bench_export``) and
+``--estimator bop:results.csv`` replays an estimator's BOP19 results for them
+(``t6d.bop_replay``) -- open loop, one frame per episode; closed loop needs a live estimator, a
+plug-in or ``remote:tcp://HOST:PORT`` served by ``t6d serve`` (``t6d.remote``).
 """
 
 from __future__ import annotations
@@ -20,8 +27,11 @@ from t6d.cli_args import finite_float, int_range, positive_int, writable_folder
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("action", nargs="?", choices=["run", "export"], default="run",
-                        help="run the benchmark (default), or export its episodes as a BOP split "
-                             "(envs.bench_export: scene_id = obj_id, im_id = seed) for an estimator elsewhere")
+                        help="run the benchmark (default), or export its episodes (objects x seeds, with the same "
+                             "--robot and --depth-noise) as a BOP split into --out (envs.bench_export: scene_id = "
+                             "obj_id, im_id = seed) for an estimator elsewhere, whose results CSV replays with "
+                             "--estimator bop:CSV -- open loop, one frame per episode (closed loop needs a plug-in "
+                             "or t6d serve)")
     parser.add_argument("--out", default="runs/bench", help="output folder (a rerun resumes it)")
     parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")
     parser.add_argument("--seeds", type=positive_int, default=2, help="seeds 0 .. N-1 per (estimator, object)")
@@ -139,6 +149,7 @@ def run(args: argparse.Namespace) -> int:
                   f"limit {BENCH_SEED_LIMIT - 1} (larger seeds are training data's)", file=sys.stderr)
             return 2
         seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
+        _warn_rows_outside(names, obj_ids, seeds)
         specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise)
         from envs.gripper import resolve_gripper
 
@@ -203,8 +214,12 @@ def _check_sources(names: list[str], plugin_args: list[str]) -> dict[str, str]:
         base, _ = split_refine(name)
         kind, source = source_spec(base)
         if kind == "plugin":
-            from t6d.plugins import load_plugin, plugin_label
+            from t6d.plugins import is_plugin_spec, load_plugin, plugin_label, registered_estimators
 
+            if not is_plugin_spec(source) and source not in registered_estimators():
+                raise ValueError(f"unknown estimator {name!r}; choose from oracle, noisy, t6d, a plug-in "
+                                 f"'package.module:factory' or a registered name {sorted(registered_estimators())}, "
+                                 "'bop:results.csv', 'remote:tcp://HOST:PORT', each optionally +depth or +depth_box")
             estimator = load_plugin(source, **kwargs)
             try:
                 label = plugin_label(estimator, source)
@@ -221,3 +236,22 @@ def _check_sources(names: list[str], plugin_args: list[str]) -> dict[str, str]:
 
             RemoteEstimator(source).close()
     return displays
+
+
+def _warn_rows_outside(names: list[str], obj_ids: list[int], seeds: list[int]) -> None:
+    """One line on stderr per replayed CSV with rows of images outside this grid (their line
+    numbers): they are not used, and not silently."""
+    from envs.bench_grid import source_spec, split_refine
+    from t6d.bop_replay import BopReplayEstimator
+
+    frames = {(o, s) for o in obj_ids for s in seeds}
+    for name in names:
+        kind, source = source_spec(split_refine(name)[0])
+        if kind != "bop":
+            continue
+        lines = BopReplayEstimator(source).rows_outside(frames)
+        if lines:
+            shown = ", ".join(map(str, lines[:10])) + (f" and {len(lines) - 10} more" if len(lines) > 10 else "")
+            print(f"t6d bench: warning: {source}: {len(lines)} rows of images outside this grid "
+                  f"(scene_id = obj_id in {sorted(obj_ids)}, im_id = seed in {seeds[0]}..{seeds[-1]}) are not used: "
+                  f"lines {shown}", file=sys.stderr)

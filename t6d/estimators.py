@@ -51,6 +51,8 @@ class Estimator:
     """Base class. Subclasses implement :meth:`estimate`."""
 
     uses_ground_truth: bool = False
+    # The time the estimator reports for its last frame [s] (a replayed CSV's time column), or None.
+    reported_time: float | None = None
 
     def reset(self, seed: int | None = None) -> None:
         """Reseed any randomness (called once per episode)."""

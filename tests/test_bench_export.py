@@ -1,0 +1,149 @@
+"""BOP export of the benchmark's episodes and replay of a results CSV (#12 part 2)."""
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+
+from sim.bop import BopDataset
+from t6d.pose_table import PoseEstimate, save_bop_results
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    from envs.bench_export import export_episodes
+    from envs.benchmark import available_objects
+
+    obj_ids = available_objects()[:2]
+    out = tmp_path_factory.mktemp("export")
+    export_episodes(out, obj_ids, [0, 1], depth_noise="kinect")
+    return out, obj_ids, [0, 1]
+
+
+def _bench(tmp_path, estimator, obj_ids, seeds, name, extra=()):
+    from t6d.cli import main
+
+    out = tmp_path / name
+    args = ["bench", "--estimator", estimator, "--objects", ",".join(map(str, obj_ids)), "--seeds", str(len(seeds)),
+            "--workers", "1", "--no-progress", "--depth-noise", "kinect", "--out", str(out), *extra]
+    assert main(args) == 0
+    return [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
+
+
+def test_the_export_is_a_bop_split_of_the_frames_the_estimator_sees(exported):
+    from envs import benchmark
+    from envs.bench_export import episode_frame
+
+    out, obj_ids, seeds = exported
+    for name in ("camera.json", "test_targets_bop19.json", "models/models_info.json", "export_info.json"):
+        assert (out / name).is_file(), name
+    targets = json.loads((out / "test_targets_bop19.json").read_text())
+    assert {(t["scene_id"], t["im_id"], t["obj_id"]) for t in targets} == {(o, s, o) for o in obj_ids for s in seeds}
+    data = BopDataset(out, "test")
+    env = benchmark._env("kinect")
+    for obj_id in obj_ids:
+        scene = out / "test" / f"{obj_id:06d}"
+        for name in ("scene_camera.json", "scene_gt.json", "scene_gt_info.json"):
+            assert (scene / name).is_file()
+        for seed in seeds:
+            frame = episode_frame(env, obj_id, seed)
+            image = data.image(obj_id, seed)
+            assert np.array_equal(image.rgb(), frame.rgb)  # bit-identical
+            assert np.array_equal(np.load(scene / "depth_exact" / f"{seed:06d}.npy"), frame.depth)
+            png = cv2.imread(str(image.depth_path), cv2.IMREAD_ANYDEPTH)
+            assert np.array_equal(png, np.round(frame.depth.astype(np.float64) * 1e4).astype(np.uint16))
+            assert obj_id in {o.obj_id for o in image.objects}
+
+
+def test_a_csv_of_the_exports_ground_truth_replays_as_the_oracle(exported, tmp_path):
+    out, obj_ids, seeds = exported
+    estimates = []
+    for image in BopDataset(out, "test"):
+        estimates += [PoseEstimate(image.scene_id, image.im_id, o.obj_id, 1.0, o.T_cam_obj, 0.25)
+                      for o in image.objects if o.px_count_visib > 0]
+    csv = tmp_path / "gt.csv"
+    save_bop_results(csv, estimates)
+    records = _bench(tmp_path, f"oracle,bop:{csv}", obj_ids, seeds, "replay")
+    by = {(r["estimator"], r["obj_id"], r["seed"]): r for r in records}
+    assert len(by) == 2 * len(obj_ids) * len(seeds)
+    for o in obj_ids:
+        for s in seeds:
+            oracle, replay = by[("oracle", o, s)], by[(f"bop:{csv}", o, s)]
+            assert replay["outcome"] == oracle["outcome"], (o, s)
+            assert replay["kind"] == "bop" and replay["reported_time"] == 0.25
+            assert replay["trans_err_mm"] < 1e-9 and replay["rot_err_deg"] < 1e-5
+
+
+def test_a_csv_of_the_noisy_oracles_poses_replays_as_the_noisy_oracle(exported, tmp_path, monkeypatch):
+    from envs import benchmark
+    from t6d.estimators import Estimator
+
+    out, obj_ids, seeds = exported
+    seen: list[PoseEstimate] = []
+    real = benchmark._estimator
+
+    class Recorder(Estimator):
+        def __init__(self, inner):
+            self.inner, self.uses_ground_truth = inner, inner.uses_ground_truth
+
+        def set_frame_id(self, scene_id, im_id):
+            self.frame = (scene_id, im_id)
+
+        def reset(self, seed=None):
+            self.inner.reset(seed)
+
+        def set_ground_truth(self, gt):
+            self.inner.set_ground_truth(gt)
+
+        def estimate(self, rgb, depth, K):
+            dets = self.inner.estimate(rgb, depth, K)
+            seen.extend(PoseEstimate.from_detection(d, *self.frame) for d in dets)
+            return dets
+
+    recorders = {}
+    monkeypatch.setattr(benchmark, "_estimator",
+                        lambda spec: recorders.setdefault(spec, Recorder(real(spec))) if spec.kind == "noisy"
+                        else real(spec))
+    noisy = _bench(tmp_path, "noisy", obj_ids, seeds, "noisy", ["--noise", "10,5"])
+    monkeypatch.setattr(benchmark, "_estimator", real)
+    csv = tmp_path / "noisy.csv"
+    save_bop_results(csv, seen)
+    replay = _bench(tmp_path, f"bop:{csv}", obj_ids, seeds, "replay_noisy")
+    want = {(r["obj_id"], r["seed"]): r["outcome"] for r in noisy if r["kind"] == "noisy"}
+    got = {(r["obj_id"], r["seed"]): r["outcome"] for r in replay if r["kind"] == "bop"}
+    assert got == want and len(got) == len(obj_ids) * len(seeds)
+
+
+def test_unusable_rows_are_named_by_line_and_the_run_stops_in_one_line(tmp_path, capsys):
+    from t6d.bop_replay import BopReplayEstimator
+    from t6d.cli import main
+    from t6d.errors import BopResultsError
+
+    eye = "1 0 0 0 1 0 0 0 1"
+    csv = tmp_path / "bad.csv"
+    csv.write_text("scene_id,im_id,obj_id,score,R,t,time\n"
+                   f"1,0,1,0.9,{eye},0 0 800,0.1\n"
+                   f"1,0,1,0.9,{eye},nan 0 800,0.1\n"
+                   "1,0,1,0.9,2 0 0 0 1 0 0 0 1,0 0 800,0.1\n"
+                   "1,0,1,0.9,1 0 0,0 0 800,0.1\n"
+                   "1,0,1\n")
+    with pytest.raises(BopResultsError) as info:
+        BopReplayEstimator(csv)
+    msg = str(info.value)
+    assert "4 unusable rows" in msg and all(f"line {n}" in msg for n in (3, 4, 5, 6))
+    assert main(["bench", "--estimator", f"bop:{csv}", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("t6d bench:") and "line 3" in err and "\n" not in err
+
+
+def test_rows_of_images_outside_the_grid_are_reported(tmp_path):
+    from t6d.bop_replay import BopReplayEstimator
+
+    csv = tmp_path / "r.csv"
+    csv.write_text("scene_id,im_id,obj_id,score,R,t,time\n1,0,1,0.9,1 0 0 0 1 0 0 0 1,0 0 800,-1\n"
+                   "99,0,1,0.9,1 0 0 0 1 0 0 0 1,0 0 800,-1\n")
+    est = BopReplayEstimator(csv)
+    assert est.rows_outside({(1, 0)}) == [3]
+    est.set_frame_id(2, 0)
+    assert est.estimate(np.zeros((4, 4, 3), np.uint8), None, np.eye(3)) == [] and est.reported_time is None
