@@ -22,6 +22,7 @@ VERBS: dict[str, tuple[str, str]] = {
     "train": ("t6d.cli_train", "train T6D-Direct on a BOP-format dataset"),
     "eval": ("t6d.cli_eval", "score a trained model on a BOP split: AUC of ADD-S / ADD(-S), BOP CSV, timing"),
     "bench": ("envs.cli_bench", "the pose-to-task benchmark: grasp success next to ADD/ADD-S, per object"),
+    "serve": ("t6d.cli_serve", "serve an estimator over ZeroMQ for --estimator remote:tcp://HOST:PORT"),
     "viz": ("t6d.cli_viz", "write decoder cross-attention and encoder self-attention maps of an image as PNGs"),
 }
 

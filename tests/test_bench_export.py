@@ -9,13 +9,21 @@ import pytest
 from sim.bop import BopDataset
 from t6d.pose_table import PoseEstimate, save_bop_results
 
+def graspable_obj_id() -> int:
+    """An object the scripted grasp lifts (the stand-in tomato soup can; else the first)."""
+    from envs.benchmark import _library, available_objects
+
+    ids = available_objects()
+    return next((i for i in ids if "tomato_soup" in _library().by_id(i).name), ids[0])
+
+
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
     from envs.bench_export import export_episodes
     from envs.benchmark import available_objects
 
-    obj_ids = available_objects()[:2]
+    obj_ids = [graspable_obj_id(), available_objects()[1]]
     out = tmp_path_factory.mktemp("export")
     export_episodes(out, obj_ids, [0, 1], depth_noise="kinect")
     return out, obj_ids, [0, 1]
