@@ -75,7 +75,9 @@ class EstimatorSpec:
     def base_label(self) -> str:
         """The label of the unrefined estimator."""
         if self.kind in SOURCE_KINDS:
-            head = self.display or (self.source if self.kind == "plugin" else f"{self.kind}:{self.source}")
+            # a server's options (?timeout=S) are not part of the label: changing them resumes the same episodes
+            source = self.source.split("?")[0] if self.kind == "remote" else self.source
+            head = self.display or (source if self.kind == "plugin" else f"{self.kind}:{source}")
             return head + (f"[{','.join(self.args)}]" if self.args else "")
         if self.kind == "noisy":
             return f"noise t{self.trans_sigma_mm:g}mm r{self.rot_sigma_deg:g}deg"

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from sim.bop import m_to_mm, mm_to_m
 from sim.pose import Pose
 from sim.ycbv import YCBV_NAMES
 from t6d import metrics
@@ -329,7 +330,7 @@ def save_bop_results(path: str | Path, estimates: Iterable[PoseEstimate]) -> Non
     lines = [BOP_RESULTS_HEADER]
     for est in estimates:
         R = " ".join(_num(x) for x in est.T_cam_obj.R.reshape(-1))  # row-major [9]
-        t_mm = est.T_cam_obj.t * _M_TO_MM  # Convert [m] to [mm].
+        t_mm = m_to_mm(est.T_cam_obj.t)  # Convert [m] to [mm] (sim.bop, the one place).
         t = " ".join(_num(x) for x in t_mm)
         time = "-1" if not est.time >= 0 else _num(est.time)  # NaN and negatives: unknown.
         ids = f"{int(est.scene_id)},{int(est.im_id)},{int(est.obj_id)}"
@@ -363,7 +364,7 @@ def load_bop_results(path: str | Path) -> list[PoseEstimate]:
                 im_id=int(elems[1]),
                 obj_id=int(elems[2]),
                 score=float(elems[3]),
-                T_cam_obj=Pose(R.reshape(3, 3), t_mm / _M_TO_MM),  # Convert [mm] to [m].
+                T_cam_obj=Pose(R.reshape(3, 3), mm_to_m(t_mm)),  # Convert [mm] to [m].
                 time=float(elems[6]),
             )
         )
