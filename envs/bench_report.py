@@ -1,6 +1,8 @@
 """The benchmark's outputs from its records: ``summary.json``, ``report.md``, plots, a terminal table.
 
-A record (one grasp attempt) holds at least: ``estimator`` (label), ``obj_id``, ``object``,
+Records are ``envs.bench_record.EpisodeRecord`` dicts (the fields are documented there); this
+module reads them as plain dicts, so records written before a field existed still report. A
+record (one grasp attempt) holds at least: ``estimator`` (label), ``obj_id``, ``object``,
 ``seed``, ``symmetric``, ``add``, ``adds``, ``add_s`` (ADD-S for symmetric objects, else ADD)
 [m] (None when the estimator gave no pose), ``rot_err_deg``, ``trans_err_mm``, ``outcome``,
 ``success``, ``wall_time`` [s]; and ``robot`` and ``gripper`` (``robotiq_2f85 (Menagerie)`` or
