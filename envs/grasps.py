@@ -16,7 +16,9 @@ it closes to. How a set is made (everything in the object's model frame, metres)
    measured on the Menagerie model, :data:`GRIPPER_BOXES`): model points in the pads'
    strip give the real jaw width and re-centre the grasp between the pads (as the
    prototype's planner did); grasps whose open fingers, linkage or palm would sweep
-   through the object on a straight approach are dropped.
+   through the object on a straight approach are dropped, and so are grasps where what a pad
+   touches would not push it back along the closing axis (the resultant of the touched points'
+   normals outside the friction cone: a pad on a tapering shoulder squeezes out).
 4. Objects flagged symmetric get their grasps expanded over a continuous symmetry about
    the model z axis when the mesh is rotationally symmetric about it (checked), so a pose
    that is correct up to the symmetry still finds the same grasps.
@@ -68,7 +70,7 @@ class GraspSetConfig:
 
     n_samples: int = 3000  # surface samples tried as p1
     mu: float = 0.3  # friction coefficient of the cone test (the pads have 0.6-0.7; margin for slip)
-    contact_mu: float = 0.5  # cone of the normals where the pads really touch (>= 1/4 inside)
+    contact_mu: float = 0.5  # cone the resultant of the normals where each pad really touches must lie in
     max_width: float = 0.075  # leave 10 mm of the 85 mm stroke for pose error
     min_width: float = 0.0005  # scanned thin shells: the bowl wall is 0.9 mm, the pitcher 2.9 mm
     n_approach: int = 16  # approach directions per pair (22.5 deg apart)
@@ -77,7 +79,7 @@ class GraspSetConfig:
     margin: float = 0.002  # clearance required between the gripper boxes and the object
     n_cloud: int = 4000  # object surface points used for width and collision
     seed: int = 0
-    version: int = 8  # bump to invalidate caches when the algorithm changes
+    version: int = 9  # bump to invalidate caches when the algorithm changes
 
 
 @dataclass(frozen=True, eq=False)
@@ -164,9 +166,10 @@ def evaluate_frames(cloud: np.ndarray, R: np.ndarray, t: np.ndarray, margin: flo
             pads' strip is wider than its antipodal pair by more than ``contact_tol`` (the pads
             then touch the friction-cone-checked points, not a bulge that squeezes out) and the
             outermost strip points lie ``contact_tol`` inside the pads' length.
-        normals: (M, 3) outward normals of ``cloud``; with ``w_pair``, at least half of the
-            points where each pad touches must have their normal inside the friction cone
-            (``cos_cone``) of the closing axis -- a pad on a tapering shoulder squeezes out.
+        normals: (M, 3) outward normals of ``cloud`` (zero where unknown); with ``w_pair``, the
+            resultant of the normals of the points where each pad touches must lie inside the
+            friction cone (``cos_cone``) of the closing axis -- a pad on a tapering shoulder
+            squeezes out, one on a rounded rim bead holds (:func:`_resultant_in_cone`).
     Returns:
         (width (N,) [m], t_recentred (N, 3) [m], ok (N,) bool).
     """
@@ -203,14 +206,35 @@ def evaluate_frames(cloud: np.ndarray, R: np.ndarray, t: np.ndarray, margin: flo
             lo = in_strip & (x <= -half + 0.001) & inner
             good &= (w <= w_pair[sl] + 3 * contact_tol) & hi.any(axis=1) & lo.any(axis=1)
             if normals is not None:
-                # |n . x|: sign-free, as some scanned meshes have flipped faces.
-                nx = np.abs(np.einsum("mk,nk->nm", normals, R[sl][:, :, 0]))  # [n, M]
-                in_hi = (hi & (nx >= cos_cone)).sum(axis=1) >= 0.25 * hi.sum(axis=1)
-                in_lo = (lo & (nx >= cos_cone)).sum(axis=1) >= 0.25 * lo.sum(axis=1)
-                good &= in_hi & in_lo
+                # Each touched point pushes along its normal; what a pad exerts is their
+                # resultant, which must lie inside the friction cone of the closing axis. A pad
+                # on a tapering shoulder (all normals tilted one way) squeezes out; one pressed on
+                # a rounded bead (a mug's rim lip: normals fanned up and down around the axis)
+                # holds. Sign-free per point (some scanned meshes have flipped faces).
+                Rs = R[sl]
+                good &= _resultant_in_cone(normals, Rs, hi, cos_cone) & _resultant_in_cone(normals, Rs, lo, cos_cone)
         widths[sl], ok[sl] = w, good
         t_new[sl] = t[sl] + shift[:, None] * R[sl][:, :, 0]
     return widths, t_new, ok
+
+
+def _resultant_in_cone(normals: np.ndarray, R: np.ndarray, touch: np.ndarray, cos_cone: float,
+                       min_press: float = 0.5) -> np.ndarray:
+    """(N,) whether the points a pad touches push it along the closing axis.
+
+    normals: (M, 3) object-frame normals of the cloud (zero where unknown: hull vertices, left
+    out); R: (N, 3, 3) grasp frames; touch: (N, M) the points each grasp's pad touches. In the
+    grasp frame, sign-free per point (x >= 0), the resultant of the normals must lie within
+    ``cos_cone`` of the closing axis, and their mean x component (the share of the squeeze that
+    presses rather than slides) must be at least ``min_press`` -- so that a face tangent to the
+    axis, whose normals' x signs are noise, cannot pass by cancelling out."""
+    gi, mi = np.nonzero(touch & (np.abs(normals).sum(axis=1) > 0)[None])
+    nl = np.einsum("pk,pkj->pj", normals[mi], R[gi])  # [P, 3] grasp-frame normals
+    nl *= np.where(nl[:, :1] < 0, -1.0, 1.0)
+    n = len(R)
+    f = np.stack([np.bincount(gi, weights=nl[:, k], minlength=n) for k in range(3)], axis=1)  # [N, 3]
+    count = np.bincount(gi, minlength=n)
+    return (count > 0) & (f[:, 0] >= cos_cone * np.linalg.norm(f, axis=1)) & (f[:, 0] >= min_press * count)
 
 
 def compute_grasp_set(mesh, config: GraspSetConfig = GraspSetConfig(), symmetric: bool = False) -> GraspSet:

@@ -106,3 +106,59 @@ def test_a_can_on_its_side_is_one_stable_pose_and_admits_a_grasp():
     assert len(poses) == 3 and abs(sum(p.probability for p in poses) - 1) < 1e-6
     adm = admissible_stable_poses(obj, compute_grasp_set(mesh, FAST), np.zeros(3))
     assert [abs(p.T_plane_obj.R[2, 2]) < 0.1 for p in adm] == [True]
+
+
+def _thin_walled_mug(ro=0.041, wall=0.0012, h=0.08, lip=0.003, base=0.006):
+    """A stand-in 025_mug: a 1.2 mm wall (82 mm across: wider than the stroke), a rounded
+    lip bead 3 mm proud of the wall at the rim, a closed base and a handle (three boxes)."""
+    a = np.linspace(-np.pi / 2, np.pi / 2, 9)
+    bead = np.c_[ro + lip * np.cos(a), h - 0.65 * lip + 0.65 * lip * np.sin(a)]
+    profile = np.vstack([[0, 0], [ro - 0.004, 0], [ro, 0.004], [ro, h - 1.3 * lip], bead[1:],
+                         [ro - wall, h], [ro - wall, base], [0, base]])
+    parts = [trimesh.creation.revolve(profile, sections=64)]
+    for ext, c in [((0.006, 0.012, 0.05), (ro + 0.016, 0, 0.04)), ((0.018, 0.012, 0.006), (ro + 0.007, 0, 0.062)),
+                   ((0.018, 0.012, 0.006), (ro + 0.007, 0, 0.018))]:
+        b = trimesh.creation.box(extents=ext)
+        b.apply_translation(c)
+        parts.append(b)
+    return trimesh.util.concatenate(parts)
+
+
+def test_a_thin_walled_mug_has_rim_grasps_from_above_that_admit_it_upright():
+    """The outer pad on a mug's rim presses its lip bead, whose normals fan up and down around
+    the closing axis: few lie in the cone one by one, but their resultant does (v9). The v8
+    test (>= 1/4 of the touched normals in the cone) left 025_mug 3 grasps and no pose."""
+    from envs.placement import admissible_stable_poses
+    from sim.objects import ObjectModel
+
+    mesh = _thin_walled_mug()
+    cfg = GraspSetConfig(n_samples=1500, max_pairs=120, n_approach=8, n_cloud=4000)
+    gs = compute_grasp_set(mesh, cfg)
+    rim = (np.abs(gs.R[:, 2, 0]) < 0.3) & (gs.R[:, 2, 2] < -0.7) & (gs.width < 0.015) & (gs.t[:, 2] > 0.05)
+    assert rim.sum() >= 30  # v8: 18 of 40 grasps
+    obj = ObjectModel(name="thin_mug", obj_id=98, mesh=mesh, points=np.asarray(mesh.vertices), diameter=0.11,
+                      symmetric=False, mass=0.12)
+    upright = Pose(np.eye(3), np.zeros(3))
+    from sim.stable_poses import StablePose
+
+    assert admissible_stable_poses(obj, gs, np.array([0.0, 0.0, 0.03]), poses=[StablePose(upright, 1.0)])
+
+
+def test_a_pad_holds_on_a_bead_but_not_on_a_shoulder():
+    from envs.grasps import _resultant_in_cone
+
+    cos_cone = float(np.cos(np.arctan(GraspSetConfig().contact_mu)))
+    # A bead the cloud touched only on its flanks: no normal within the 26.6 deg cone one by one
+    # (the v8 test rejected it), but they push along the axis together.
+    ang = np.radians([-70, -50, -35, 35, 50, 70])
+
+    def ok(normals):
+        touch = np.ones((1, len(normals)), dtype=bool)
+        return bool(_resultant_in_cone(np.asarray(normals, dtype=float), np.eye(3)[None], touch, cos_cone)[0])
+
+    bead = np.c_[np.cos(ang), np.zeros(6), np.sin(ang)]
+    assert ok(bead) and ok(bead * np.array([[-1.0], [1], [1], [-1], [1], [-1]]))  # flipped faces
+    shoulder = np.tile([np.cos(np.radians(35)), 0.0, np.sin(np.radians(35))], (6, 1))  # tilted one way: slips
+    assert not ok(shoulder)
+    tangent = np.c_[np.tile([0.02, -0.02, 0.02], 3), np.zeros(9), np.ones(9)]  # face along the axis
+    assert not ok(tangent) and not ok(np.zeros((4, 3)))  # unknown normals (hull vertices) never hold
