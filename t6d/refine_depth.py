@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.pose import Pose
-from t6d.detection import Detection
+from t6d.detection import Detection, select_target_detection
 from t6d.estimators import Estimator, _check_inputs
 from t6d.icp import ModelCloud, Plane, backproject, fit_plane_ransac, icp_point_to_plane, match_facing
 
@@ -68,9 +68,12 @@ class RefineConfig:
     min_inlier_fraction: a fit below this inlier fraction is rejected.
     max_stable_poses: most probable stable poses used.
     tie_score: fits scoring within this of the best are ties (broken toward the estimate).
+    best_per_object: refine only the most confident detection of each object (one instance per
+        object, as in YCB-Video and the benchmark; the others pass unchanged); False refines all.
     """
 
     max_points: int = 1000
+    best_per_object: bool = True
     coarse_points: int = 150
     coarse_iterations: int = 8
     coarse_dist: float = 0.03
@@ -164,7 +167,12 @@ class DepthRefiner(Estimator):
         _check_inputs(rgb, depth, K)
         depth = np.asarray(depth, dtype=np.float32)
         K = np.asarray(K, dtype=np.float64)
-        return [self.refine(d, depth, K) for d in dets]
+        if not self.config.best_per_object:
+            return [self.refine(d, depth, K) for d in dets]
+        # One instance per object (YCB-Video, the benchmark): refine each object's most
+        # confident detection; its duplicates (DETR queries on the same object) pass unchanged.
+        keep = {id(select_target_detection(dets, obj_id)) for obj_id in {d.obj_id for d in dets}}
+        return [self.refine(d, depth, K) if id(d) in keep else d for d in dets]
 
     # -- one detection ------------------------------------------------------------------
     def _model(self, obj_id: int):

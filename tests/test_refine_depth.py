@@ -179,3 +179,12 @@ def test_batched_icp_equals_icp_run_one_hypothesis_at_a_time(standin_library, fr
     together = icp_point_to_plane(scene, model, hyps, max_dist=0.03, iterations=10)
     alone = np.concatenate([icp_point_to_plane(scene, model, h[None], max_dist=0.03, iterations=10) for h in hyps])
     np.testing.assert_allclose(together, alone, atol=1e-9)
+
+
+def test_only_each_objects_most_confident_detection_is_refined(standin_library, frame):
+    obj, rgb, depth, K, T_gt, box = frame
+    start = _perturbed(T_gt, seed=3)
+    dup_low, best, dup_mid = (Detection(obj.obj_id, s, start, box) for s in (0.2, 0.9, 0.5))
+    out = DepthRefiner(StubEstimator([dup_low, best, dup_mid]), standin_library, collision=HULL).estimate(rgb, depth, K)
+    assert out[0] is dup_low and out[2] is dup_mid  # duplicates pass unchanged
+    assert max(_errors(out[1].T_cam_obj, T_gt)) < 5.0 and out[1].score == 0.9
