@@ -101,7 +101,7 @@ def noise_levels(text: str) -> tuple[tuple[float, float], ...]:
 def run(args: argparse.Namespace) -> int:
     from envs.bench_grid import build_grid, estimator_specs, split_refine
     from envs.bench_report import terminal_table
-    from envs.benchmark import available_objects, run_benchmark
+    from envs.benchmark import run_benchmark
     from envs.errors import EnvsError
     from sim.errors import SimError
     from t6d.errors import T6DError
@@ -128,10 +128,7 @@ def run(args: argparse.Namespace) -> int:
         from sim.objects import ObjectLibrary
 
         library = ObjectLibrary.load(args.models_dir) if args.models_dir else ObjectLibrary.from_env()
-        if args.objects == "all":
-            obj_ids = available_objects(args.models_dir)
-        else:
-            obj_ids = [library[int(o) if o.strip().isdigit() else o.strip()].obj_id for o in args.objects.split(",")]
+        obj_ids = library.select(args.objects)
         checkpoint = ""
         if "t6d" in bases:
             checkpoint = args.checkpoint

@@ -57,8 +57,7 @@ def run(args: argparse.Namespace) -> int:
             render_fn = render_bench_scene
             if args.objects != "all":
                 library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
-                obj_ids = tuple(library[int(o) if o.strip().isdigit() else o.strip()].obj_id
-                                for o in args.objects.split(","))
+                obj_ids = tuple(library.select(args.objects))
         config = GenerateConfig(
             images_per_scene=args.images_per_scene, seed=args.seed, split=args.split,
             shadows=not args.no_shadows, mode=args.mode, obj_ids=obj_ids,

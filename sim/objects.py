@@ -232,6 +232,13 @@ class ObjectLibrary:
         except KeyError:
             raise KeyError(f"no object named {name!r}; available: {self.names}") from None
 
+    def select(self, text: str) -> list[int]:
+        """The obj_ids a command line names: ``"all"``, or comma-separated BOP ids or names
+        (``"4,mustard_bottle"``); KeyError for one the library lacks."""
+        if text.strip() == "all":
+            return self.obj_ids
+        return [self[int(o) if o.strip().isdigit() else o.strip()].obj_id for o in text.split(",") if o.strip()]
+
     def subset(self, obj_ids: Iterable[int]) -> ObjectLibrary:
         return ObjectLibrary([self.by_id(i) for i in obj_ids], source=self.source)
 
