@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
+from t6d.estimators import REFINE_SUFFIXES, split_refine  # noqa: F401  (split_refine: the CLI's parser too)
+
 # The default noise sweep: translation sigma [mm] and rotation sigma [deg], each alone and combined.
 DEFAULT_NOISE_LEVELS: tuple[tuple[float, float], ...] = (
     (5.0, 0.0), (10.0, 0.0), (20.0, 0.0), (40.0, 0.0),
@@ -25,7 +27,8 @@ BENCH_SEED_LIMIT = 2**31
 QUICK_NOISE_LEVELS: tuple[tuple[float, float], ...] = ((10.0, 0.0), (0.0, 10.0), (20.0, 20.0))
 
 
-REFINERS = ("", "depth", "depth_box")  # EstimatorSpec.refine: none, t6d.refine_depth pose / box-only mode
+# EstimatorSpec.refine: none, or t6d.refine_depth's pose / box-only mode (the names' suffixes).
+REFINERS = ("",) + tuple(suffix[1:] for suffix in REFINE_SUFFIXES)
 BUILTIN_KINDS = ("oracle", "noisy", "t6d")
 # Estimators named by ``source``: a plug-in (``package.module:factory`` or an entry-point name of
 # ``t6d.estimators.ENTRY_POINT_GROUP``), a replayed BOP results CSV (``bop:PATH``), a served one
@@ -118,14 +121,6 @@ class EpisodeSpec:
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeSpec:
         return cls(EstimatorSpec(**d["estimator"]), int(d["obj_id"]), int(d["seed"]), d.get("depth_noise", "off"))
-
-
-def split_refine(name: str) -> tuple[str, str]:
-    """``"t6d+depth"`` -> ``("t6d", "depth")``; a name without a refiner suffix -> ``(name, "")``."""
-    for refine in REFINERS[1:]:
-        if name.endswith("+" + refine) and len(name) > len(refine) + 1:
-            return name[: -len(refine) - 1], refine
-    return name, ""
 
 
 def source_spec(base: str) -> tuple[str, str]:

@@ -193,6 +193,15 @@ class T6DEstimator(Estimator):
 REFINE_SUFFIXES = {"+depth": True, "+depth_box": False}  # suffix -> DepthRefiner(use_estimate_pose=...)
 
 
+def split_refine(name: str) -> tuple[str, str]:
+    """``"t6d+depth"`` -> ``("t6d", "depth")``; a name without a refiner suffix -> ``(name, "")``.
+    The one parser of estimator names' refiner suffixes (:data:`REFINE_SUFFIXES`)."""
+    for suffix in REFINE_SUFFIXES:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            return name[: -len(suffix)], suffix[1:]
+    return name, ""
+
+
 def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=None, **kwargs) -> Estimator | None:
     """An estimator from a short name: ``"oracle"``, ``"noisy"`` (kwargs: translation_sigma_mm,
     rotation_sigma_deg, seed) or ``"t6d"`` (kwargs of :class:`T6DEstimator`); an Estimator or
@@ -207,14 +216,14 @@ def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=
     """
     if spec is None or isinstance(spec, Estimator):
         return spec
-    for suffix, use_pose in REFINE_SUFFIXES.items():
-        if isinstance(spec, str) and spec.endswith(suffix) and len(spec) > len(suffix):
-            if library is None:
-                raise ValueError(f"estimator {spec!r} needs library=ObjectLibrary (the object models)")
-            from t6d.refine_depth import DepthRefiner
+    base, refine = split_refine(spec)
+    if refine:
+        if library is None:
+            raise ValueError(f"estimator {spec!r} needs library=ObjectLibrary (the object models)")
+        from t6d.refine_depth import DepthRefiner
 
-            inner = make_estimator(spec[: -len(suffix)], **kwargs)
-            return DepthRefiner(inner, library, use_estimate_pose=use_pose, config=refine_config)
+        inner = make_estimator(base, **kwargs)
+        return DepthRefiner(inner, library, use_estimate_pose=REFINE_SUFFIXES["+" + refine], config=refine_config)
     if spec.startswith("bop:"):
         from t6d.bop_replay import BopReplayEstimator
 
