@@ -9,8 +9,12 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
-from t6d.estimators import REFINE_SUFFIXES, split_refine  # noqa: F401  (split_refine: the CLI's parser too)
+import math
 
+from t6d.estimators import REFINE_SUFFIXES, noise_family_unit, parse_noise_family, split_refine  # noqa: F401
+
+# Noise levels: (translation sigma [mm], rotation sigma [deg]) of the isotropic Gaussian, or
+# (structured family, level [mm or deg]) (EstimatorSpec.family).
 # The default noise sweep: translation sigma [mm] and rotation sigma [deg], each alone and combined.
 DEFAULT_NOISE_LEVELS: tuple[tuple[float, float], ...] = (
     (5.0, 0.0), (10.0, 0.0), (20.0, 0.0), (40.0, 0.0),
@@ -53,6 +57,8 @@ class EstimatorSpec:
     kind: str
     trans_sigma_mm: float = 0.0
     rot_sigma_deg: float = 0.0
+    family: str = ""
+    level: float = 0.0
     checkpoint: str = ""
     score_threshold: float = 0.5
     refine: str = ""
@@ -71,6 +77,12 @@ class EstimatorSpec:
             raise ValueError("the t6d estimator needs a checkpoint path")
         if min(self.trans_sigma_mm, self.rot_sigma_deg) < 0:
             raise ValueError(f"noise sigmas must be >= 0, found {self.trans_sigma_mm} mm, {self.rot_sigma_deg} deg")
+        if self.family:
+            if self.kind != "noisy":
+                raise ValueError(f"a noise family is for the noisy estimator, found kind {self.kind!r}")
+            object.__setattr__(self, "family", "+".join(parse_noise_family(self.family)))
+            if not (math.isfinite(self.level) and self.level >= 0):
+                raise ValueError(f"noise level must be finite and >= 0, found {self.level}")
         if self.refine not in REFINERS:
             raise ValueError(f"refine must be one of {REFINERS}, found {self.refine!r}")
 
@@ -82,6 +94,9 @@ class EstimatorSpec:
             source = self.source.split("?")[0] if self.kind == "remote" else self.source
             head = self.display or (source if self.kind == "plugin" else f"{self.kind}:{source}")
             return head + (f"[{','.join(self.args)}]" if self.args else "")
+        if self.kind == "noisy" and self.family:
+            unit = noise_family_unit(self.family)
+            return f"noise {self.family} {self.level:g}{unit or ' (mm, deg)'}"
         if self.kind == "noisy":
             return f"noise t{self.trans_sigma_mm:g}mm r{self.rot_sigma_deg:g}deg"
         if self.kind == "t6d" and self.score_threshold != 0.5:
@@ -93,10 +108,31 @@ class EstimatorSpec:
         return self.base_label + (f"+{self.refine}" if self.refine else "")
 
     @property
+    def noise(self) -> tuple[str, float | None]:
+        """``(noise_family, noise_level)`` of the records: a structured family and its level
+        [mm or deg]; the isotropic noise as ``iso_t`` (translation only, level = sigma [mm]),
+        ``iso_r`` (rotation only, sigma [deg]) or ``iso`` (both, level None); the oracle
+        ``("", 0.0)`` (level 0 of every family); other estimators ``("", None)``."""
+        if self.kind == "oracle":
+            return "", 0.0
+        if self.kind != "noisy":
+            return "", None
+        if self.family:
+            return self.family, float(self.level)
+        t, r = self.trans_sigma_mm, self.rot_sigma_deg
+        if not (math.isfinite(t) and math.isfinite(r)):
+            return "iso", None
+        if r == 0 and t > 0:
+            return "iso_t", float(t)
+        if t == 0 and r > 0:
+            return "iso_r", float(r)
+        return "iso", None
+
+    @property
     def name(self) -> str:
         """The ``t6d.estimators.make_estimator`` name (``t6d+depth``, ``pkg.mod:factory+depth`` ...)."""
         base = {"plugin": self.source, "bop": f"bop:{self.source}", "remote": f"remote:{self.source}"}.get(
-            self.kind, self.kind)
+            self.kind, "structured" if self.family else self.kind)
         return base + (f"+{self.refine}" if self.refine else "")
 
 
@@ -153,7 +189,8 @@ def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracl
         base, refine = split_refine(name)
         kind, source = source_spec(base)
         if kind == "noisy":
-            cands = [EstimatorSpec("noisy", t, r) for t, r in noise_levels]
+            cands = [EstimatorSpec("noisy", family=a, level=b) if isinstance(a, str) else EstimatorSpec("noisy", a, b)
+                     for a, b in noise_levels]
         elif kind == "t6d":
             cands = [EstimatorSpec("t6d", checkpoint=checkpoint, score_threshold=score_threshold)]
         elif kind == "plugin":

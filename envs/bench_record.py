@@ -17,6 +17,7 @@ from typing import Any
 
 from envs.bench_grid import EpisodeSpec
 from envs.grasping import Outcome
+from sim.bop import m_to_mm
 
 
 @dataclass(frozen=True)
@@ -25,10 +26,17 @@ class EpisodeRecord:
 
     Identity: ``key`` (``EpisodeSpec.key``), ``estimator`` (its label), ``kind``, ``refine``,
     ``source`` (a plug-in's import path, a replayed CSV, a server's address; else ""),
-    ``depth_noise``, ``trans_sigma_mm`` / ``rot_sigma_deg`` (None when not finite), ``robot``,
-    ``gripper``, ``obj_id``, ``object``, ``seed``, ``symmetric``.
+    ``depth_noise``, ``trans_sigma_mm`` / ``rot_sigma_deg`` (None when not finite),
+    ``noise_family`` / ``noise_level`` (``EstimatorSpec.noise``: a structured family and its level
+    [mm or deg], ``iso_t`` / ``iso_r`` / ``iso`` for the isotropic Gaussian, "" / 0 for the oracle),
+    ``robot``, ``gripper``, ``obj_id``, ``object``, ``seed``, ``symmetric``.
     Pose: ``score`` of the detection used, ``add``, ``adds``, ``add_s`` (ADD-S for a symmetric
-    object, else ADD) [m], ``rot_err_deg`` [deg], ``trans_err_mm`` [mm].
+    object, else ADD) [m], ``rot_err_deg`` [deg], ``trans_err_mm`` [mm]; its split
+    (``t6d.metrics.PoseErrors``): ``trans_ray_mm`` (signed, along the camera ray through the true
+    origin, > 0 = too far) and ``trans_lateral_mm`` (across it) [mm], ``rot_axis_obj`` (the
+    rotation error's unit axis in the object frame, None when there is none), ``pad_err_mm`` (the
+    pose error at the pads of the grasp planned from the true pose, ``envs.world.ReferenceGrasp``;
+    None when that object has no feasible grasp) [mm].
     Task: ``outcome`` (an ``envs.grasping.Outcome`` value), ``success``, ``detail``,
     ``admits_grasp`` (the target's resting pose admits a grasp), ``n_feasible_grasps``,
     ``sim_time`` [s] simulated.
@@ -66,11 +74,19 @@ class EpisodeRecord:
     estimate_time: float
     wall_time: float
     reported_time: float | None = None
+    noise_family: str = ""
+    noise_level: float | None = None
+    trans_ray_mm: float | None = None
+    trans_lateral_mm: float | None = None
+    rot_axis_obj: list[float] | None = None
+    pad_err_mm: float | None = None
 
     @classmethod
     def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
         e = spec.estimator
+        family, level = e.noise
         return dict(key=spec.key, estimator=label, kind=e.kind, refine=e.refine, source=e.source,
+                    noise_family=family, noise_level=level,
                     depth_noise=spec.depth_noise, trans_sigma_mm=_finite_or_none(e.trans_sigma_mm),
                     rot_sigma_deg=_finite_or_none(e.rot_sigma_deg), robot=robot, gripper=gripper,
                     obj_id=int(spec.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric))
@@ -85,9 +101,14 @@ class EpisodeRecord:
         add, adds = errors.get("add"), errors.get("adds")
         trans = errors.get("translation_error")
         admits = info.get("placement_admits_grasp")
+        axis = errors.get("rotation_axis_obj")
         return cls(**cls._identity(spec, label, robot, gripper, obj),
                    score=info.get("score"), add=add, adds=adds, add_s=adds if obj.symmetric else add,
-                   rot_err_deg=errors.get("rotation_error_deg"), trans_err_mm=None if trans is None else 1000 * trans,
+                   rot_err_deg=errors.get("rotation_error_deg"), trans_err_mm=_mm(trans),
+                   trans_ray_mm=_mm(errors.get("translation_along_ray")),
+                   trans_lateral_mm=_mm(errors.get("translation_lateral")),
+                   rot_axis_obj=None if axis is None else [float(v) for v in axis],
+                   pad_err_mm=_mm(errors.get("pad_error")),
                    outcome=str(Outcome(info["outcome"])), success=bool(reward > 0), detail=str(info.get("detail", "")),
                    admits_grasp=None if admits is None else bool(admits),
                    n_feasible_grasps=int(info.get("n_feasible_grasps") or 0),
@@ -119,6 +140,11 @@ class EpisodeRecord:
                     "score": None}
         names = {f.name for f in fields(cls)}
         return cls(**{**defaults, **{k: v for k, v in d.items() if k in names}})
+
+
+def _mm(value_m: float | None) -> float | None:
+    """[m] -> [mm] (None stays None)."""
+    return None if value_m is None else float(m_to_mm(value_m))
 
 
 def _finite_or_none(value: float) -> float | None:

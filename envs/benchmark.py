@@ -66,7 +66,9 @@ def _estimator(spec: EstimatorSpec):
         from t6d.estimators import make_estimator, parse_estimator_args
 
         kwargs: dict = {"library": _library()}
-        if spec.kind == "noisy":
+        if spec.kind == "noisy" and spec.family:
+            kwargs.update(family=spec.family, level=spec.level)
+        elif spec.kind == "noisy":
             kwargs.update(translation_sigma_mm=spec.trans_sigma_mm, rotation_sigma_deg=spec.rot_sigma_deg)
         elif spec.kind == "t6d":
             from t6d.checkpoint import load_model

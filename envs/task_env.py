@@ -164,6 +164,10 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
     def _estimate(self, obs_rgb, obs_depth, K, gt) -> list[Detection]:
         self.estimator.set_ground_truth(gt)
+        if self.estimator.uses_ground_truth:  # the grasp planned from the true pose (structured noise's axes)
+            ref = self.world.reference_grasp()
+            self.estimator.set_reference_grasp(self.world.scene.objects[self.world.target_k].obj_id,
+                                               None if ref is None else ref.T_obj_grasp)
         return self.estimator.estimate(obs_rgb, obs_depth, K)
 
     def _grab(self) -> None:

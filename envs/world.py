@@ -110,6 +110,26 @@ class ObjectPrep:
     admits_grasp: bool
 
 
+@dataclass(frozen=True)
+class ReferenceGrasp:
+    """A grasp in the target's object frame: ``T_obj_grasp`` (the pinch frame of
+    ``envs.grasps``: origin between the pads, x = closing axis, z = approach axis) [m] and the
+    jaw ``width`` [m] at which the pads meet the object."""
+
+    T_obj_grasp: Pose
+    width: float
+
+    @property
+    def pad_points(self) -> np.ndarray:
+        """(2, 3) centres of the two pads' contact faces in the object frame [m]: the pinch
+        origin -+ width / 2 along the closing axis."""
+        x = self.T_obj_grasp.R[:, 0]
+        return self.T_obj_grasp.t + np.outer([-0.5, 0.5], x) * self.width
+
+
+_UNSET = object()  # GraspWorld._reference_grasp before it is computed for the scene
+
+
 class GraspWorld:
     """One scene at a time; :meth:`build` replaces it.
 
@@ -133,6 +153,7 @@ class GraspWorld:
         self._viewer = None
         self.handles: GripperHandles | None = None
         self.target_k = 0
+        self._reference_grasp = _UNSET
         self.placement_info: dict[str, Any] = {}
 
     # -- objects ------------------------------------------------------------------------
@@ -253,6 +274,7 @@ class GraspWorld:
             self._viewer.close()
             self._viewer = None
         self.scene = None
+        self._reference_grasp = _UNSET
 
     close = close_scene
 
@@ -299,6 +321,22 @@ class GraspWorld:
             idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
         return idx, R, t, score
 
+    def reference_grasp(self) -> ReferenceGrasp | None:
+        """The grasp planned from the target's *true* resting pose -- the one the oracle
+        executes -- in the target's object frame, or None when no grasp is feasible for it
+        (or the object has no grasp set). Computed once per scene. It defines the grasp axes
+        of the structured noise families (``t6d.estimators.StructuredNoiseEstimator``) and the
+        pose error at the pads (``t6d.metrics.PoseErrors.pad_err``)."""
+        if self._reference_grasp is _UNSET:
+            T_world_obj = self.T_world_target_rest
+            idx, R, t, _ = self.plan(T_world_obj)
+            if len(idx) == 0:
+                self._reference_grasp = None
+            else:
+                width = float(self.prep(self.scene.objects[self.target_k].obj_id).grasps.width[idx[0]])
+                self._reference_grasp = ReferenceGrasp(T_world_obj.inverse() @ Pose(R[0], t[0]), width)
+        return self._reference_grasp
+
     def attempt(self, detections: list[Detection], on_control_step=None, replan=None,
                 replan_every: int | None = None) -> dict[str, Any]:
         """Pick the target's detection (``t6d.detection.select_target_detection``), plan from it,
@@ -329,7 +367,9 @@ class GraspWorld:
             return nan_to_none(info)
         T_est = Pose(nearest_rotation(det.T_cam_obj.R), det.T_cam_obj.t)
         info["T_cam_obj_used"] = T_est.as_matrix()
-        info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points).as_info()
+        ref = self.reference_grasp()
+        info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points,
+                                                    None if ref is None else ref.pad_points).as_info()
         idx, R, t, _ = self.plan(T_world_cam @ T_est)
         info["n_feasible_grasps"] = int(len(idx))
         if len(idx) == 0:
@@ -396,4 +436,4 @@ def nan_to_none(info: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-__all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "DEFAULT_FORCE_LIMIT", "choose_target"]
+__all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "ReferenceGrasp", "DEFAULT_FORCE_LIMIT", "choose_target"]

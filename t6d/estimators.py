@@ -31,6 +31,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from sim.bop import mm_to_m
 from sim.pose import Pose
 from t6d.detection import Detection
 
@@ -59,6 +60,13 @@ class Estimator:
 
     def set_ground_truth(self, ground_truth: GroundTruth) -> None:
         """The true detections of the image about to be estimated (ignored by default)."""
+
+    def set_reference_grasp(self, obj_id: int, T_obj_grasp: Pose | None) -> None:
+        """The grasp the harness plans from ``obj_id``'s *true* pose, in that object's frame
+        (pinch frame: x = closing axis, z = approach axis, origin between the pads; None when
+        no grasp is feasible). Ignored by default: only ground-truth estimators are given it
+        (the task env calls it when ``uses_ground_truth``), and only
+        :class:`StructuredNoiseEstimator`'s grasp-axis families read it."""
 
     def set_frame_id(self, scene_id: int, im_id: int) -> None:
         """The BOP ids of the images about to be estimated (ignored by default; a replay of a
@@ -153,6 +161,117 @@ class NoisyOracleEstimator(OracleEstimator):
         return out
 
 
+# Structured noise families (issue #13): what each perturbs, and its unit.
+TRANSLATION_FAMILIES = ("ray", "lateral")
+MODEL_AXIS_FAMILIES = {"rot_x": 0, "rot_y": 1, "rot_z": 2}  # family -> object-frame axis
+GRASP_AXIS_FAMILIES = {"rot_close": 0, "rot_approach": 2}  # family -> pinch-frame axis (x closing, z approach)
+NOISE_FAMILIES = TRANSLATION_FAMILIES + tuple(MODEL_AXIS_FAMILIES) + tuple(GRASP_AXIS_FAMILIES)
+
+
+def parse_noise_family(family: str) -> tuple[str, ...]:
+    """``"ray+rot_close"`` -> ``("ray", "rot_close")``: the parts of a structured noise family
+    (each of :data:`NOISE_FAMILIES`, at most once), or a ``ValueError`` naming the bad part."""
+    parts = tuple(p.strip() for p in str(family).split("+"))
+    bad = [p for p in parts if p not in NOISE_FAMILIES]
+    if bad or not parts:
+        raise ValueError(f"unknown noise family {bad[0] if bad else family!r} in {family!r}; valid: "
+                         f"{', '.join(NOISE_FAMILIES)}, or several joined by '+' (e.g. 'ray+rot_close')")
+    if len(set(parts)) != len(parts):
+        raise ValueError(f"noise family {family!r} names a part twice")
+    return parts
+
+
+def noise_family_unit(family: str) -> str:
+    """``"mm"`` for translation families, ``"deg"`` for rotation ones, ``""`` for mixtures."""
+    units = {"mm" if p in TRANSLATION_FAMILIES else "deg" for p in parse_noise_family(family)}
+    return units.pop() if len(units) == 1 else ""
+
+
+def _axis_angle(axis: np.ndarray, angle_rad: float) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(np.asarray(axis, dtype=np.float64) * angle_rad).as_matrix()
+
+
+class StructuredNoiseEstimator(OracleEstimator):
+    """Ground truth plus an error of exactly ``level`` in chosen components, seeded.
+
+    Unlike :class:`NoisyOracleEstimator` (Gaussian on every axis at once) each part of
+    ``family`` puts an error of exactly its size in one component, with a random sign (a
+    random direction for ``lateral``), so that success can be read against the error itself:
+
+    - ``ray``: translation by +-``level`` mm along the camera ray through the true origin
+      (``t6d.metrics.translation_error_split``'s ``along``; the lateral error stays 0);
+    - ``lateral``: translation by ``level`` mm across that ray, in a uniform direction;
+    - ``rot_x`` / ``rot_y`` / ``rot_z``: a turn of +-``level`` deg about the object's model axis
+      through its origin, ``R = R_gt exp(+-level [e_i]x)``;
+    - ``rot_close`` / ``rot_approach``: a turn of +-``level`` deg about the closing (x) /
+      approach (z) axis of the grasp planned from the true pose, through the grasp centre
+      (:meth:`set_reference_grasp`, given by the task env); a target without one is an error.
+
+    Parts combine with ``+`` (``"ray+rot_close"``), each at the same ``level`` (mm or deg by
+    its unit): rotations first, in the order named, then translations. Detections of objects
+    other than those with a reference grasp are left exact by the grasp-axis parts.
+
+    Args:
+        family: see above (:func:`parse_noise_family`).
+        level: the error's size [mm or deg], >= 0.
+        seed: seed of the signs and directions (``reset(seed)`` reseeds it).
+        ground_truth: as for :class:`OracleEstimator`.
+    """
+
+    def __init__(self, family: str = "ray", level: float = 0.0, seed: int | None = None,
+                 ground_truth: Callable[[], GroundTruth] | None = None) -> None:
+        super().__init__(ground_truth)
+        self.parts = parse_noise_family(family)
+        if not np.isfinite(level) or level < 0:
+            raise ValueError(f"noise level must be finite and >= 0, found {level}")
+        self.family, self.level = "+".join(self.parts), float(level)
+        self.rng = np.random.default_rng(seed)
+        self._grasps: dict[int, Pose | None] = {}
+
+    def reset(self, seed: int | None = None) -> None:
+        self.rng = np.random.default_rng(seed)
+        self._grasps = {}
+
+    def set_reference_grasp(self, obj_id: int, T_obj_grasp: Pose | None) -> None:
+        self._grasps[int(obj_id)] = T_obj_grasp
+
+    def _perturb(self, d: Detection) -> Pose:
+        R, t = d.R.copy(), d.t.copy()
+        for part in self.parts:  # rotations first
+            sign = 1.0 if self.rng.random() < 0.5 else -1.0
+            angle = sign * np.deg2rad(self.level)  # Convert [deg] to [rad].
+            if part in MODEL_AXIS_FAMILIES:
+                R = R @ _axis_angle(np.eye(3)[MODEL_AXIS_FAMILIES[part]], angle)
+            elif part in GRASP_AXIS_FAMILIES:
+                if int(d.obj_id) not in self._grasps:
+                    continue  # not the target: its grasp axes are unknown, left exact
+                G = self._grasps[int(d.obj_id)]
+                if G is None:
+                    raise ValueError(f"noise family {part!r}: object {d.obj_id} has no grasp planned from its true "
+                                     "pose, so no grasp axis to turn about")
+                Ra = _axis_angle(G.R[:, GRASP_AXIS_FAMILIES[part]], angle)  # object frame
+                # x' = Ra (x - p) + p in the object frame, p the grasp centre: the centre stays put.
+                t = t + R @ (G.t - Ra @ G.t)
+                R = R @ Ra
+        u = d.t / np.linalg.norm(d.t)  # the true camera ray
+        for part in self.parts:
+            if part == "ray":
+                sign = 1.0 if self.rng.random() < 0.5 else -1.0
+                t = t + sign * float(mm_to_m(self.level)) * u
+            elif part == "lateral":
+                e1 = np.cross(u, [0.0, 1.0, 0.0]) if abs(u[1]) < 0.9 else np.cross(u, [1.0, 0.0, 0.0])
+                e1 /= np.linalg.norm(e1)
+                e2 = np.cross(u, e1)
+                phi = self.rng.uniform(0.0, 2 * np.pi)
+                t = t + float(mm_to_m(self.level)) * (np.cos(phi) * e1 + np.sin(phi) * e2)
+        return Pose(R, t)
+
+    def estimate(self, rgb, depth, K) -> list[Detection]:
+        return [Detection(d.obj_id, d.score, self._perturb(d), d.box_xyxy) for d in super().estimate(rgb, depth, K)]
+
+
 class T6DEstimator(Estimator):
     """The T6D-Direct network (any checkpoint of :mod:`t6d.checkpoint`).
 
@@ -245,7 +364,7 @@ def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=
 
 
 BUILTIN_ESTIMATORS: dict[str, type[Estimator]] = {"oracle": OracleEstimator, "noisy": NoisyOracleEstimator,
-                                                  "t6d": T6DEstimator}
+                                                  "structured": StructuredNoiseEstimator, "t6d": T6DEstimator}
 
 
 def parse_estimator_args(pairs) -> dict:

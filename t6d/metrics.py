@@ -167,43 +167,107 @@ def translation_error(t_est, t_gt) -> float:
     return float(np.linalg.norm(t_gt - t_est))
 
 
+def translation_error_split(t_est, t_gt) -> tuple[float, float]:
+    """The translation error split along and across the camera ray through the true position.
+
+    The ray is the unit vector ``u = t_gt / ||t_gt||`` from the camera centre (the OpenCV camera
+    frame's origin) to the object's true origin; RGB estimators err mostly along it (depth).
+
+    Args:
+        t_est: (3,) estimated translation [m], camera frame.
+        t_gt: (3,) ground-truth translation [m], camera frame (not at the camera centre).
+
+    Returns:
+        ``(along, lateral)`` [m]: ``along = (t_est - t_gt) . u`` (signed: > 0 when the estimate
+        is farther from the camera) and ``lateral = || (t_est - t_gt) - along u ||`` (>= 0).
+    """
+    _, t_est = _check_pose(np.eye(3), t_est)
+    _, t_gt = _check_pose(np.eye(3), t_gt)
+    norm = float(np.linalg.norm(t_gt))
+    if norm == 0.0:
+        raise ValueError("the true translation is at the camera centre: the camera ray is undefined")
+    u = t_gt / norm
+    delta = t_est - t_gt
+    along = float(delta @ u)
+    return along, float(np.linalg.norm(delta - along * u))
+
+
+def rotation_error_axis_obj(R_est, R_gt) -> np.ndarray:
+    """The unit axis of the rotation error in the *object* frame: the axis of ``R_gt^T R_est``
+    (so ``R_est = R_gt exp(angle [axis]x)``: a turn of the object about its own ``axis``).
+
+    Args:
+        R_est: (3, 3) estimated rotation matrix.
+        R_gt: (3, 3) ground-truth rotation matrix.
+
+    Returns:
+        (3,) unit vector in the object frame, sign fixed so that the rotation angle is in
+        [0, 180] deg; all NaN when the rotations are equal (below 1e-9 rad: no axis).
+    """
+    from scipy.spatial.transform import Rotation
+
+    R_est, _ = _check_pose(R_est, np.zeros(3))
+    R_gt, _ = _check_pose(R_gt, np.zeros(3))
+    rotvec = Rotation.from_matrix(R_gt.T @ R_est).as_rotvec()
+    angle = float(np.linalg.norm(rotvec))
+    if angle < 1e-9:
+        return np.full(3, np.nan)
+    return rotvec / angle
+
+
 @dataclass(frozen=True)
 class PoseErrors:
-    """The four errors of one estimated pose against its ground truth, computed in one place
+    """The errors of one estimated pose against its ground truth, computed in one place
     (:meth:`between`) for the benchmark's records, the task env's info and the evaluation tables.
 
-    ``add``, ``adds`` and ``trans_err`` in [m], ``rot_err_deg`` in [deg]; a miss (no usable
-    estimate) has every error equal to ``fill`` (inf for the AUCs, NaN for the env's info).
+    ``add``, ``adds`` and ``trans_err`` in [m], ``rot_err_deg`` in [deg]; the split of the
+    translation error along / across the camera ray ``trans_ray`` (signed) / ``trans_lateral``
+    [m] (:func:`translation_error_split`); ``rot_axis_obj`` the rotation error's unit axis in the
+    object frame (:func:`rotation_error_axis_obj`; NaN when there is none); ``pad_err`` [m] the
+    pose error at the gripper pads (ADD over the two pad centres of a grasp given in the object
+    frame; NaN when no pads were given). A miss (no usable estimate) has every error equal to
+    ``fill`` (inf for the AUCs, NaN for the env's info).
     """
 
     add: float
     adds: float
     rot_err_deg: float
     trans_err: float
+    trans_ray: float = math.nan
+    trans_lateral: float = math.nan
+    rot_axis_obj: tuple[float, float, float] = (math.nan, math.nan, math.nan)
+    pad_err: float = math.nan
 
     @classmethod
-    def between(cls, T_est, T_gt, pts: np.ndarray) -> PoseErrors:
+    def between(cls, T_est, T_gt, pts: np.ndarray, pad_points: np.ndarray | None = None) -> PoseErrors:
         """Errors of ``T_est`` against ``T_gt`` (``sim.pose.Pose``, object in camera) on the
-        model points ``pts`` (N, 3) [m]."""
+        model points ``pts`` (N, 3) [m]; ``pad_points``: (2, 3) pad centres of a grasp in the
+        object frame [m] (``envs.world.GraspWorld.reference_grasp``), for ``pad_err``."""
+        along, lateral = translation_error_split(T_est.t, T_gt.t)
+        pad = math.nan if pad_points is None else add(T_est.R, T_est.t, T_gt.R, T_gt.t, pad_points)
         return cls(add=add(T_est.R, T_est.t, T_gt.R, T_gt.t, pts),
                    adds=adds(T_est.R, T_est.t, T_gt.R, T_gt.t, pts),
                    rot_err_deg=rotation_error_deg(T_est.R, T_gt.R),
-                   trans_err=translation_error(T_est.t, T_gt.t))
+                   trans_err=translation_error(T_est.t, T_gt.t), trans_ray=along, trans_lateral=lateral,
+                   rot_axis_obj=tuple(float(v) for v in rotation_error_axis_obj(T_est.R, T_gt.R)), pad_err=pad)
 
     @classmethod
     def miss(cls, fill: float = math.inf) -> PoseErrors:
-        return cls(fill, fill, fill, fill)
+        return cls(fill, fill, fill, fill, fill, fill, (math.nan, math.nan, math.nan), fill)
 
     def add_or_adds(self, symmetric: bool) -> float:
         """ADD(-S) [m]: ADD-S for a symmetric object, ADD otherwise."""
         return self.adds if symmetric else self.add
 
-    def as_info(self) -> dict[str, float]:
+    def as_info(self) -> dict:
         """The task env's ``info["errors"]``: ``add``, ``adds`` [m], ``rotation_error_deg`` [deg],
-        ``translation_error`` [m]."""
+        ``translation_error``, ``translation_along_ray``, ``translation_lateral``, ``pad_error``
+        [m], ``rotation_axis_obj`` (3 floats, object frame; None when there is no axis)."""
         return {"add": float(self.add), "adds": float(self.adds), "rotation_error_deg": float(self.rot_err_deg),
-                "translation_error": float(self.trans_err)}
-
+                "translation_error": float(self.trans_err), "translation_along_ray": float(self.trans_ray),
+                "translation_lateral": float(self.trans_lateral), "pad_error": float(self.pad_err),
+                "rotation_axis_obj": (None if not all(math.isfinite(v) for v in self.rot_axis_obj)
+                                      else [float(v) for v in self.rot_axis_obj])}
 
 
 def vocap_curve(

@@ -33,7 +33,7 @@ detection the wrapped estimator made. (In box mode such a detection therefore ca
 inner estimator's pose.)
 
 Ground truth: the refiner reads only the image, the depth, K, the inner estimator's output
-and the object models. ``set_ground_truth`` / ``reset`` / ``close`` are forwarded to the
+and the object models. ``set_ground_truth`` / ``set_reference_grasp`` / ``reset`` / ``close`` are forwarded to the
 inner estimator and nothing is kept here; ``uses_ground_truth`` is the inner estimator's flag,
 since it tells callers whether the pipeline's output depends on the hand-off (an oracle
 inside still needs it).
@@ -152,6 +152,9 @@ class DepthRefiner(Estimator):
 
     def set_frame_id(self, scene_id: int, im_id: int) -> None:
         self.inner.set_frame_id(scene_id, im_id)
+
+    def set_reference_grasp(self, obj_id: int, T_obj_grasp) -> None:
+        self.inner.set_reference_grasp(obj_id, T_obj_grasp)  # forwarded only; never read here
 
     def reset(self, seed: int | None = None) -> None:
         self.inner.reset(seed)

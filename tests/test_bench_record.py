@@ -17,7 +17,10 @@ def test_pose_errors_are_zero_at_ground_truth_and_fill_for_a_miss():
     e = PoseErrors.between(T, T, pts)
     assert e.add == e.adds == e.rot_err_deg == e.trans_err == 0.0
     assert math.isinf(PoseErrors.miss().add) and PoseErrors.miss(float("nan")).as_info()["add"] != 0.0
-    assert set(e.as_info()) == {"add", "adds", "rotation_error_deg", "translation_error"}
+    assert set(e.as_info()) == {"add", "adds", "rotation_error_deg", "translation_error", "translation_along_ray",
+                                "translation_lateral", "pad_error", "rotation_axis_obj"}
+    assert e.trans_ray == e.trans_lateral == 0.0 and e.as_info()["rotation_axis_obj"] is None
+    assert math.isnan(e.pad_err)  # no pads given
 
 
 def test_estimator_error_is_an_outcome():
