@@ -47,10 +47,10 @@ def summarise(records: list[dict]) -> dict:
     """Per estimator: success rate (with its interval), outcome counts, pose AUCs; per object too."""
     summary = {}
 
-    def order(item):  # oracle, then increasing noise, then learned estimators
+    def order(item):  # oracle, then increasing noise (family by family), then learned estimators
         r = item[1][0]
-        return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0,
-                item[0])
+        return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("noise_family") or "",
+                r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, r.get("noise_level") or 0, item[0])
 
     for (label,), rs in sorted(_by(records, "estimator").items(), key=order):
         n, k = len(rs), sum(r["success"] for r in rs)

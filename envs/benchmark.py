@@ -144,8 +144,9 @@ def available_objects(models_dir: str | None = None) -> list[int]:
 
 def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, backend: str = "local",
                   models_dir: str | None = None, device: str = "cpu", ray_address: str | None = None,
-                  progress: bool = True, robot: str = "2f85", gripper: str = "auto") -> dict:
-    """Run (or resume) the grid into ``out`` and write its report; returns the summary.
+                  progress: bool = True, robot: str = "2f85", gripper: str = "auto", report: bool = True) -> dict:
+    """Run (or resume) the grid into ``out`` and write its report (``report=False``: not, and
+    return {} -- the tolerance study's intermediate rounds); returns the summary.
 
     ``gripper`` (``envs.world.WorldConfig.gripper``) is resolved here, once: the workers get the
     gripper found (no second lookup, no second fallback warning). A folder holds one robot's
@@ -172,7 +173,7 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
         episode = run_episode
     records = run_grid(specs, out, episode, workers=workers, backend=backend, ray_address=ray_address,
                        progress=progress, initializer=initializer)
-    return write_report(records, out)
+    return write_report(records, out) if report else {}
 
 
 def _ray_episode(models_dir: str | None, device: str, robot: str, gripper: str, spec: EpisodeSpec) -> dict:

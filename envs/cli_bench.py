@@ -34,11 +34,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or t6d serve)")
     parser.add_argument("--out", default="runs/bench", help="output folder (a rerun resumes it)")
     parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")
-    parser.add_argument("--seeds", type=positive_int, default=2, help="seeds 0 .. N-1 per (estimator, object)")
+    parser.add_argument("--seeds", type=positive_int, default=None,
+                        help="seeds 0 .. N-1 per (estimator, object) (default 2; with --study tolerance the preset's "
+                             "17: a 95 %% Wilson interval +-15 points wide at 90 %% success)")
+    parser.add_argument("--study", choices=["tolerance"],
+                        help="tolerance: the preset study (envs.bench_tolerance) -- every object (--objects), the "
+                             "oracle and each structured noise family (ray, lateral, rot_x, rot_y, rot_z, rot_close, "
+                             "rot_approach) at five levels, run level by level, a family stopping where success "
+                             "reached 0; --estimator, when given, adds estimators on the same episodes. The report "
+                             "adds per-object tolerances, logistic fits and the rank correlation of pose metrics "
+                             "with grasp success")
     parser.add_argument("--seed-offset", type=int_range(0, BENCH_SEED_LIMIT), default=0,
                         help=f"first seed (seeds lie in [0, {BENCH_SEED_LIMIT}))")
-    parser.add_argument("--estimator", default="oracle,noisy",
-                        help="comma-separated: oracle, noisy (the noise sweep), t6d (--checkpoint, else the shipped "
+    parser.add_argument("--estimator", default=None,
+                        help="comma-separated (default oracle,noisy): oracle, noisy (the --noise sweep), t6d (--checkpoint, else the shipped "
                              "one when it knows the objects), a plug-in 'package.module:factory' or registered name "
                              "(--list-estimators), 'bop:results.csv' (replay a BOP19 results CSV of 't6d bench "
                              "export'), 'remote:tcp://HOST:PORT' ('t6d serve'); any of them + '+depth' (refined on "
@@ -49,8 +58,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="print the built-in and the registered (entry point t6d_grasp.estimators) names, exit")
     parser.add_argument("--noise", type=noise_levels, default="quick",
                         help="'quick' (3 levels), 'full' (11: translation and rotation alone and combined), "
-                             "or 't_mm,r_deg;t_mm,r_deg' (sigmas >= 0; 'nan' makes a deliberately broken estimator "
-                             "whose poses are NaN, to test that invalid estimates are counted)")
+                             "or ';'-separated levels, each 't_mm,r_deg' (isotropic Gaussian sigmas >= 0; 'nan' makes "
+                             "a deliberately broken estimator whose poses are NaN, to test that invalid estimates are "
+                             "counted) or 'family:level', an error of exactly that size [mm or deg] in one component: "
+                             "ray (along the camera ray), lateral (across it), rot_x, rot_y, rot_z (about the model's "
+                             "axes), rot_close, rot_approach (about the grasp's closing / approach axis), or parts "
+                             "joined by '+' (e.g. 'ray+rot_close:10')")
     parser.add_argument("--checkpoint", help="T6D-Direct checkpoint for the t6d estimator (default: the shipped one)")
     parser.add_argument("--depth-noise", choices=["kinect", "off"], default="kinect",
                         help="depth-sensor noise on the estimator's depth images (sim.depth_noise; part of the "
@@ -71,30 +84,46 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true")
 
 
-def noise_levels(text: str) -> tuple[tuple[float, float], ...]:
-    """``--noise``: ``quick``, ``full`` or ``t_mm,r_deg;...`` -> the noise levels, or an
-    ``argparse.ArgumentTypeError`` saying what is wrong (argparse prints it in one line)."""
+def noise_levels(text: str) -> tuple:
+    """``--noise``: ``quick``, ``full`` or ``;``-separated levels, each ``t_mm,r_deg`` (the
+    isotropic Gaussian's sigmas) or ``family:level`` (a structured family of
+    ``t6d.estimators.NOISE_FAMILIES`` or a ``+`` combination, and its error [mm or deg]) -> the
+    noise levels, or an ``argparse.ArgumentTypeError`` saying what is wrong (argparse prints it
+    in one line)."""
     from envs.bench_grid import DEFAULT_NOISE_LEVELS, QUICK_NOISE_LEVELS
+    from t6d.estimators import parse_noise_family
 
     if text == "quick":
         return QUICK_NOISE_LEVELS
     if text == "full":
         return DEFAULT_NOISE_LEVELS
     levels = []
-    for level in (part for part in text.split(";") if part.strip()):
+    for level in (part.strip() for part in text.split(";") if part.strip()):
+        if ":" in level:
+            family, _, value = level.partition(":")
+            try:
+                family = "+".join(parse_noise_family(family))
+                size = float(value)
+            except ValueError as e:
+                raise argparse.ArgumentTypeError(f"{level!r}: {e}" if "family" in str(e) else
+                                                 f"a structured level is 'family:number', found {level!r}") from None
+            if not math.isfinite(size) or size < 0:
+                raise argparse.ArgumentTypeError(f"a noise level must be finite and >= 0, found {level!r}")
+            levels.append((family, size))
+            continue
         values = level.split(",")
         try:
             sigmas = tuple(float(v) for v in values)
         except ValueError:
             sigmas = ()
         if len(sigmas) != 2:
-            raise argparse.ArgumentTypeError(f"each level is 't_mm,r_deg' (two numbers), found {level!r}; "
-                                             "or use quick or full")
+            raise argparse.ArgumentTypeError(f"each level is 't_mm,r_deg' (two numbers) or 'family:level' (e.g. "
+                                             f"ray:10, rot_close:15), found {level!r}; or use quick or full")
         if any(math.isinf(v) or v < 0 for v in sigmas):
             raise argparse.ArgumentTypeError(f"noise sigmas must be finite and >= 0 (or nan), found {level!r}")
         levels.append(sigmas)
     if not levels:
-        raise argparse.ArgumentTypeError(f"expected quick, full or 't_mm,r_deg;...', found {text!r}")
+        raise argparse.ArgumentTypeError(f"expected quick, full or 't_mm,r_deg;family:level;...', found {text!r}")
     return tuple(levels)
 
 
@@ -109,7 +138,8 @@ def run(args: argparse.Namespace) -> int:
     if args.list_estimators:
         return _list_estimators()
     writable_folder(args.out)
-    names = [k.strip() for k in args.estimator.split(",") if k.strip()]
+    estimator_names = args.estimator if args.estimator is not None else ("oracle" if args.study else "oracle,noisy")
+    names = [k.strip() for k in estimator_names.split(",") if k.strip()]
     if not names:
         print("t6d bench: --estimator is empty; choose from oracle, noisy, t6d, a plug-in, bop:CSV, remote:URL",
               file=sys.stderr)
@@ -141,6 +171,10 @@ def run(args: argparse.Namespace) -> int:
         estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
                                      score_threshold=args.score_threshold, names=tuple(names),
                                      plugin_args=tuple(args.estimator_arg), displays=displays)
+        if args.seeds is None:
+            from envs.bench_tolerance import study_seed_count
+
+            args.seeds = study_seed_count() if args.study else 2
         if args.seed_offset + args.seeds > BENCH_SEED_LIMIT:
             print(f"t6d bench: seeds {args.seed_offset} .. {args.seed_offset + args.seeds - 1} pass the benchmark's "
                   f"limit {BENCH_SEED_LIMIT - 1} (larger seeds are training data's)", file=sys.stderr)
@@ -160,13 +194,24 @@ def run(args: argparse.Namespace) -> int:
             return 0
 
         gripper = resolve_gripper(args.gripper)  # the fallback warning, once, before the run
-        print(f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds "
-              f"({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
-              f"{args.backend} backend")
+        run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
+                          ray_address=args.ray_address, progress=not args.no_progress, robot=args.robot,
+                          gripper=gripper.kind)
         start = time.perf_counter()
-        summary = run_benchmark(specs, args.out, workers=args.workers, backend=args.backend,
-                                models_dir=args.models_dir, device=args.device, ray_address=args.ray_address,
-                                progress=not args.no_progress, robot=args.robot, gripper=gripper.kind)
+        if args.study:
+            from envs.bench_tolerance import planned_episodes, run_tolerance_study
+
+            print(f"tolerance study: at most {planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} "
+                  f"objects x {len(seeds)} seeds; families stop where success reached 0)"
+                  + (f", and {len(specs)} of --estimator {args.estimator}" if args.estimator else "")
+                  + f" ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers")
+            summary = run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise,
+                                          extra_specs=specs if args.estimator else [], **run_kwargs)
+        else:
+            print(f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} "
+                  f"seeds ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
+                  f"{args.backend} backend")
+            summary = run_benchmark(specs, args.out, **run_kwargs)
     except (KeyError, SimError, T6DError, EnvsError) as e:
         print(f"t6d bench: {e}", file=sys.stderr)
         return 2

@@ -1,0 +1,110 @@
+"""The tolerance study's preset grid (``t6d bench --study tolerance``), run in rounds.
+
+Every available object; the oracle, then each structured noise family of
+:data:`STUDY_FAMILIES` (``t6d.estimators.StructuredNoiseEstimator``: an error of exactly the
+level in one component) at the five levels of its unit (:data:`STUDY_LEVELS`), on
+:func:`study_seed_count` seeds -- enough for a 95 % Wilson interval of +-15 points at 90 %
+success.
+
+The grid runs level by level (round 0: the oracle; round k: level k of every family still
+alive), and a family stops for an object at the first level where *no* seed succeeded:
+success has reached 0 there, and the levels above it (larger errors of the same component)
+are not run. An object whose oracle never succeeds gets no family at all (it has no
+tolerance). Each round's episodes follow from the records of the rounds before it, so a killed
+study resumes exactly where it stopped, like every benchmark run (``envs.bench_runner``).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+from envs.bench_grid import EstimatorSpec, build_grid
+from t6d.estimators import noise_family_unit
+
+# Each structured family alone (combinations are available through --noise, not in the preset).
+STUDY_FAMILIES = ("ray", "lateral", "rot_x", "rot_y", "rot_z", "rot_close", "rot_approach")
+# Five levels per unit, up to errors where the oracle's grasps fail (translations [mm], rotations [deg]).
+STUDY_LEVELS = {"mm": (5.0, 10.0, 15.0, 25.0, 40.0), "deg": (5.0, 10.0, 20.0, 35.0, 60.0)}
+# The preset's precision: a 95 % Wilson interval no wider than 2 STUDY_HALF_WIDTH at STUDY_RATE.
+STUDY_RATE, STUDY_HALF_WIDTH = 0.9, 0.15
+
+
+def study_seed_count(rate: float = STUDY_RATE, half_width: float = STUDY_HALF_WIDTH) -> int:
+    """The fewest episodes n whose 95 % Wilson interval around a success rate of ``rate`` is at
+    most ``2 half_width`` wide (17 for 90 % and +-15 points: [67.8, 97.5] %; the interval is
+    skewed, so its lower side is the longer, 22 points)."""
+    from envs.bench_report import wilson_interval
+
+    for n in range(1, 10_000):
+        lo, hi = wilson_interval(rate * n, n)
+        if hi - lo <= 2 * half_width:
+            return n
+    raise ValueError(f"no n below 10000 gives +-{half_width} at {rate}")
+
+
+def family_levels(family: str) -> tuple[float, ...]:
+    return STUDY_LEVELS[noise_family_unit(family)]
+
+
+def n_rounds() -> int:
+    return 1 + max(len(levels) for levels in STUDY_LEVELS.values())
+
+
+def round_estimators(records: list[dict], obj_ids: list[int], round_index: int) -> dict[int, list[EstimatorSpec]]:
+    """Object -> the estimators of round ``round_index`` (0: the oracle; k: level k of each
+    family still alive for that object), from the ``records`` of the earlier rounds."""
+    if round_index == 0:
+        return {o: [EstimatorSpec("oracle")] for o in obj_ids}
+    successes: dict[tuple, int] = defaultdict(int)
+    for r in records:
+        family = r.get("noise_family") or ("oracle" if r.get("kind") == "oracle" else "")
+        successes[(r["obj_id"], family, r.get("noise_level"))] += bool(r["success"])
+    out: dict[int, list[EstimatorSpec]] = {}
+    for o in obj_ids:
+        if successes[(o, "oracle", 0.0)] == 0:
+            continue  # the oracle never lifted it: no tolerance to measure
+        specs = []
+        for family in STUDY_FAMILIES:
+            levels = family_levels(family)
+            if round_index > len(levels):
+                continue
+            if any(successes[(o, family, lv)] == 0 for lv in levels[: round_index - 1]):
+                continue  # success reached 0 at a smaller error of this component
+            specs.append(EstimatorSpec("noisy", family=family, level=levels[round_index - 1]))
+        if specs:
+            out[o] = specs
+    return out
+
+
+def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *, depth_noise: str = "kinect",
+                        extra_specs=(), progress: bool = True, **run_kwargs) -> dict:
+    """Run (or resume) the study into ``out`` round by round and write its report; returns the
+    summary. ``extra_specs``: more episodes (other estimators on the same objects and seeds, for
+    the rank correlation), run with round 0. ``run_kwargs`` go to
+    ``envs.benchmark.run_benchmark`` (workers, backend, ray_address, robot, gripper, models_dir,
+    device)."""
+    from envs.bench_report import write_report
+    from envs.bench_runner import read_records
+    from envs.benchmark import run_benchmark
+
+    for k in range(n_rounds()):
+        by_object = round_estimators(read_records(out), obj_ids, k)
+        specs = [s for o, ests in by_object.items() for s in build_grid(ests, [o], seeds, depth_noise=depth_noise)]
+        if k == 0:
+            specs += [s for s in extra_specs if s not in specs]
+        if progress:
+            print(f"study round {k + 1}/{n_rounds()}: {len(specs)} episodes "
+                  f"({sum(map(len, by_object.values()))} (object, estimator) pairs x {len(seeds)} seeds)", flush=True)
+        if specs:
+            run_benchmark(specs, out, progress=progress, report=False, **run_kwargs)
+    return write_report(read_records(out), out)
+
+
+def planned_episodes(n_objects: int, n_seeds: int) -> int:
+    """The study's size before any family stops early."""
+    return n_objects * n_seeds * (1 + sum(len(family_levels(f)) for f in STUDY_FAMILIES))
+
+
+__all__ = ["STUDY_FAMILIES", "STUDY_LEVELS", "study_seed_count", "round_estimators", "run_tolerance_study",
+           "planned_episodes"]

@@ -1,0 +1,65 @@
+"""The tolerance study's preset grid (#13 part 2): its seeds, its rounds, early stopping, resuming."""
+
+import json
+
+from envs.bench_report import wilson_interval
+from envs.bench_tolerance import (STUDY_FAMILIES, STUDY_LEVELS, family_levels, n_rounds, planned_episodes,
+                                  round_estimators, study_seed_count)
+
+
+def _rec(obj_id, family, level, success, seed=0):
+    kind = "oracle" if family == "" else "noisy"
+    return {"obj_id": obj_id, "kind": kind, "noise_family": family, "noise_level": level, "success": success,
+            "seed": seed}
+
+
+def test_the_preset_has_enough_seeds_for_plus_minus_15_points_at_90_percent():
+    n = study_seed_count()
+    lo, hi = wilson_interval(0.9 * n, n)
+    assert hi - lo <= 0.30
+    lo1, hi1 = wilson_interval(0.9 * (n - 1), n - 1)
+    assert hi1 - lo1 > 0.30  # and no fewer would do
+    assert n == 17
+
+
+def test_round_zero_is_the_oracle_then_one_level_per_round():
+    r0 = round_estimators([], [4, 5], 0)
+    assert {o: [s.kind for s in v] for o, v in r0.items()} == {4: ["oracle"], 5: ["oracle"]}
+    records = [_rec(4, "", 0.0, True), _rec(5, "", 0.0, True)]
+    r1 = round_estimators(records, [4, 5], 1)
+    assert [s.family for s in r1[4]] == list(STUDY_FAMILIES)
+    assert {s.level for s in r1[4]} == {STUDY_LEVELS["mm"][0], STUDY_LEVELS["deg"][0]}
+    assert n_rounds() == 6
+
+
+def test_a_family_stops_where_no_seed_succeeded_and_an_ungraspable_object_gets_none():
+    records = [_rec(4, "", 0.0, True), _rec(5, "", 0.0, False), _rec(5, "", 0.0, False, seed=1)]
+    records += [_rec(4, f, family_levels(f)[0], True) for f in STUDY_FAMILIES]
+    records += [_rec(4, f, family_levels(f)[1], f != "ray") for f in STUDY_FAMILIES]
+    r3 = round_estimators(records, [4, 5], 3)
+    assert 5 not in r3  # the oracle never lifted object 5
+    families = [s.family for s in r3[4]]
+    assert "ray" not in families and len(families) == len(STUDY_FAMILIES) - 1
+    assert all(s.level == family_levels(s.family)[2] for s in r3[4])
+    assert planned_episodes(21, 17) == 21 * 17 * (1 + 5 * len(STUDY_FAMILIES))
+
+
+def test_the_study_runs_resumes_and_reports(tmp_path, capsys):
+    """Two stand-in objects, one seed, through the CLI: the master chef can (wider than the
+    stroke: the oracle fails, no family runs) and the soup can; a rerun adds nothing."""
+    from t6d.cli import main
+
+    out = tmp_path / "study"
+    args = ["bench", "--study", "tolerance", "--objects", "1,4", "--seeds", "1", "--workers", "1", "--out", str(out),
+            "--no-progress"]
+    assert main(args) == 0
+    lines = (out / "records.jsonl").read_text().splitlines()
+    records = [json.loads(line) for line in lines]
+    by_object = {o: [r for r in records if r["obj_id"] == o] for o in (1, 4)}
+    assert [r["kind"] for r in by_object[1]] == ["oracle"] and not by_object[1][0]["success"]
+    assert by_object[4][0]["kind"] == "oracle" and by_object[4][0]["success"]
+    assert {r["noise_family"] for r in by_object[4][1:]} == set(STUDY_FAMILIES)
+    assert len({r["key"] for r in records}) == len(records)
+    assert main(args) == 0
+    assert (out / "records.jsonl").read_text().splitlines() == lines
+    assert (out / "report.md").is_file() and (out / "summary.json").is_file()
