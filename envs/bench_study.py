@@ -3,10 +3,12 @@ pose metric predicts grasp success. Pure Python over ``records.jsonl`` dicts; no
 
 Records are the dicts ``envs.bench_report`` reads (fields in ``envs.bench_record``) plus the
 noise-study fields (missing or None in older records, which then simply do not enter the parts
-that need them): ``noise_family`` ("" for estimators that are not noise; "iso", "ray", "lateral",
-"rot_x", "rot_y", "rot_z", "rot_close", "rot_approach" or a "+"-joined combination),
-``noise_level`` (the family's magnitude: mm for translation families, deg for rotation ones, the
-same number for each part of a combination; "iso" and mixed combinations are "mm/deg"),
+that need them): ``noise_family`` ("" for estimators that are not noise; a structured family
+"ray", "lateral", "rot_x", "rot_y", "rot_z", "rot_close", "rot_approach" or a "+"-joined
+combination (``t6d.estimators.parse_noise_family``); the isotropic Gaussian as "iso_t"
+(translation only), "iso_r" (rotation only) or "iso" (both, no level)), ``noise_level`` (the
+family's magnitude: mm for translation families and "iso_t", deg for rotation ones and "iso_r",
+the same number for each part of a combination, whose unit is "mm/deg"; None for "iso"),
 ``trans_ray_mm`` (signed, along the camera ray), ``trans_lateral_mm`` (>= 0, across it),
 ``rot_err_deg``, ``rot_axis_obj`` and ``pad_err_mm`` (mean displacement of the two pad centres
 of the grasp planned from the true pose, estimated vs true pose; None for no pose or no grasp).
@@ -17,8 +19,9 @@ draws it.
 
 **Tolerance** (:func:`tolerance_table`), per object and noise family. Only records whose
 ``refine`` is "" (raw poses; a refined noisy pose is another estimator) enter, with
-``noise_family`` set and ``kind`` not "oracle"; a record with a family but no level counts as
-level 0. The object's oracle records (``kind`` "oracle") are level 0 of every family and give
+``noise_family`` set and ``kind`` not "oracle"; a record with a family but no level ("iso":
+two sigmas, no single magnitude) is left out of the tolerance (it still enters the logistic
+fit). The object's oracle records (``kind`` "oracle") are level 0 of every family and give
 the oracle success rate ``p0`` (95 % Wilson interval reported; its uncertainty is not propagated
 into the threshold). Threshold ``0.9 * p0``. Tolerance = the largest level ``L`` such that every
 level ``0 < l <= L`` has a success rate ``>= 0.9 * p0`` ("stays": a level that fails ends the
@@ -95,6 +98,7 @@ from scipy.special import expit, logit
 from scipy.stats import kendalltau
 
 from envs.bench_report import _by, wilson_interval
+from t6d.estimators import noise_family_unit, parse_noise_family
 from t6d.metrics import accuracy_below, vocap_auc
 
 FRACTION = 0.9  # the tolerance's threshold, as a fraction of the object's oracle success rate
@@ -107,8 +111,6 @@ COMPONENT_TITLES = {"abs_trans_ray_mm": "|translation along the ray| [mm]",
 METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d", "auc_pad")
 METRIC_NAMES = {"auc_adds": "AUC of ADD-S", "auc_add_s": "AUC of ADD(-S)", "acc_add_s_01d": "ADD(-S) 0.1d",
                 "auc_pad": "AUC of pad error"}
-TRANSLATION_PARTS = frozenset({"ray", "lateral"})
-ROTATION_PARTS = frozenset({"rot_x", "rot_y", "rot_z", "rot_close", "rot_approach"})
 
 
 # ---------------------------------------------------------------------------- records
@@ -135,20 +137,19 @@ def _noise_records(records, refine: str = "") -> tuple[list[dict], list[dict]]:
     return oracle, noise
 
 
+ISO_UNITS = {"iso_t": "mm", "iso_r": "deg", "iso": "mm/deg"}  # the isotropic Gaussian's families
+
+
 def family_unit(family: str) -> str:
     """The unit of a noise family's level: "mm" (translation parts), "deg" (rotation parts),
-    "mm/deg" (iso or a mixed combination), "" for an unknown part."""
-    units = set()
-    for part in family.split("+"):
-        if part in TRANSLATION_PARTS:
-            units.add("mm")
-        elif part in ROTATION_PARTS:
-            units.add("deg")
-        elif part == "iso":
-            units |= {"mm", "deg"}
-        else:
-            return ""
-    return "/".join(u for u in ("mm", "deg") if u in units)
+    "mm/deg" (a mixed combination, or "iso"), "" for a family ``t6d.estimators`` does not know."""
+    if family in ISO_UNITS:
+        return ISO_UNITS[family]
+    try:
+        parse_noise_family(family)
+    except ValueError:
+        return ""
+    return noise_family_unit(family) or "mm/deg"
 
 
 def _rate(rs: list[dict]) -> dict:
@@ -190,7 +191,7 @@ def tolerance_table(records: list[dict], refine: str = "") -> dict:
         families = {}
         by_family = defaultdict(lambda: defaultdict(list))
         for r in noise:
-            if r["obj_id"] == obj_id:
+            if r["obj_id"] == obj_id and r.get("noise_level") is not None:
                 by_family[_family(r)][_level(r)].append(r)
         for family in sorted(by_family):
             levels = by_family[family]

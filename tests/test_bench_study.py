@@ -91,9 +91,17 @@ def test_tolerance_keeps_objects_and_families_apart():
     assert table["obj2"]["families"]["ray"]["status"] == "not_graspable"
 
 
+def test_isotropic_noise_without_a_level_stays_out_of_the_tolerance():
+    records = level_records(10, 10, kind="oracle") + level_records(10, 10, family="iso_t", level=5)
+    records += [{**r, "noise_level": None} for r in level_records(0, 10, family="iso", level=0)]
+    table = tolerance_table(records)["obj1"]["families"]
+    assert set(table) == {"iso_t"} and table["iso_t"]["unit"] == "mm"
+    assert table["iso_t"]["levels"][0]["episodes"] == 10  # level 0: the oracle only
+
+
 def test_family_units():
-    families = ("ray", "lateral", "rot_x", "rot_approach", "ray+rot_close", "iso", "ray+lateral", "zoom")
-    assert [family_unit(f) for f in families] == ["mm", "mm", "deg", "deg", "mm/deg", "mm/deg", "mm", ""]
+    families = ("ray", "lateral", "rot_x", "rot_approach", "ray+rot_close", "ray+lateral", "iso_t", "iso_r", "iso", "zoom")
+    assert [family_unit(f) for f in families] == ["mm", "mm", "deg", "deg", "mm/deg", "mm", "mm", "deg", "mm/deg", ""]
 
 
 def test_logistic_fit_recovers_a_known_threshold():
