@@ -29,7 +29,8 @@ class EpisodeRecord:
     ``depth_noise``, ``trans_sigma_mm`` / ``rot_sigma_deg`` (None when not finite),
     ``noise_family`` / ``noise_level`` (``EstimatorSpec.noise``: a structured family and its level
     [mm or deg], ``iso_t`` / ``iso_r`` / ``iso`` for the isotropic Gaussian, "" / 0 for the oracle),
-    ``robot``, ``gripper``, ``obj_id``, ``object``, ``seed``, ``symmetric``.
+    ``robot``, ``gripper``, ``obj_id``, ``object``, ``seed``, ``symmetric``, ``diameter`` [m] (the
+    object model's, for ADD(-S) 0.1d).
     Pose: ``score`` of the detection used, ``add``, ``adds``, ``add_s`` (ADD-S for a symmetric
     object, else ADD) [m], ``rot_err_deg`` [deg], ``trans_err_mm`` [mm]; its split
     (``t6d.metrics.PoseErrors``): ``trans_ray_mm`` (signed, along the camera ray through the true
@@ -80,6 +81,7 @@ class EpisodeRecord:
     trans_lateral_mm: float | None = None
     rot_axis_obj: list[float] | None = None
     pad_err_mm: float | None = None
+    diameter: float | None = None
 
     @classmethod
     def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
@@ -89,7 +91,8 @@ class EpisodeRecord:
                     noise_family=family, noise_level=level,
                     depth_noise=spec.depth_noise, trans_sigma_mm=_finite_or_none(e.trans_sigma_mm),
                     rot_sigma_deg=_finite_or_none(e.rot_sigma_deg), robot=robot, gripper=gripper,
-                    obj_id=int(spec.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric))
+                    obj_id=int(spec.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric),
+                    diameter=float(obj.diameter))
 
     @classmethod
     def from_info(cls, spec: EpisodeSpec, info: dict[str, Any], reward: float, *, label: str, robot: str,

@@ -219,11 +219,29 @@ def plot_all(records: list[dict], summary: dict, out: Path) -> list[Path]:
     return paths
 
 
+# The study's analyses (envs.bench_study) need this many estimators to rank.
+STUDY_MIN_ESTIMATORS = 3
+
+
 def write_report(records: list[dict], out: str | Path) -> dict:
-    """Write summary.json, report.md and the plots into ``out``; returns the summary."""
+    """Write summary.json, report.md and the plots into ``out``; returns the per-estimator summary.
+
+    ``summary.json`` is ``{"estimators": {label: summarise(...)[label]}, "study": ...}``: with at
+    least :data:`STUDY_MIN_ESTIMATORS` estimators, ``study`` holds ``envs.bench_study``'s
+    per-object tolerances, logistic fits and rank correlation of the pose metrics with grasp
+    success (also appended to report.md, with its plots), else None."""
+    from envs.bench_study import study_markdown, study_plots, study_summary
+
     out = Path(out)
     summary = summarise(records)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    (out / "report.md").write_text(markdown_report(records, summary))
+    study = None
+    text = markdown_report(records, summary)
+    if len(summary) >= STUDY_MIN_ESTIMATORS:
+        study = study_summary(records)
+        text += "\n" + "\n".join(study_markdown(study)) + "\n"
     plot_all(records, summary, out)
+    if study is not None:
+        study_plots(records, out)
+    (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study}, indent=2, allow_nan=False))
+    (out / "report.md").write_text(text)
     return summary

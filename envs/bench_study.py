@@ -26,9 +26,12 @@ the oracle success rate ``p0`` (95 % Wilson interval reported; its uncertainty i
 into the threshold). Threshold ``0.9 * p0``. Tolerance = the largest level ``L`` such that every
 level ``0 < l <= L`` has a success rate ``>= 0.9 * p0`` ("stays": a level that fails ends the
 tolerance even if a larger level passes again); level 0, the reference, passes by definition.
-Its interval: the same rule with each level's 95 % Wilson lower bound (pessimistic end,
-``tolerance_lo``) and upper bound (optimistic end, ``tolerance_hi``) in place of its rate, against
-the same ``0.9 * p0``; so ``lo <= tolerance <= hi``. Each of the three is ``{"value", "status",
+Its interval ``[tolerance_lo, tolerance_hi]``: the 2.5 and 97.5 percentiles of the same rule
+over :data:`TOLERANCE_BOOT` bootstrap replicates of the object's seeds, drawn with replacement
+and applied alike to the oracle and every level (a seed is the same scene for all of them), so
+the threshold's own uncertainty is carried too. (Not the rule on each level's Wilson bounds: at
+the preset's 17 seeds even 17 / 17 has a Wilson lower bound of 0.82 < 0.9, so that pessimistic
+end could never pass a level.) Each of the three is ``{"value", "status",
 "next_level"}``: ``status`` "within_levels" (the true tolerance is in ``[value, next_level)``,
 ``next_level`` the first failing level), "below_first_level" (the first non-zero level already
 fails: ``value`` 0, i.e. below ``next_level``) or "at_least_largest_level" (no level fails:
@@ -70,6 +73,8 @@ rate and four pose metrics, each "higher is better":
   planned from the true pose: the same scene for every estimator) is left out; an estimator none
   of whose records has the field (older runs) gets None.
 
+Only the scenes every estimator of the scope ran enter (:func:`complete_scenes`; ``scenes_dropped``
+counts the others), so all are ranked on the same scenes.
 Kendall's tau-b (``scipy.stats.kendalltau``) between each metric's values and the success rates
 across the estimators that have the metric; None when fewer than two estimators have it or a
 ranking is constant (tau undefined). Bootstrap over episodes: the scenes (``obj_id``, ``seed``)
@@ -102,6 +107,7 @@ from t6d.estimators import noise_family_unit, parse_noise_family
 from t6d.metrics import accuracy_below, vocap_auc
 
 FRACTION = 0.9  # the tolerance's threshold, as a fraction of the object's oracle success rate
+TOLERANCE_BOOT = 1000  # bootstrap replicates of the tolerance's interval
 L2_PENALTY = 0.1  # on the logistic slopes of standardised components (log-odds per SD)
 COMPONENTS = ("abs_trans_ray_mm", "trans_lateral_mm", "rot_err_deg")
 COMPONENT_UNITS = {"abs_trans_ray_mm": "mm", "trans_lateral_mm": "mm", "rot_err_deg": "deg"}
@@ -177,10 +183,50 @@ def tolerance_from_rates(levels, values, threshold: float) -> dict:
     return {"value": value, "status": "at_least_largest_level", "next_level": None}
 
 
+def bootstrap_tolerance(oracle: list[dict], levels: dict[float, list[dict]], n_boot: int = TOLERANCE_BOOT,
+                        seed: int = 0) -> tuple[dict, dict]:
+    """The tolerance's 95 % interval ends: the rule (:func:`tolerance_from_rates`) on bootstrap
+    replicates of the seeds, each replicate's multiplicities applied to the oracle's records and
+    to every level's (a seed is one scene for all of them); a level lacking a drawn seed uses
+    the seeds it has. Returns the replicates' results at the 2.5 and 97.5 percentiles."""
+    seeds = sorted({r["seed"] for r in oracle} | {r["seed"] for rs in levels.values() for r in rs})
+    index = {sd: i for i, sd in enumerate(seeds)}
+    positive = sorted(lv for lv in levels if lv > 0)
+
+    def outcome_matrix(rs):  # (2, n_seeds): successes and episodes per seed
+        m = np.zeros((2, len(seeds)))
+        for r in rs:
+            m[0, index[r["seed"]]] += bool(r["success"])
+            m[1, index[r["seed"]]] += 1
+        return m
+
+    counts = bootstrap_counts(len(seeds), n_boot, np.random.default_rng(seed)).astype(np.float64)  # [B, S]
+
+    def rates(rs):  # [B] resampled success rates (NaN when a replicate drew none of its seeds)
+        m = outcome_matrix(rs)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (counts @ m[0]) / (counts @ m[1])
+
+    p0 = rates(oracle + levels.get(0.0, []))
+    per_level = np.stack([rates(levels[lv]) for lv in positive], axis=1) if positive else np.zeros((n_boot, 0))
+    results = []
+    for b in range(n_boot):
+        if not np.isfinite(p0[b]):
+            continue
+        vals = [v if np.isfinite(v) else -1.0 for v in per_level[b]]
+        results.append(tolerance_from_rates(positive, vals, FRACTION * p0[b]))
+    if not results:
+        return ({"value": None, "status": "no_replicates", "next_level": None},) * 2
+    results.sort(key=lambda t: (t["value"], t["status"] == "at_least_largest_level"))
+    lo = results[int(np.floor(0.025 * (len(results) - 1)))]
+    hi = results[int(np.ceil(0.975 * (len(results) - 1)))]
+    return lo, hi
+
+
 def tolerance_table(records: list[dict], refine: str = "") -> dict:
     """Per object name: its oracle rate, ``threshold`` = 0.9 * p0, and per noise family its
     success rate per level (level 0 = the oracle, 95 % Wilson intervals), the tolerance and its
-    interval ends ``tolerance_lo`` / ``tolerance_hi`` (module docstring)."""
+    bootstrap interval ends ``tolerance_lo`` / ``tolerance_hi`` (module docstring)."""
     oracle, noise = _noise_records(records, refine)
     table = {}
     for obj_id, name in _objects(noise):
@@ -209,8 +255,7 @@ def tolerance_table(records: list[dict], refine: str = "") -> dict:
             else:
                 lv = [row["level"] for row in positive]
                 entry["tolerance"] = tolerance_from_rates(lv, [row["success_rate"] for row in positive], threshold)
-                entry["tolerance_lo"] = tolerance_from_rates(lv, [row["ci95"][0] for row in positive], threshold)
-                entry["tolerance_hi"] = tolerance_from_rates(lv, [row["ci95"][1] for row in positive], threshold)
+                entry["tolerance_lo"], entry["tolerance_hi"] = bootstrap_tolerance(ors, levels, seed=obj_id)
             families[family] = entry
         table[name] = {"obj_id": obj_id, "oracle": ref, "threshold": threshold, "families": families}
     return table
@@ -411,7 +456,20 @@ def _estimator_order(item):
             r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, item[0][0])
 
 
+def complete_scenes(records: list[dict]) -> tuple[list[dict], int]:
+    """The records of the scenes (obj_id, seed) that every estimator label of ``records`` ran,
+    and how many scenes were dropped: a ranking compares estimators on the same scenes (an
+    object the oracle never lifted runs no noise family, a partial run lacks some)."""
+    labels = {r["estimator"] for r in records}
+    ran = defaultdict(set)
+    for r in records:
+        ran[(r["obj_id"], r["seed"])].add(r["estimator"])
+    keep = {scene for scene, have in ran.items() if have == labels}
+    return [r for r in records if (r["obj_id"], r["seed"]) in keep], len(ran) - len(keep)
+
+
 def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Generator) -> dict:
+    records, dropped = complete_scenes(records)
     scenes = sorted({(r["obj_id"], r["seed"]) for r in records})
     index = {s: i for i, s in enumerate(scenes)}
     groups = sorted(_by(records, "estimator").items(), key=_estimator_order)
@@ -425,7 +483,8 @@ def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Gene
     tau_table = {metric: {"name": METRIC_NAMES[metric], "tau": taus[metric][0], "ci95": _interval(boot[metric]),
                           "n_estimators": taus[metric][1], "n_boot_valid": sum(t is not None for t in boot[metric])}
                  for metric in METRICS}
-    return {"scenes": len(scenes), "records": len(records), "estimators": point, "tau": tau_table,
+    return {"scenes": len(scenes), "scenes_dropped": dropped, "records": len(records), "estimators": point,
+            "tau": tau_table,
             "best": _best(tau_table, boot)}
 
 
@@ -550,8 +609,9 @@ def study_markdown(study: dict) -> list[str]:
     """report.md sections of :func:`study_summary`'s dict, as lines."""
     lines = ["## Grasp tolerance to pose error", "",
              f"Tolerance = the largest noise level up to which every level's grasp success stays >= {FRACTION:g} x the "
-             "object's oracle success; [pessimistic, optimistic] = the same rule on each level's 95 % Wilson lower / "
-             "upper bound. `<L`: the first level already fails; `>=L`: no level fails.", ""]
+             "object's oracle success; [lo, hi] = its 95 % interval, the 2.5 / 97.5 percentiles of the same rule over "
+             f"{TOLERANCE_BOOT} bootstrap replicates of the seeds (the oracle and every level resampled alike). `<L`: "
+             "the first level already fails; `>=L`: no level fails.", ""]
     tol = study["tolerance"]
     families = sorted({f for o in tol.values() for f in o["families"]})
     if tol:

@@ -6,17 +6,17 @@ level in one component) at the five levels of its unit (:data:`STUDY_LEVELS`), o
 :func:`study_seed_count` seeds -- enough for a 95 % Wilson interval of +-15 points at 90 %
 success.
 
-The grid runs level by level (round 0: the oracle; round k: level k of every family still
-alive), and a family stops for an object at the first level where *no* seed succeeded:
-success has reached 0 there, and the levels above it (larger errors of the same component)
-are not run. An object whose oracle never succeeds gets no family at all (it has no
-tolerance). Each round's episodes follow from the records of the rounds before it, so a killed
-study resumes exactly where it stopped, like every benchmark run (``envs.bench_runner``).
+The grid runs in two rounds: the oracle first (with any ``--estimator`` given beside the
+study), then every family at every level for each object the oracle lifted at least once; an
+object whose oracle never succeeds gets no family (it has no tolerance, and its scenes rank no
+estimator). Every level runs on every seed, even past the level where success reached 0, so
+that the rank correlation compares all estimators on the same scenes. Round 1's episodes follow
+from round 0's records, so a killed study resumes exactly where it stopped, like every
+benchmark run (``envs.bench_runner``).
 """
 
 from __future__ import annotations
 
-from collections import defaultdict
 from pathlib import Path
 
 from envs.bench_grid import EstimatorSpec, build_grid
@@ -48,33 +48,17 @@ def family_levels(family: str) -> tuple[float, ...]:
 
 
 def n_rounds() -> int:
-    return 1 + max(len(levels) for levels in STUDY_LEVELS.values())
+    return 2
 
 
 def round_estimators(records: list[dict], obj_ids: list[int], round_index: int) -> dict[int, list[EstimatorSpec]]:
-    """Object -> the estimators of round ``round_index`` (0: the oracle; k: level k of each
-    family still alive for that object), from the ``records`` of the earlier rounds."""
+    """Object -> the estimators of round ``round_index`` (0: the oracle; 1: every family at every
+    level, for the objects whose oracle records of round 0 have a success)."""
     if round_index == 0:
         return {o: [EstimatorSpec("oracle")] for o in obj_ids}
-    successes: dict[tuple, int] = defaultdict(int)
-    for r in records:
-        family = r.get("noise_family") or ("oracle" if r.get("kind") == "oracle" else "")
-        successes[(r["obj_id"], family, r.get("noise_level"))] += bool(r["success"])
-    out: dict[int, list[EstimatorSpec]] = {}
-    for o in obj_ids:
-        if successes[(o, "oracle", 0.0)] == 0:
-            continue  # the oracle never lifted it: no tolerance to measure
-        specs = []
-        for family in STUDY_FAMILIES:
-            levels = family_levels(family)
-            if round_index > len(levels):
-                continue
-            if any(successes[(o, family, lv)] == 0 for lv in levels[: round_index - 1]):
-                continue  # success reached 0 at a smaller error of this component
-            specs.append(EstimatorSpec("noisy", family=family, level=levels[round_index - 1]))
-        if specs:
-            out[o] = specs
-    return out
+    lifted = {r["obj_id"] for r in records if r.get("kind") == "oracle" and r["success"]}
+    specs = [EstimatorSpec("noisy", family=f, level=lv) for f in STUDY_FAMILIES for lv in family_levels(f)]
+    return {o: specs for o in obj_ids if o in lifted}
 
 
 def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *, depth_noise: str = "kinect",
@@ -102,7 +86,7 @@ def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *
 
 
 def planned_episodes(n_objects: int, n_seeds: int) -> int:
-    """The study's size before any family stops early."""
+    """The study's size when the oracle lifts every object at least once."""
     return n_objects * n_seeds * (1 + sum(len(family_levels(f)) for f in STUDY_FAMILIES))
 
 

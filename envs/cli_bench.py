@@ -40,8 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--study", choices=["tolerance"],
                         help="tolerance: the preset study (envs.bench_tolerance) -- every object (--objects), the "
                              "oracle and each structured noise family (ray, lateral, rot_x, rot_y, rot_z, rot_close, "
-                             "rot_approach) at five levels, run level by level, a family stopping where success "
-                             "reached 0; --estimator, when given, adds estimators on the same episodes. The report "
+                             "rot_approach) at five levels on every seed, for each object the oracle lifts at least "
+                             "once; --estimator, when given, adds estimators on the same episodes. The report "
                              "adds per-object tolerances, logistic fits and the rank correlation of pose metrics "
                              "with grasp success")
     parser.add_argument("--seed-offset", type=int_range(0, BENCH_SEED_LIMIT), default=0,
@@ -68,8 +68,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--depth-noise", choices=["kinect", "off"], default="kinect",
                         help="depth-sensor noise on the estimator's depth images (sim.depth_noise; part of the "
                              "episode key): a Kinect-like sensor (default) or exact rendered depth")
-    parser.add_argument("--score-threshold", type=finite_float(0.0), default=0.5,
-                        help="the t6d estimator keeps detections with at least this class probability")
+    parser.add_argument("--score-threshold", type=finite_float(0.0), default=None,
+                        help="the t6d estimator keeps detections with at least this class probability (default: "
+                             "the shipped checkpoint's card value, which keeps the right class for 95 %% of its "
+                             "held-out objects; 0.5 for a --checkpoint)")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
     parser.add_argument("--robot", choices=["2f85", "panda"], default="2f85",
                         help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK; "
@@ -159,17 +161,20 @@ def run(args: argparse.Namespace) -> int:
 
         library = ObjectLibrary.load(args.models_dir) if args.models_dir else ObjectLibrary.from_env()
         obj_ids = library.select(args.objects)
-        checkpoint = ""
+        checkpoint, score_threshold = "", 0.5 if args.score_threshold is None else args.score_threshold
         if "t6d" in bases:
             checkpoint = args.checkpoint
             if not checkpoint:
-                from t6d.shipped import shipped_checkpoint_for
+                from t6d.shipped import shipped_checkpoint_for, shipped_score_threshold
 
                 checkpoint = str(shipped_checkpoint_for({i: library.by_id(i).name for i in obj_ids}))
-                print(f"t6d: the shipped checkpoint {checkpoint}")
+                if args.score_threshold is None:
+                    score_threshold = shipped_score_threshold()
+                print(f"t6d: the shipped checkpoint {checkpoint}, score threshold {score_threshold:g}"
+                      + (" (its card's)" if args.score_threshold is None else ""))
         # The oracle is the reference every other estimator is read against: always on the same seeds.
         estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
-                                     score_threshold=args.score_threshold, names=tuple(names),
+                                     score_threshold=score_threshold, names=tuple(names),
                                      plugin_args=tuple(args.estimator_arg), displays=displays)
         if args.seeds is None:
             from envs.bench_tolerance import study_seed_count
@@ -202,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
             from envs.bench_tolerance import planned_episodes, run_tolerance_study
 
             print(f"tolerance study: at most {planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} "
-                  f"objects x {len(seeds)} seeds; families stop where success reached 0)"
+                  f"objects x {len(seeds)} seeds; no families for an object the oracle never lifts)"
                   + (f", and {len(specs)} of --estimator {args.estimator}" if args.estimator else "")
                   + f" ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers")
             summary = run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise,

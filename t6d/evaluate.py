@@ -72,6 +72,25 @@ def predict_dataset(model: T6DDirect, dataset: BopPoseDataset, score_threshold: 
     return estimates, seconds / max(images, 1)
 
 
+def recall_score_threshold(gts: list[GtPose], estimates: Iterable[PoseEstimate], recall: float = 0.95) -> float:
+    """The largest class-probability threshold that still keeps a detection of the right class
+    for at least ``recall`` of the ground-truth instances (the protocol's pick: the best-scoring
+    detection of the instance's class in its image). Estimates should come from a threshold of
+    0 (``predict_dataset(..., score_threshold=0.0)``). Rounded down to 0.001; 0 when there are
+    no instances."""
+    if not 0.0 < recall <= 1.0:
+        raise ValueError(f"recall must be in (0, 1], found {recall}")
+    best: dict[tuple[int, int, int], float] = {}
+    for e in estimates:
+        key = (e.scene_id, e.im_id, e.obj_id)
+        best[key] = max(best.get(key, 0.0), float(e.score))
+    top = np.sort([best.get((g.scene_id, g.im_id, g.obj_id), 0.0) for g in gts])[::-1]  # best first
+    if top.size == 0:
+        return 0.0
+    kept = int(np.ceil(recall * top.size))  # this many instances must stay detected
+    return float(np.floor(top[kept - 1] * 1000) / 1000)
+
+
 def evaluate_model(model: T6DDirect, dataset: BopPoseDataset, model_points: dict[int, np.ndarray],
                    diameters: dict[int, float], score_threshold: float = 0.1, batch_size: int = 1,
                    symmetric_ids=POSECNN_SYMMETRIC_OBJ_IDS) -> EvalResult:

@@ -176,7 +176,7 @@ def test_records_summary_and_report_name_the_gripper(tmp_path):
     assert records[0]["success"], records[0]["outcome"]
     summary = write_report(records, tmp_path)
     saved = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["oracle"]["gripper"] == saved["oracle"]["gripper"] == "builtin_parallel_jaw"
+    assert summary["oracle"]["gripper"] == saved["estimators"]["oracle"]["gripper"] == "builtin_parallel_jaw"
     assert "gripper: builtin_parallel_jaw" in (tmp_path / "report.md").read_text()
     assert "builtin_parallel_jaw" in terminal_table(summary)
 
@@ -207,7 +207,7 @@ def test_a_nan_estimator_finishes_the_run_and_the_report_counts_invalid_estimate
     assert len(records) == 2 and len(broken) == 1
     assert broken[0]["outcome"] == "invalid_estimate" and broken[0]["add"] is None and not broken[0]["success"]
     assert broken[0]["trans_sigma_mm"] is None and "NaN" not in (out / RECORDS).read_text()  # strict JSON
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())["estimators"]
     assert summary["noise tnanmm r0deg"]["outcomes"] == {"invalid_estimate": 1}
     assert summary["noise tnanmm r0deg"]["auc_adds"] == 0.0
     assert "invalid_estimate" in (out / "report.md").read_text()

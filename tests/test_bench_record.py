@@ -29,7 +29,7 @@ def test_estimator_error_is_an_outcome():
 
 def test_a_record_round_trips_through_its_dict():
     class Obj:
-        name, symmetric = "can", False
+        name, symmetric, diameter = "can", False, 0.12
 
     spec = EpisodeSpec(EstimatorSpec("noisy", 10.0, 5.0), 4, 3)
     info = {"outcome": "slipped", "errors": {"add": 0.02, "adds": 0.01, "rotation_error_deg": 3.0,

@@ -1,4 +1,4 @@
-"""envs.bench_study on crafted records: the tolerance rule and its Wilson-bound interval, the
+"""envs.bench_study on crafted records: the tolerance rule and its bootstrap interval, the
 logistic fit, Kendall's tau against scipy, the paired scene bootstrap, strict JSON."""
 
 import json
@@ -41,7 +41,7 @@ def table_of(oracle_k, levels, n=100, family="ray"):
 
 
 def test_tolerance_monotone_with_its_wilson_interval():
-    # p0 = 1, threshold 0.9. 92/100 passes on its rate but not on its Wilson lower bound.
+    # p0 = 1, threshold 0.9. 92/100 passes on its rate, and fails in a fifth of the seed resamples.
     assert wilson_interval(92, 100)[0] < 0.9 < wilson_interval(92, 100)[1]
     assert wilson_interval(100, 100)[0] > 0.9 > wilson_interval(50, 100)[1]
     e = table_of(100, [(5, 100), (10, 92), (20, 50)])
@@ -73,6 +73,15 @@ def test_tolerance_without_a_graspable_oracle_or_any_oracle():
     assert e["status"] == "not_graspable" and e["tolerance"] is None and e["tolerance_lo"] is None
     records = level_records(3, 5, family="rot_close", level=5.0)
     assert tolerance_table(records)["obj1"]["families"]["rot_close"]["status"] == "no_oracle"
+
+
+def test_the_bootstrap_interval_can_pass_a_level_at_the_presets_17_seeds():
+    """17/17 at the first level, 16/17 at the second: the point and both ends pass the first
+    level (the Wilson lower bound of 17/17, 0.82, never would)."""
+    e = table_of(17, [(5, 17), (10, 16), (20, 4)], n=17)
+    assert e["tolerance"]["value"] == 10.0
+    assert e["tolerance_lo"]["value"] >= 5.0 and e["tolerance_hi"]["value"] == 10.0
+    assert e["tolerance_lo"]["value"] <= e["tolerance"]["value"] <= e["tolerance_hi"]["value"]
 
 
 def test_tolerance_rule_on_bare_rates():

@@ -22,25 +22,16 @@ def test_the_preset_has_enough_seeds_for_plus_minus_15_points_at_90_percent():
     assert n == 17
 
 
-def test_round_zero_is_the_oracle_then_one_level_per_round():
+def test_round_zero_is_the_oracle_then_every_level_for_the_objects_it_lifted():
     r0 = round_estimators([], [4, 5], 0)
     assert {o: [s.kind for s in v] for o, v in r0.items()} == {4: ["oracle"], 5: ["oracle"]}
-    records = [_rec(4, "", 0.0, True), _rec(5, "", 0.0, True)]
+    records = [_rec(4, "", 0.0, False), _rec(4, "", 0.0, True, seed=1), _rec(5, "", 0.0, False),
+               _rec(5, "", 0.0, False, seed=1)]
     r1 = round_estimators(records, [4, 5], 1)
-    assert [s.family for s in r1[4]] == list(STUDY_FAMILIES)
-    assert {s.level for s in r1[4]} == {STUDY_LEVELS["mm"][0], STUDY_LEVELS["deg"][0]}
-    assert n_rounds() == 6
-
-
-def test_a_family_stops_where_no_seed_succeeded_and_an_ungraspable_object_gets_none():
-    records = [_rec(4, "", 0.0, True), _rec(5, "", 0.0, False), _rec(5, "", 0.0, False, seed=1)]
-    records += [_rec(4, f, family_levels(f)[0], True) for f in STUDY_FAMILIES]
-    records += [_rec(4, f, family_levels(f)[1], f != "ray") for f in STUDY_FAMILIES]
-    r3 = round_estimators(records, [4, 5], 3)
-    assert 5 not in r3  # the oracle never lifted object 5
-    families = [s.family for s in r3[4]]
-    assert "ray" not in families and len(families) == len(STUDY_FAMILIES) - 1
-    assert all(s.level == family_levels(s.family)[2] for s in r3[4])
+    assert 5 not in r1  # the oracle never lifted object 5: no tolerance to measure
+    assert [(s.family, s.level) for s in r1[4]] == [(f, lv) for f in STUDY_FAMILIES for lv in family_levels(f)]
+    assert {s.level for s in r1[4]} == set(STUDY_LEVELS["mm"]) | set(STUDY_LEVELS["deg"])
+    assert n_rounds() == 2
     assert planned_episodes(21, 17) == 21 * 17 * (1 + 5 * len(STUDY_FAMILIES))
 
 

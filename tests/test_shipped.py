@@ -47,3 +47,24 @@ def test_bench_t6d_without_checkpoint_on_standins_is_one_line(tmp_path, monkeypa
     assert main(["bench", "--estimator", "t6d", "--objects", "4", "--seeds", "1", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("t6d bench:") and "shipped" in err and len(err.splitlines()) == 1
+
+
+def test_the_card_carries_the_benchmark_score_threshold_and_the_rule_that_made_it():
+    from sim.pose import Pose
+    from t6d.evaluate import recall_score_threshold
+    from t6d.pose_table import GtPose, PoseEstimate
+    from t6d.shipped import shipped_score_threshold
+
+    assert 0.0 < shipped_score_threshold() < 0.5
+    card = shipped_card()
+    assert shipped_score_threshold() == card["score_threshold"] and "95 %" in card["score_threshold_rule"]
+    # 20 instances whose best right-class score is 0.01 .. 0.20; a wrong class scores 0.9
+    T = Pose(np.eye(3), np.array([0.0, 0.0, 1.0]))
+    gts = [GtPose(1, i, 5, T) for i in range(20)]
+    ests = [PoseEstimate(1, i, 5, (i + 1) / 100, T) for i in range(20)] + [PoseEstimate(1, 0, 6, 0.9, T)]
+    ests += [PoseEstimate(1, 3, 5, 0.001, T)]  # a weaker duplicate does not lower its instance's best
+    assert recall_score_threshold(gts, ests, 0.95) == 0.02  # 19 of 20 keep >= 0.02
+    assert recall_score_threshold(gts, ests, 1.0) == 0.01
+    assert recall_score_threshold(gts, ests[:10], 0.95) == 0.0  # half the instances have no detection
+    with pytest.raises(ValueError):
+        recall_score_threshold(gts, ests, 0.0)
