@@ -123,16 +123,26 @@ class SceneRenderer:
     ``with``). ``shadows`` toggles shadows (on: realism; off: ~2x faster RGB with one
     shadow-casting light). ``full_masks``: draw each object alone for ``mask`` and, for
     objects cut by the image border, the canvas tiles they reach for ``px_count_all`` and
-    ``bbox_obj`` (off: all three from the visible mask, faster)."""
+    ``bbox_obj`` (off: all three from the visible mask, faster). ``renderer``: a
+    ``mujoco.Renderer`` of the image's size to draw with instead of a new one, rebound to this
+    scene's model (:func:`rebind_renderer`: its OpenGL context is kept, saving the context's
+    creation per scene; the images are the same bytes); ``close()`` then leaves it open, its
+    owner closes it."""
 
-    def __init__(self, scene: Scene, shadows: bool = True, full_masks: bool = True) -> None:
+    def __init__(self, scene: Scene, shadows: bool = True, full_masks: bool = True, renderer=None) -> None:
         import mujoco
 
         self.scene = scene
         self.shadows = shadows
         self.full_masks = full_masks
         intr = scene.intrinsics
-        self._renderer = mujoco.Renderer(scene.model, height=intr.height, width=intr.width)
+        self._owns_renderer = renderer is None
+        if renderer is None:
+            self._renderer = mujoco.Renderer(scene.model, height=intr.height, width=intr.width)
+        else:
+            if (renderer.height, renderer.width) != (intr.height, intr.width):
+                raise ValueError(f"renderer is {renderer.width}x{renderer.height}, the camera {intr.width}x{intr.height}")
+            self._renderer = rebind_renderer(renderer, scene.model)
         self._option = mujoco.MjvOption()
         self._isolate_option = mujoco.MjvOption()
         self._isolate_option.geomgroup[:] = 0
@@ -148,7 +158,8 @@ class SceneRenderer:
         self.close()
 
     def close(self) -> None:
-        self._renderer.close()
+        if self._owns_renderer:
+            self._renderer.close()
 
     def _update(self, option, tile: tuple[int, int] = (0, 0)) -> None:
         import mujoco
@@ -262,12 +273,21 @@ class SceneRenderer:
         T_cam_world = self.scene.T_world_cam.inverse()
         return [T_cam_world @ self.scene.T_world_obj(k) for k in range(len(self.scene.objects))]
 
-    def render(self) -> Frame:
-        """RGB + depth + instance masks + ground truth of every object, from the scene camera."""
+    def render(self, images: bool = True) -> Frame:
+        """RGB + depth + instance masks + ground truth of every object, from the scene camera.
+
+        ``images=False``: only the instance masks are drawn (and the full silhouettes when
+        ``full_masks``); ``rgb`` and ``depth`` are all zeros and ``px_count_valid`` is -1
+        (unknown without depth). Poses, visible masks and boxes, counts and the instance image
+        are those of a full render: for a consumer that reads only them (an oracle's ground
+        truth, ``envs.task_env``)."""
         scene = self.scene
         intr = scene.intrinsics
-        rgb = self.render_rgb()
-        depth = self.render_depth()
+        if images:
+            rgb, depth = self.render_rgb(), self.render_depth()
+        else:
+            rgb = np.zeros((intr.height, intr.width, 3), np.uint8)
+            depth = np.zeros((intr.height, intr.width), np.float32)
         instance = self.render_instances()
         T_world_cam = scene.T_world_cam
         T_cam_objs = self._T_cam_objs()
@@ -289,7 +309,7 @@ class SceneRenderer:
                 # calc_gt_info.py gives bbox_obj only when some pixel is visible.
                 bbox_obj=mask_bbox(whole, shift) if n_visib else (-1, -1, -1, -1),
                 bbox_visib=mask_bbox(mask_visib), px_count_all=n_all,
-                px_count_valid=int((mask & (depth > 0)).sum()), px_count_visib=n_visib,
+                px_count_valid=int((mask & (depth > 0)).sum()) if images else -1, px_count_visib=n_visib,
                 visib_fract=n_visib / n_all if n_all else 0.0,
             ))
         return Frame(rgb, depth, instance, intr.K, T_world_cam, tuple(gts))
@@ -317,6 +337,37 @@ class SceneRenderer:
         x1, y1 = np.ceil(uv.max(axis=0)) + 2
         x0, y0, x1, y1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
         return (0, 0, 0, 0) if x0 >= x1 or y0 >= y1 else (int(x0), int(y0), int(x1), int(y1))
+
+
+def rebind_renderer(renderer, model):
+    """Point ``renderer`` (a ``mujoco.Renderer``) at another ``model``, keeping its OpenGL
+    context: the old model's ``MjrContext`` (meshes, textures on the GPU) is freed and one of
+    ``model`` made, with a new ``MjvScene``, as ``mujoco.Renderer.__init__`` makes them (same
+    font scale, offscreen buffer, depth map), so the images are the same bytes as a new
+    renderer's (``tests/test_episode_speed.py``). Creating the EGL context is the part saved
+    (~half of a new renderer's cost). Uses the renderer's private fields (mujoco 3.x - 4.x);
+    returns ``renderer``."""
+    import mujoco
+
+    if renderer.model is model:
+        return renderer
+    if renderer._mjr_context is None:
+        raise RuntimeError("rebind_renderer: the renderer was closed")
+    buffer = (model.vis.global_.offwidth, model.vis.global_.offheight)
+    if renderer.width > buffer[0] or renderer.height > buffer[1]:
+        raise ValueError(f"the model's offscreen buffer {buffer} is smaller than the renderer's "
+                         f"{renderer.width}x{renderer.height}")
+    gl = renderer._gl_context
+    if gl:
+        gl.make_current()
+    renderer._mjr_context.free()
+    renderer._mjr_context = None
+    renderer._model = model
+    renderer._scene = mujoco.MjvScene(model=model, maxgeom=10000)
+    renderer._mjr_context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+    mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, renderer._mjr_context)
+    renderer._mjr_context.readDepthMap = mujoco.mjtDepthMap.mjDEPTH_ZEROFAR
+    return renderer
 
 
 def _overlap(a, b) -> bool:
