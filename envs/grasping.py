@@ -131,6 +131,19 @@ def _interp(T0: Pose, T1: Pose, s: float) -> Pose:
     return Pose(slerp([s]).as_matrix()[0], (1 - s) * T0.t + s * T1.t)
 
 
+def _interp_path(T0: Pose, T1: Pose, n: int) -> list[Pose]:
+    """``[_interp(T0, T1, _min_jerk(i / n)) for i in 1..n]`` with one ``Slerp`` evaluated once on
+    all n fractions (scipy's rotations are computed element by element, so the poses are the
+    same bits; ``tests/test_episode_speed.py`` checks it) instead of building two scipy
+    ``Rotation`` objects and a ``Slerp`` every control step."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    s = [_min_jerk(i / n) for i in range(1, n + 1)]
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0.R, T1.R])))
+    Rs = slerp(s).as_matrix()
+    return [Pose(R, (1 - si) * T0.t + si * T1.t) for R, si in zip(Rs, s)]
+
+
 class GraspExecutor:
     """Runs attempts on a compiled scene with the gripper (``GripperHandles`` or ``PandaHandles``).
 
@@ -140,11 +153,18 @@ class GraspExecutor:
         body_ids: object body ids (index = instance k); geom_instance: (ngeom,) instance or -1.
         config: timing and thresholds.
         on_control_step: called after every control step (e.g. to grab video frames).
+        precompute_paths: interpolate each straight move once, for all its control steps
+            (:func:`_interp_path`, the same poses to the bit), and reuse the last move's poses
+            when the next move is the same (the 100 one-step hold moves), instead of one scipy
+            ``Slerp`` per control step (``envs.world.WorldConfig.lean``). The mocap targets, so
+            the physics and the outcome, are identical.
     """
 
     def __init__(self, model, data, handles: GripperHandles, body_ids, geom_instance: np.ndarray,
                  config: GraspExecConfig = GraspExecConfig(),
-                 on_control_step: Callable[[], None] | None = None) -> None:
+                 on_control_step: Callable[[], None] | None = None, precompute_paths: bool = False) -> None:
+        self.precompute_paths = bool(precompute_paths)
+        self._last_path: tuple[tuple, list[Pose]] | None = None
         self.m, self.d, self.h = model, data, handles
         self.body_ids = tuple(body_ids)
         self.geom_instance = geom_instance
@@ -155,6 +175,15 @@ class GraspExecutor:
         self._pad_mask[list(handles.pad_bodies)] = True
 
     # -- low level -----------------------------------------------------------------------
+    def _target(self, T_from: Pose, T_to: Pose, i: int, n: int) -> Pose:
+        """The mocap target of control step ``i`` of ``n`` of the min-jerk move ``T_from -> T_to``."""
+        if not self.precompute_paths:
+            return _interp(T_from, T_to, _min_jerk(i / n))
+        key = (T_from.R.tobytes(), T_from.t.tobytes(), T_to.R.tobytes(), T_to.t.tobytes(), n)
+        if self._last_path is None or self._last_path[0] != key:
+            self._last_path = (key, _interp_path(T_from, T_to, n))
+        return self._last_path[1][i - 1]
+
     def _step(self) -> bool:
         """One control step; False when physics diverged."""
         import mujoco
@@ -180,7 +209,7 @@ class GraspExecutor:
         position error cancels the soft weld's sag under a held load (~6 cm for 1.1 kg)."""
         n = max(1, int(round(duration / self.cfg.control_dt)))
         for i in range(1, n + 1):
-            T = _interp(T_from, T_to, _min_jerk(i / n))
+            T = self._target(T_from, T_to, i, n)
             if compensate:
                 self._offset += self.cfg.sag_gain * (T.t - self.h.T_world_grasp(self.d).t)
                 self._offset = np.clip(self._offset, -self.cfg.max_sag_offset, self.cfg.max_sag_offset)
@@ -253,7 +282,7 @@ class GraspExecutor:
         i = 0
         while i < n:
             i += 1
-            self.h.set_target(d, _interp(T_from, T_world_grasp, _min_jerk(i / n)))
+            self.h.set_target(d, self._target(T_from, T_world_grasp, i, n))
             if not self._step():
                 return unstable("approach")
             if replan is not None and i % cfg.replan_every == 0 and i < n:
