@@ -18,12 +18,14 @@ _WORKER: dict = {}
 
 
 def init_worker(models_dir: str | None = None, device: str = "cpu", torch_threads: int = 1,
-                robot: str = "2f85", gripper: str = "auto") -> None:
+                robot: str = "2f85", gripper: str = "auto", lean: bool = True) -> None:
     """Per-process setup: the object library, the device, the robot and the gripper
     (``envs.world.WorldConfig.robot`` / ``.gripper``) and few torch threads -- the renderer and
-    the network share two cores, and oversubscribing them made a forward pass 3-15x slower."""
+    the network share two cores, and oversubscribing them made a forward pass 3-15x slower.
+    ``lean``: ``WorldConfig.lean`` of the worker's envs (skip what no record depends on; False =
+    the path before it, for ``bench/episode_speed.py``'s side-by-side run)."""
     _WORKER.clear()
-    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper)
+    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper, lean=lean)
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import torch
@@ -43,9 +45,12 @@ def _library():
 
 
 def _env(depth_noise: str = "off"):
-    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label), built once."""
+    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label) and the worker's
+    ``lean`` setting, built once."""
     envs_by_noise = _WORKER.setdefault("envs", {})
-    if depth_noise not in envs_by_noise:
+    lean = bool(_WORKER.get("lean", True))
+    key = (depth_noise, lean)
+    if key not in envs_by_noise:
         import gymnasium
 
         import envs  # noqa: F401  (registers the ids)
@@ -54,10 +59,10 @@ def _env(depth_noise: str = "off"):
         from sim.depth_noise import parse_depth_noise
 
         config = WorldConfig(robot=_WORKER.get("robot", "2f85"), gripper=_WORKER.get("gripper", "auto"),
-                             depth_noise=parse_depth_noise(depth_noise))
-        envs_by_noise[depth_noise] = gymnasium.make("t6d/YCBGraspTask-v0", library=_library(), estimator="oracle",
-                                                    config=config)
-    return envs_by_noise[depth_noise]
+                             depth_noise=parse_depth_noise(depth_noise), lean=lean)
+        envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v0", library=_library(), estimator="oracle",
+                                            config=config)
+    return envs_by_noise[key]
 
 
 def _estimator(spec: EstimatorSpec):
@@ -97,6 +102,14 @@ class _TimedEstimator:
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
+
+    @property
+    def reads_images(self) -> bool:
+        """The inner estimator's (``envs.task_env.reads_images``): a lean env skips the images of
+        an estimator that does not read them."""
+        from envs.task_env import reads_images
+
+        return reads_images(self.inner)
 
     def estimate(self, rgb, depth, K):
         start = time.perf_counter()

@@ -69,6 +69,15 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
     After the step the observation is a fresh render of the scene (object lifted or not).
 
+    With ``config=WorldConfig(lean=True)`` (the benchmark's env) the env skips what no outcome
+    depends on: ``step`` returns the reset's observation again (no post-attempt render: the
+    benchmark reads only ``info`` and the reward); the reset frame has visible masks only (the
+    oracle's ground truth reads only the visible boxes and the poses); and when the estimator
+    does not read images (:func:`reads_images`: the oracles), its ``rgb`` and ``depth`` are
+    zeros, not rendered (no depth noise drawn either; that generator feeds nothing else).
+    The mask (``include_mask``) is the real one. The attempt, ``info`` and the reward are
+    identical (``tests/test_episode_speed.py``, ``bench/episode_speed.py``).
+
     ## Rewards
     ``reward = reward_success``: 1 if the outcome is ``success`` (target >= 0.10 m above its
     resting height at the end of the hold, in the gripper), else 0.
@@ -177,7 +186,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     def _replan(self):
         """Closed loop: fresh render + estimate; a new grasp if the estimate moved enough."""
         w = self.world
-        frame = w.render(full_masks=False)  # visible masks suffice for the ground truth; 2-5x faster
+        # visible masks suffice for the ground truth; 2-5x faster
+        frame = w.render(full_masks=False, images=not w.config.lean or reads_images(self.estimator))
         dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
         det = select_target_detection(dets, w.scene.objects[w.target_k].obj_id)
         if det is None or pose_problem(det.T_cam_obj) is not None:
@@ -201,7 +211,10 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.world.build(scene_rng, target)
         if self.estimator is not None:
             self.estimator.reset(est_seed)
-        self._frame = self.world.render()
+        if self.world.config.lean:
+            self._frame = self.world.render(full_masks=False, images=reads_images(self.estimator))
+        else:
+            self._frame = self.world.render()
         self._frames = []
         self._grab()
         self._done = False
@@ -236,7 +249,12 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         info["reward_success"] = reward
         info["success"] = bool(reward)
         self._done = True
-        obs = self._observe() if info["outcome"] != "unstable" else self._observe(frame)
+        # lean: the reset's frame again (copied: Gymnasium wants new arrays per call) -- nothing
+        # reads a post-attempt image in the benchmark
+        if info["outcome"] != "unstable" and not w.config.lean:
+            obs = self._observe()
+        else:
+            obs = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._observe(frame).items()}
         return obs, reward, True, False, info
 
     def render(self):
@@ -251,6 +269,26 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.world.close()
         if self.estimator is not None:
             self.estimator.close()
+
+
+def reads_images(estimator) -> bool:
+    """Whether ``estimator`` may look at the ``rgb`` / ``depth`` it is given (None: no
+    estimator, the pose comes with the action; then the images are the observation's point,
+    True). An estimator or a forwarding wrapper may say so itself with a ``reads_images``
+    attribute; otherwise only ``OracleEstimator``, ``NoisyOracleEstimator`` and
+    ``StructuredNoiseEstimator`` -- these exact classes: a subclass may override ``estimate`` --
+    are known not to (they check the arrays' shapes and return the ground truth they were
+    given, perturbed by their own seeded generator)."""
+    from t6d import estimators as E
+
+    if estimator is None:
+        return True
+    flag = getattr(estimator, "reads_images", None)
+    if flag is not None:
+        return bool(flag)
+    blind = tuple(getattr(E, name) for name in ("OracleEstimator", "NoisyOracleEstimator",
+                                                "StructuredNoiseEstimator") if hasattr(E, name))
+    return type(estimator) not in blind
 
 
 ACTION_KEYS = ("detected", "R_cam_obj", "t_cam_obj")

@@ -63,6 +63,14 @@ class WorldConfig:
         (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
     prep_cache_size: how many objects' :class:`ObjectPrep` (grasp set, stable poses) a world keeps, least recently used evicted: 32 holds all 21 YCB-Video objects
         (a benchmark never recomputes one) and bounds a world's memory on larger libraries.
+    lean: skip work that no outcome depends on (the benchmark's setting; default off, today's
+        path, kept to compare against -- ``bench/episode_speed.py``): one OpenGL context for
+        all the world's scenes (a new ``MjrContext`` per model, ``sim.render.rebind_renderer``);
+        each move of an attempt interpolated once (``GraspExecutor(precompute_paths=True)``,
+        the same mocap targets to the bit); and, in ``t6d/YCBGraspTask-v0``, no full silhouettes
+        in the reset frame, no RGB / depth at all for an image-blind estimator and no post-step
+        render (see its docstring). Physics (timestep, solver, speeds, hold) is untouched:
+        every record is the same but for its timing fields (``tests/test_episode_speed.py``).
     """
 
     scene: SceneConfig = field(default_factory=lambda: SceneConfig(n_objects=(1, 10)))
@@ -85,6 +93,7 @@ class WorldConfig:
     reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
     depth_noise: DepthNoiseConfig | None = None
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
+    lean: bool = False  # skip what no outcome depends on (see above)
 
     def __post_init__(self) -> None:
         if self.gripper not in GRIPPER_CHOICES:
@@ -150,6 +159,7 @@ class GraspWorld:
         self._prep: OrderedDict[int, ObjectPrep] = OrderedDict()  # LRU, config.prep_cache_size entries
         self.scene: Scene | None = None
         self.renderer: SceneRenderer | None = None
+        self._gl_renderer = None  # config.lean: the mujoco.Renderer (OpenGL context) reused across scenes
         self._viewer = None
         self.handles: GripperHandles | None = None
         self.target_k = 0
@@ -221,7 +231,12 @@ class GraspWorld:
         self.aim_camera(rng)
         self.T_world_target_rest = scene.T_world_obj(0)
         check_not_forked_after_rendering()
-        self.renderer = SceneRenderer(scene, shadows=cfg.shadows)
+        if cfg.lean and self._gl_renderer is None:
+            import mujoco
+
+            self._gl_renderer = mujoco.Renderer(scene.model, height=scene.intrinsics.height,
+                                                width=scene.intrinsics.width)
+        self.renderer = SceneRenderer(scene, shadows=cfg.shadows, renderer=self._gl_renderer)
         # Drawn after everything above, so the scene does not depend on the noise setting.
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
         return scene
@@ -238,16 +253,17 @@ class GraspWorld:
             return depth
         return add_depth_noise(depth, self._depth_rng, self.config.depth_noise)
 
-    def render(self, full_masks: bool = True):
+    def render(self, full_masks: bool = True, images: bool = True):
         """The scene camera's :class:`sim.render.Frame`, its depth with the configured sensor
         noise (``px_count_valid`` counted on that depth); ``full_masks=False`` skips the
-        unoccluded silhouettes (visible masks only, 2-5x faster)."""
+        unoccluded silhouettes (visible masks only, 2-5x faster); ``images=False`` draws only
+        the instance masks (RGB and depth blank, no noise drawn: ``SceneRenderer.render``)."""
         self.renderer.full_masks = full_masks
         try:
-            frame = self.renderer.render()
+            frame = self.renderer.render(images=images)
         finally:
             self.renderer.full_masks = True
-        if self.config.depth_noise is None:
+        if self.config.depth_noise is None or not images:
             return frame
         return frame_with_depth(frame, self.noisy_depth(frame.depth))
 
@@ -276,7 +292,12 @@ class GraspWorld:
         self.scene = None
         self._reference_grasp = _UNSET
 
-    close = close_scene
+    def close(self) -> None:
+        """:meth:`close_scene`, and free the OpenGL context kept across scenes (``config.lean``)."""
+        self.close_scene()
+        if self._gl_renderer is not None:
+            self._gl_renderer.close()
+            self._gl_renderer = None
 
     # -- images -------------------------------------------------------------------------
     def ground_truth(self, frame) -> list[Detection]:
@@ -384,7 +405,7 @@ class GraspWorld:
         if replan_every:
             exec_cfg = dataclasses.replace(exec_cfg, replan_every=int(replan_every))
         ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
-                           exec_cfg, on_control_step=on_control_step)
+                           exec_cfg, on_control_step=on_control_step, precompute_paths=self.config.lean)
         trace: GraspTrace = ex.run(k, T_grasp, replan=replan)
         info.update(outcome=Outcome(trace.outcome).value, detail=trace.detail, sim_time=trace.sim_time,
                     target_final_height=trace.target_final_height, target_push=trace.target_push,
