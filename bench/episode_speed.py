@@ -15,6 +15,13 @@ way; a benchmark worker computes it once per object). Objects from ``$T6D_MODELS
 (stand-ins when unset); ``--gripper`` as ``t6d bench --gripper`` (``auto``: Menagerie's 2F-85
 when ``$MENAGERIE_ROOT`` has it). ``--profile``: also the top functions of a cProfile of each
 path. Shared CPUs make absolute numbers noisy; the ratio within one run is the point.
+"scene build" counts ``GraspWorld.build`` outside the other stages, closing the previous
+scene's renderer (today's path: its OpenGL context) included.
+
+Measured (21 YCB-Video objects x 2 seeds, 2 shared cores, load average ~2.9, mujoco 4.0.1):
+Menagerie's 2F-85 0.849 -> 0.288 s/episode (2.95x), the built-in gripper 0.690 -> 0.221
+(3.13x); rendering 0.40 -> 0.027 s, interpolation 0.076 -> 0.005 s, renderer setup 0.13 ->
+0.064 s per episode; all 42 records identical.
 """
 
 from __future__ import annotations
@@ -182,7 +189,7 @@ def main(argv=None) -> int:
     print("outcomes: " + ", ".join(f"{k} {v}" for k, v in sorted(outcomes.items())))
     if profiles:
         for path in PATHS:
-            print(f"\n--- cProfile, {path} path (cumulative) ---")
+            print(f"\n--- cProfile, {path} path (own time) ---")
             pstats.Stats(profiles[path]).sort_stats("tottime").print_stats(15)
     if diffs:
         print(f"RECORDS DIFFER in {len({d[0] for d in diffs})} of {n} episodes:")

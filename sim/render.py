@@ -141,7 +141,8 @@ class SceneRenderer:
             self._renderer = mujoco.Renderer(scene.model, height=intr.height, width=intr.width)
         else:
             if (renderer.height, renderer.width) != (intr.height, intr.width):
-                raise ValueError(f"renderer is {renderer.width}x{renderer.height}, the camera {intr.width}x{intr.height}")
+                raise ValueError(f"renderer is {renderer.width}x{renderer.height}, "
+                                 f"the camera {intr.width}x{intr.height}")
             self._renderer = rebind_renderer(renderer, scene.model)
         self._option = mujoco.MjvOption()
         self._isolate_option = mujoco.MjvOption()
