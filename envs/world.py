@@ -159,7 +159,9 @@ class GraspWorld:
         self._prep: OrderedDict[int, ObjectPrep] = OrderedDict()  # LRU, config.prep_cache_size entries
         self.scene: Scene | None = None
         self.renderer: SceneRenderer | None = None
-        self._gl_renderer = None  # config.lean: the mujoco.Renderer (OpenGL context) reused across scenes
+        # config.lean: the mujoco.Renderer (OpenGL context) reused across scenes; False when this
+        # mujoco's Renderer cannot be rebound (sim.render.can_rebind)
+        self._gl_renderer = None
         self._viewer = None
         self.handles: GripperHandles | None = None
         self.target_k = 0
@@ -234,9 +236,17 @@ class GraspWorld:
         if cfg.lean and self._gl_renderer is None:
             import mujoco
 
-            self._gl_renderer = mujoco.Renderer(scene.model, height=scene.intrinsics.height,
-                                                width=scene.intrinsics.width)
-        self.renderer = SceneRenderer(scene, shadows=cfg.shadows, renderer=self._gl_renderer)
+            from sim.render import can_rebind
+
+            renderer = mujoco.Renderer(scene.model, height=scene.intrinsics.height, width=scene.intrinsics.width)
+            if can_rebind(renderer):
+                self._gl_renderer = renderer
+            else:  # only a speed-up is lost: the images are the same either way
+                renderer.close()
+                self._gl_renderer = False
+                log.warning("mujoco %s: its Renderer cannot be rebound to another model; a new OpenGL context per "
+                            "scene", mujoco.__version__)
+        self.renderer = SceneRenderer(scene, shadows=cfg.shadows, renderer=self._gl_renderer or None)
         # Drawn after everything above, so the scene does not depend on the noise setting.
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
         return scene
@@ -295,9 +305,9 @@ class GraspWorld:
     def close(self) -> None:
         """:meth:`close_scene`, and free the OpenGL context kept across scenes (``config.lean``)."""
         self.close_scene()
-        if self._gl_renderer is not None:
+        if self._gl_renderer:
             self._gl_renderer.close()
-            self._gl_renderer = None
+        self._gl_renderer = None
 
     # -- images -------------------------------------------------------------------------
     def ground_truth(self, frame) -> list[Detection]:

@@ -340,6 +340,16 @@ class SceneRenderer:
         return (0, 0, 0, 0) if x0 >= x1 or y0 >= y1 else (int(x0), int(y0), int(x1), int(y1))
 
 
+# The private fields of mujoco.Renderer that rebind_renderer replaces (mujoco 3.x - 4.x).
+_RENDERER_FIELDS = ("_mjr_context", "_gl_context", "_model", "_scene")
+
+
+def can_rebind(renderer) -> bool:
+    """Whether ``renderer`` (a ``mujoco.Renderer``) has the private fields
+    :func:`rebind_renderer` replaces; another mujoco release may not."""
+    return all(hasattr(renderer, name) for name in _RENDERER_FIELDS)
+
+
 def rebind_renderer(renderer, model):
     """Point ``renderer`` (a ``mujoco.Renderer``) at another ``model``, keeping its OpenGL
     context: the old model's ``MjrContext`` (meshes, textures on the GPU) is freed and one of
@@ -352,6 +362,9 @@ def rebind_renderer(renderer, model):
 
     if renderer.model is model:
         return renderer
+    if not can_rebind(renderer):
+        raise RuntimeError(f"rebind_renderer: this mujoco {mujoco.__version__} Renderer lacks the fields "
+                           f"{_RENDERER_FIELDS}; make a new renderer per scene (WorldConfig(lean=False))")
     if renderer._mjr_context is None:
         raise RuntimeError("rebind_renderer: the renderer was closed")
     buffer = (model.vis.global_.offwidth, model.vis.global_.offheight)

@@ -129,3 +129,28 @@ def test_only_the_oracles_are_known_not_to_read_images():
 
     assert not reads_images(OracleEstimator()) and not reads_images(NoisyOracleEstimator())
     assert reads_images(Subclass()) and not reads_images(Declares()) and reads_images(None)
+
+
+def test_a_renderer_that_cannot_be_rebound_falls_back_to_one_per_scene(standin_library, monkeypatch, caplog):
+    """Another mujoco release may lack the private fields: the lean world then makes a new
+    renderer per scene (one warning), and rebind_renderer itself says so in one line."""
+    import mujoco
+
+    from sim import render
+
+    monkeypatch.setattr(render, "_RENDERER_FIELDS", ("_no_such_field",))
+    world = GraspWorld(standin_library, dataclasses.replace(FAST, lean=True))
+    try:
+        with caplog.at_level("WARNING"):
+            world.build(np.random.default_rng(0), SOUP)
+            world.build(np.random.default_rng(1), SUGAR)
+        assert sum("cannot be rebound" in r.getMessage() for r in caplog.records) == 1
+        assert world.renderer.render().rgb.any()
+        other = mujoco.Renderer(world.scene.model, height=48, width=64)
+        try:
+            with pytest.raises(RuntimeError, match="lacks the fields"):
+                render.rebind_renderer(other, mujoco.MjModel.from_xml_string("<mujoco/>"))
+        finally:
+            other.close()
+    finally:
+        world.close()
