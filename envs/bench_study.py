@@ -40,8 +40,10 @@ fails: ``value`` 0, i.e. below ``next_level``) or "at_least_largest_level" (no l
 "no_levels" (no level above 0); then the three are None.
 
 **Logistic fit** (:func:`logistic_table`), per object, over the same records (noise families
-and the oracle, raw) that have all three error components: ``P(success) = sigmoid(b0 +
-b_ray * |trans_ray_mm| + b_lat * trans_lateral_mm + b_rot * rot_err_deg)``. Maximum likelihood
+and the oracle, raw) that have all five error components: ``P(success) = sigmoid(b0 +
+b_ray * |trans_ray_mm| + b_lat * trans_lateral_mm + b_rx |r_x| + b_ry |r_y| + b_rz |r_z|)``, where
+``r = rot_err_deg * rot_axis_obj`` is the rotation error's vector in the object frame [deg] (so a
+turn about each model axis has its own slope; a grasp-axis turn projects onto them). Maximum likelihood
 (``scipy.optimize.minimize``, L-BFGS-B, analytic gradient) with an L2 penalty
 ``L2_PENALTY / 2 * |beta|^2`` on the slopes of the components scaled by their standard deviation
 (not on the intercept), so separable data stays finite; a component constant over the object's
@@ -108,12 +110,14 @@ from t6d.metrics import accuracy_below, vocap_auc
 
 FRACTION = 0.9  # the tolerance's threshold, as a fraction of the object's oracle success rate
 TOLERANCE_BOOT = 1000  # bootstrap replicates of the tolerance's interval
+NO_ROTATION_DEG = 1e-3  # a rotation error below this without an axis is none (t6d.metrics' round-off)
 L2_PENALTY = 0.1  # on the logistic slopes of standardised components (log-odds per SD)
-COMPONENTS = ("abs_trans_ray_mm", "trans_lateral_mm", "rot_err_deg")
-COMPONENT_UNITS = {"abs_trans_ray_mm": "mm", "trans_lateral_mm": "mm", "rot_err_deg": "deg"}
+COMPONENTS = ("abs_trans_ray_mm", "trans_lateral_mm", "abs_rot_x_deg", "abs_rot_y_deg", "abs_rot_z_deg")
+COMPONENT_UNITS = {"abs_trans_ray_mm": "mm", "trans_lateral_mm": "mm", "abs_rot_x_deg": "deg", "abs_rot_y_deg": "deg",
+                   "abs_rot_z_deg": "deg"}
 COMPONENT_TITLES = {"abs_trans_ray_mm": "|translation along the ray| [mm]",
                     "trans_lateral_mm": "translation across the ray [mm]",
-                    "rot_err_deg": "rotation error [deg]"}
+                    **{f"abs_rot_{a}_deg": f"|rotation about the model's {a} axis| [deg]" for a in "xyz"}}
 METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d", "auc_pad")
 METRIC_NAMES = {"auc_adds": "AUC of ADD-S", "auc_add_s": "AUC of ADD(-S)", "acc_add_s_01d": "ADD(-S) 0.1d",
                 "auc_pad": "AUC of pad error"}
@@ -263,10 +267,18 @@ def tolerance_table(records: list[dict], refine: str = "") -> dict:
 
 # ---------------------------------------------------------------------------- logistic fit
 def _components(r: dict) -> list[float] | None:
+    """:data:`COMPONENTS` of a record, or None when one is missing (no pose; a rotation error
+    without its axis)."""
     values = (r.get("trans_ray_mm"), r.get("trans_lateral_mm"), r.get("rot_err_deg"))
     if any(v is None for v in values) or not all(math.isfinite(float(v)) for v in values):
         return None
-    return [abs(float(values[0])), float(values[1]), float(values[2])]
+    axis = r.get("rot_axis_obj")
+    if axis is None:  # no axis: no rotation (the angle's arccos leaves ~1e-6 deg of round-off)
+        if float(values[2]) > NO_ROTATION_DEG:
+            return None
+        axis = (0.0, 0.0, 0.0)
+    rot = np.abs(float(values[2]) * np.asarray(axis, dtype=np.float64))
+    return [abs(float(values[0])), float(values[1]), *(float(v) for v in rot)]
 
 
 def fit_logistic(x, y, penalty: float = L2_PENALTY) -> dict:
@@ -367,7 +379,8 @@ def logistic_table(records: list[dict], refine: str = "", penalty: float = L2_PE
 
 
 def predict(fit: dict, components) -> np.ndarray:
-    """The fitted success probability at (n, 3) error components (|ray| mm, lateral mm, rot deg)."""
+    """The fitted success probability at (n, 5) error components (:data:`COMPONENTS`: |ray|,
+    lateral [mm]; |r_x|, |r_y|, |r_z| [deg])."""
     x = np.asarray(components, dtype=np.float64).reshape(-1, len(COMPONENTS))
     b = np.array([0.0 if c is None else c for c in fit["coef"]])
     return expit(fit["intercept"] + x @ b)
@@ -624,16 +637,17 @@ def study_markdown(study: dict) -> list[str]:
     else:
         lines.append("No noise-family records.")
     lines += ["", "## Logistic fit of grasp success on the error components", "",
-              "P(success) = sigmoid(b0 + b_ray |ray| + b_lat lateral + b_rot rotation) per object (penalised ML); "
+              "P(success) = sigmoid(b0 + b_ray |ray| + b_lat lateral + b_rx |r_x| + b_ry |r_y| + b_rz |r_z|) per "
+              "object (penalised ML; r = the rotation error's vector in the object frame); "
               "fitted tolerance per family = the level where the fit along the family's mean error crosses "
               f"{FRACTION:g} x oracle success.", ""]
     logi = study["logistic"]
     if logi:
-        lines += ["| Object | n | b0 | b_ray [1/mm] | b_lat [1/mm] | b_rot [1/deg] | pseudo-R2 | fitted tolerance |",
-                  "|---|---:|---:|---:|---:|---:|---:|---|"]
+        lines += ["| Object | n | b0 | b_ray [1/mm] | b_lat [1/mm] | b_rx [1/deg] | b_ry [1/deg] | b_rz [1/deg] | "
+                  "pseudo-R2 | fitted tolerance |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
         for name, f in logi.items():
             if not f["fitted"]:
-                lines.append(f"| {name} | {f['n']} | {f['reason']} | | | | | |")
+                lines.append(f"| {name} | {f['n']} | {f['reason']} | | | | | | | |")
                 continue
             cross = "; ".join(f"{fam} {_g(c['level'])} {c['unit']}"
                               + ("" if c["status"] == "crosses" else f" ({c['status']})")

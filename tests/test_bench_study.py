@@ -15,7 +15,7 @@ from t6d.metrics import vocap_auc
 
 
 def rec(success, *, obj_id=1, seed=0, estimator=None, kind="noisy", family="", level=0.0, add_s=0.005,
-        ray=0.0, lateral=0.0, rot=0.0, pad=None, **extra):
+        ray=0.0, lateral=0.0, rot=0.0, axis=(0.0, 0.0, 1.0), pad=None, **extra):
     if estimator is None:
         estimator = "oracle" if kind == "oracle" else f"noise {family} {level:g}"
     return {"estimator": estimator, "kind": kind, "refine": "", "obj_id": obj_id, "object": f"obj{obj_id}",
@@ -23,7 +23,7 @@ def rec(success, *, obj_id=1, seed=0, estimator=None, kind="noisy", family="", l
             "add_s": add_s, "rot_err_deg": rot, "trans_err_mm": None, "outcome": "success" if success else "slipped",
             "success": bool(success), "admits_grasp": True, "noise_family": family,
             "noise_level": level if family else None, "trans_ray_mm": ray, "trans_lateral_mm": lateral,
-            "pad_err_mm": pad, **extra}
+            "pad_err_mm": pad, "rot_axis_obj": list(axis) if rot else None, **extra}
 
 
 def level_records(k, n, obj_id=1, family="ray", level=0.0, kind="noisy"):
@@ -113,6 +113,23 @@ def test_family_units():
     assert [family_unit(f) for f in families] == ["mm", "mm", "deg", "deg", "mm/deg", "mm", "mm", "deg", "mm/deg", ""]
 
 
+def test_the_logistic_fit_tells_the_rotation_axes_apart():
+    """Success falls with turns about the model's x, not about its z: the slopes say so."""
+    rng = np.random.default_rng(1)
+    records = [rec(True, seed=i, kind="oracle") for i in range(60)]
+    for level in (10.0, 20.0, 30.0, 45.0, 60.0):
+        for i in range(60):
+            records.append(rec(rng.random() < 1 / (1 + math.exp(-(5 - 0.15 * level))), seed=i, family="rot_x",
+                               level=level, rot=level, axis=(rng.choice([-1.0, 1.0]), 0.0, 0.0)))
+            records.append(rec(rng.random() < 0.97, seed=i, family="rot_z", level=level, rot=level,
+                               axis=(0.0, 0.0, 1.0)))
+    fit = logistic_table(records)["obj1"]
+    b_rx, b_rz = fit["coef"][2], fit["coef"][4]
+    assert b_rx < -0.08 and b_rx / 3 < b_rz <= 0.0  # x: steep; z: the 3 % failures' gentle slope
+    assert fit["crossing"]["rot_x"]["status"] == "crosses"
+    assert fit["crossing"]["rot_z"]["status"] in ("never_crosses", "beyond_largest_level")
+
+
 def test_logistic_fit_recovers_a_known_threshold():
     rng = np.random.default_rng(0)
     b0, b_ray = 4.0, -0.25  # P(success) = sigmoid(4 - 0.25 |ray|), rotation irrelevant
@@ -130,7 +147,8 @@ def test_logistic_fit_recovers_a_known_threshold():
     assert fit["fitted"] and fit["converged"] and fit["n"] == len(records)
     assert fit["coef"][0] == pytest.approx(b_ray, abs=0.04)
     assert fit["coef"][1] is None  # lateral is constant 0: left out
-    assert abs(fit["coef"][2]) < 0.05
+    assert fit["coef"][2] is None and fit["coef"][3] is None  # every turn is about the model's z
+    assert abs(fit["coef"][4]) < 0.05
     assert fit["intercept"] == pytest.approx(b0, abs=0.6)
     p0 = tolerance_table(records)["obj1"]["oracle"]["success_rate"]
     # the true crossing of 0.9 p0 along |ray| = level (rotation set to its mean, 5 deg, has no effect)
