@@ -724,9 +724,13 @@ def study_plots(records: list[dict], out_dir: str | Path, diameters: dict | None
             groups[entry["unit"] or "level"].append(family)
         used = [(c, bool(r["success"])) for r in oracle + noise
                 if r["obj_id"] == obj_id and (c := _components(r)) is not None]
-        panels = len(groups) + (len(COMPONENTS) if used else 0)
-        fig, axes = plt.subplots(1, panels, figsize=(4 * panels, 3.2), squeeze=False, sharey=True)
-        axes = list(axes.flat)
+        # top row: success vs level per unit group; bottom row: success vs each error component
+        cols = max(len(groups), len(COMPONENTS) if used else 0, 1)
+        rows_ = 2 if used else 1
+        fig, grid = plt.subplots(rows_, cols, figsize=(3.6 * cols, 3.2 * rows_), squeeze=False, sharey=True)
+        for ax in grid[0, len(groups):]:
+            ax.axis("off")
+        axes = list(grid[0, :len(groups)]) + (list(grid[1, :len(COMPONENTS)]) if used else [])
         for ax, (unit, fams) in zip(axes, sorted(groups.items())):
             for family in fams:
                 rows = o["families"][family]["levels"]
@@ -756,7 +760,8 @@ def study_plots(records: list[dict], out_dir: str | Path, diameters: dict | None
                 ax.set_title("success vs error component", fontsize=9)
         for ax in axes:
             ax.set_ylim(0, 1.05)
-        axes[0].set_ylabel("grasp success rate")
+        for row in grid:
+            row[0].set_ylabel("grasp success rate")
         fig.suptitle(f"{name}: grasp tolerance to pose error (95 % Wilson intervals)")
         fig.tight_layout(rect=(0, 0, 1, 0.95))  # room for the title
         paths.append(out / f"study_{obj_id:02d}_{re.sub(r'[^A-Za-z0-9_.-]', '_', name)}.png")
