@@ -8,7 +8,7 @@
    baseline of this comparison is the fp32 model). Refuses to ship when one moves > 0.5 points.
 3. Writes ``t6d/weights/<name>.safetensors`` and the card data ``<name>.json`` (objects, how the
    data and the model were made, the measured table, and ``score_threshold``: the class
-   probability that keeps a detection of the right class for 95 % of the held-out objects, which
+   probability that keeps a detection of the right class for 90 % of the held-out objects, which
    ``t6d bench --estimator t6d`` uses for this checkpoint unless ``--score-threshold`` is given). ``MODEL_CARD.md`` is written by hand from it.
 
     T6D_MODELS_DIR=../shared/ycb python bench/ship_checkpoint.py --run runs/bench5/train \\
@@ -34,6 +34,10 @@ from t6d.pose_table import table_to_markdown
 from t6d.shipped import SHIPPED_NAME, WEIGHTS_DIR
 
 METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d")
+# The benchmark's default threshold for the shipped model keeps a detection of the right class for
+# this fraction of held-out objects. (95 % gave 0.001 for a confident model whose last 5 % are
+# misclassified: a junk pose instead of no detection.)
+RECALL = 0.90
 
 
 def _rows(rows) -> dict:
@@ -63,9 +67,8 @@ def main() -> None:
 
     t0 = time.perf_counter()
     res32 = evaluate_model(fp32, test, points, diameters, thr)
-    # The benchmark's default threshold for this model: keep the right class for 95 % of held-out objects.
-    bench_thr = recall_score_threshold(ground_truth(test), predict_dataset(fp32, test, 0.0)[0], recall=0.95)
-    print(f"score threshold keeping a detection of the right class for 95 % of held-out objects: {bench_thr}")
+    bench_thr = recall_score_threshold(ground_truth(test), predict_dataset(fp32, test, 0.0)[0], recall=RECALL)
+    print(f"score threshold keeping a detection of the right class for {RECALL:.0%} of held-out objects: {bench_thr}")
     print(f"fp32 model, {len(test)} held-out images ({time.perf_counter() - t0:.0f} s):\n"
           + table_to_markdown(res32.rows))
     with tempfile.TemporaryDirectory() as tmp:
@@ -100,7 +103,7 @@ def main() -> None:
         "name": args.name, "objects": {str(i): models.by_id(i).name for i in obj_ids},
         "input_size": list(fp32.config.input_size), "weights_dtype": "float16", "size_mb": round(size_mb, 2),
         "held_out": {"data": str(data), "split": args.split, "images": len(test), "score_threshold": thr},
-        "score_threshold": bench_thr, "score_threshold_rule": "keeps the right class for 95 % of held-out objects",
+        "score_threshold": bench_thr, "score_threshold_rule": f"keeps the right class for {RECALL:.0%} of held-out objects",
         "seconds_per_image": res32.seconds_per_image, "tables": tables, "train_config": train_config,
         **json.loads(args.card),
     }

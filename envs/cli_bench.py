@@ -70,7 +70,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "episode key): a Kinect-like sensor (default) or exact rendered depth")
     parser.add_argument("--score-threshold", type=finite_float(0.0), default=None,
                         help="the t6d estimator keeps detections with at least this class probability (default: "
-                             "the shipped checkpoint's card value, which keeps the right class for 95 %% of its "
+                             "the shipped checkpoint's card value, which keeps the right class for 90 %% of its "
                              "held-out objects; 0.5 for a --checkpoint)")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
     parser.add_argument("--robot", choices=["2f85", "panda"], default="2f85",
@@ -208,7 +208,8 @@ def run(args: argparse.Namespace) -> int:
 
             print(f"tolerance study: at most {planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} "
                   f"objects x {len(seeds)} seeds; no families for an object the oracle never lifts)"
-                  + (f", and {len(specs)} of --estimator {args.estimator}" if args.estimator else "")
+                  + (f", and {sum(s.estimator.kind != 'oracle' for s in specs)} of --estimator {args.estimator}"
+                     if args.estimator else "")
                   + f" ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers")
             summary = run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise,
                                           extra_specs=specs if args.estimator else [], **run_kwargs)

@@ -55,9 +55,9 @@ def test_the_card_carries_the_benchmark_score_threshold_and_the_rule_that_made_i
     from t6d.pose_table import GtPose, PoseEstimate
     from t6d.shipped import shipped_score_threshold
 
-    assert 0.0 < shipped_score_threshold() < 0.5
+    assert 0.0 < shipped_score_threshold() < 1.0
     card = shipped_card()
-    assert shipped_score_threshold() == card["score_threshold"] and "95 %" in card["score_threshold_rule"]
+    assert shipped_score_threshold() == card["score_threshold"] and "90 %" in card["score_threshold_rule"]
     # 20 instances whose best right-class score is 0.01 .. 0.20; a wrong class scores 0.9
     T = Pose(np.eye(3), np.array([0.0, 0.0, 1.0]))
     gts = [GtPose(1, i, 5, T) for i in range(20)]
