@@ -72,17 +72,19 @@ def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *
     from envs.bench_runner import read_records
     from envs.benchmark import run_benchmark
 
+    keys: set[str] = set()  # the study's episodes: its report covers these, not other runs in ``out``
     for k in range(n_rounds()):
-        by_object = round_estimators(read_records(out), obj_ids, k)
+        by_object = round_estimators([r for r in read_records(out) if r["key"] in keys], obj_ids, k)
         specs = [s for o, ests in by_object.items() for s in build_grid(ests, [o], seeds, depth_noise=depth_noise)]
         if k == 0:
             specs += [s for s in extra_specs if s not in specs]
+        keys |= {s.key for s in specs}
         if progress:
             print(f"study round {k + 1}/{n_rounds()}: {len(specs)} episodes "
                   f"({sum(map(len, by_object.values()))} (object, estimator) pairs x {len(seeds)} seeds)", flush=True)
         if specs:
             run_benchmark(specs, out, progress=progress, report=False, **run_kwargs)
-    return write_report(read_records(out), out)
+    return write_report([r for r in read_records(out) if r["key"] in keys], out)
 
 
 def planned_episodes(n_objects: int, n_seeds: int) -> int:

@@ -43,14 +43,22 @@ def test_the_study_runs_resumes_and_reports(tmp_path, capsys):
     out = tmp_path / "study"
     args = ["bench", "--study", "tolerance", "--objects", "1,4", "--seeds", "1", "--workers", "1", "--out", str(out),
             "--no-progress"]
+    out.mkdir()
+    from envs.gripper import resolve_gripper
+
+    other = {"key": "oracle|4|99", "estimator": "oracle", "kind": "oracle", "obj_id": 4, "seed": 99, "success": True,
+             "robot": "2f85", "gripper": resolve_gripper("auto").label}
+    (out / "records.jsonl").write_text(json.dumps(other) + "\n")  # another run's record in the folder
     assert main(args) == 0
-    lines = (out / "records.jsonl").read_text().splitlines()
+    lines = (out / "records.jsonl").read_text().splitlines()[1:]
     records = [json.loads(line) for line in lines]
+    summary = json.loads((out / "summary.json").read_text())["estimators"]
+    assert summary["oracle"]["episodes"] == 2  # the study's report: its own episodes only
     by_object = {o: [r for r in records if r["obj_id"] == o] for o in (1, 4)}
     assert [r["kind"] for r in by_object[1]] == ["oracle"] and not by_object[1][0]["success"]
     assert by_object[4][0]["kind"] == "oracle" and by_object[4][0]["success"]
     assert {r["noise_family"] for r in by_object[4][1:]} == set(STUDY_FAMILIES)
     assert len({r["key"] for r in records}) == len(records)
     assert main(args) == 0
-    assert (out / "records.jsonl").read_text().splitlines() == lines
+    assert (out / "records.jsonl").read_text().splitlines()[1:] == lines
     assert (out / "report.md").is_file() and (out / "summary.json").is_file()
