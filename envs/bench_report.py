@@ -139,17 +139,30 @@ def terminal_table(summary: dict) -> str:
 BIN_EDGES_M = np.array([0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.25, np.inf])
 
 
-def success_by_error(records: list[dict], edges=BIN_EDGES_M) -> list[dict]:
-    """Success rate in ADD(-S) bins [m] with 95 % Wilson intervals; no pose goes in the last bin."""
-    errors = np.array([_err(r["add_s"]) for r in records])
-    success = np.array([bool(r["success"]) for r in records])
+def success_in_bins(values, success, edges) -> list[dict]:
+    """Success rate in the bins ``[edges[i], edges[i+1])`` of ``values`` (an infinite last edge
+    takes everything from its lower edge on, inf included), with 95 % Wilson intervals; empty
+    bins are left out. Each bin: ``lo``, ``hi``, ``n``, ``rate``, ``ci95``, ``mask`` (the values in it)."""
+    values, success = np.asarray(values, dtype=np.float64), np.asarray(success, dtype=bool)
     bins = []
     for lo, hi in zip(edges[:-1], edges[1:]):
-        sel = (errors >= lo) & (errors < hi) if np.isfinite(hi) else errors >= lo
+        sel = (values >= lo) & (values < hi) if np.isfinite(hi) else values >= lo
         n, k = int(sel.sum()), int(success[sel].sum())
         if n:
-            bins.append({"lo": float(lo), "hi": float(hi), "n": n, "rate": k / n, "ci95": wilson_interval(k, n)})
+            bins.append({"lo": float(lo), "hi": float(hi), "n": n, "rate": k / n, "ci95": wilson_interval(k, n),
+                         "mask": sel})
     return bins
+
+
+def success_by_error(records: list[dict], edges=BIN_EDGES_M) -> list[dict]:
+    """Success rate in ADD(-S) bins [m] with 95 % Wilson intervals; no pose goes in the last bin."""
+    return success_in_bins([_err(r["add_s"]) for r in records], [bool(r["success"]) for r in records], edges)
+
+
+def wilson_yerr(rates, cis) -> np.ndarray:
+    """(2, n) matplotlib ``yerr`` of success rates and their (lo, hi) intervals, clipped at 0:
+    at k = 0 or k = n the Wilson bound equals the rate up to rounding."""
+    return np.clip(np.array([[r - c[0], c[1] - r] for r, c in zip(rates, cis)]).T.reshape(2, -1), 0.0, None)
 
 
 def plot_all(records: list[dict], summary: dict, out: Path) -> list[Path]:
@@ -168,10 +181,7 @@ def plot_all(records: list[dict], summary: dict, out: Path) -> list[Path]:
         bins = success_by_error(rs)
         x = np.arange(len(bins))
         rate = [b["rate"] for b in bins]
-        # Clipped at 0: at k = 0 or k = n the Wilson bound equals the rate up to rounding.
-        err = np.clip(np.array([[b["rate"] - b["ci95"][0], b["ci95"][1] - b["rate"]] for b in bins]).T.reshape(2, -1),
-                      0.0, None)
-        ax.bar(x, rate, yerr=err, capsize=3, color="tab:blue", alpha=0.8)
+        ax.bar(x, rate, yerr=wilson_yerr(rate, [b["ci95"] for b in bins]), capsize=3, color="tab:blue", alpha=0.8)
         ax.set_xticks(x, [f"<{1000 * b['hi']:g}" if np.isfinite(b["hi"]) else f">{1000 * b['lo']:g}" for b in bins],
                       rotation=45, fontsize=7)
         ax.set_title(title, fontsize=9)

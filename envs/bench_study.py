@@ -104,7 +104,7 @@ from scipy.optimize import minimize
 from scipy.special import expit, logit
 from scipy.stats import kendalltau
 
-from envs.bench_report import _by, wilson_interval
+from envs.bench_report import _by, success_in_bins, wilson_interval, wilson_yerr
 from t6d.estimators import noise_family_unit, parse_noise_family
 from t6d.metrics import accuracy_below, vocap_auc
 
@@ -685,24 +685,6 @@ EDGES = {"mm": np.array([0.0, 1, 2, 5, 10, 15, 20, 30, 50, np.inf]),
          "deg": np.array([0.0, 1, 2, 5, 10, 15, 20, 30, 45, np.inf])}
 
 
-def success_by_component(values, success, edges) -> list[dict]:
-    """Success rate in bins of one error component, with 95 % Wilson intervals (empty bins left out)."""
-    values, success = np.asarray(values, dtype=np.float64), np.asarray(success, dtype=bool)
-    bins = []
-    for lo, hi in zip(edges[:-1], edges[1:]):
-        sel = (values >= lo) & (values < hi)
-        n, k = int(sel.sum()), int(success[sel].sum())
-        if n:
-            bins.append({"lo": float(lo), "hi": float(hi), "n": n, "rate": k / n, "ci95": wilson_interval(k, n),
-                         "mask": sel})
-    return bins
-
-
-def _yerr(rates, cis) -> np.ndarray:
-    # Clipped at 0: at k = 0 or k = n the Wilson bound equals the rate up to rounding.
-    return np.clip(np.array([[r - c[0], c[1] - r] for r, c in zip(rates, cis)]).T.reshape(2, -1), 0.0, None)
-
-
 def study_plots(records: list[dict], out_dir: str | Path, diameters: dict | None = None) -> list[Path]:
     """Per object with noise-family records ``study_<obj_id>_<name>.png``: success vs level per family
     (95 % Wilson intervals, the 0.9 x oracle line) and success vs each error component (binned,
@@ -735,7 +717,8 @@ def study_plots(records: list[dict], out_dir: str | Path, diameters: dict | None
             for family in fams:
                 rows = o["families"][family]["levels"]
                 rates = [row["success_rate"] for row in rows]
-                ax.errorbar([row["level"] for row in rows], rates, yerr=_yerr(rates, [row["ci95"] for row in rows]),
+                ax.errorbar([row["level"] for row in rows], rates,
+                            yerr=wilson_yerr(rates, [row["ci95"] for row in rows]),
                             capsize=3, marker="o", ms=3, label=family)
             if o["threshold"] is not None:
                 ax.axhline(o["threshold"], color="gray", ls="--", lw=1, label=f"{FRACTION:g} x oracle")
@@ -747,10 +730,11 @@ def study_plots(records: list[dict], out_dir: str | Path, diameters: dict | None
             success = np.array([s for _, s in used])
             fit = logi.get(name, {})
             for j, (ax, comp) in enumerate(zip(axes[len(groups):], COMPONENTS)):
-                bins = success_by_component(comps[:, j], success, EDGES[COMPONENT_UNITS[comp]])
+                bins = success_in_bins(comps[:, j], success, EDGES[COMPONENT_UNITS[comp]])
                 x = np.arange(len(bins))
                 rates = [b["rate"] for b in bins]
-                ax.bar(x, rates, yerr=_yerr(rates, [b["ci95"] for b in bins]), capsize=3, color="tab:blue", alpha=0.8)
+                ax.bar(x, rates, yerr=wilson_yerr(rates, [b["ci95"] for b in bins]), capsize=3, color="tab:blue",
+                       alpha=0.8)
                 if fit.get("fitted"):
                     ax.plot(x, [float(predict(fit, comps[b["mask"]]).mean()) for b in bins], "kx", label="logistic fit")
                     ax.legend(fontsize=7)
