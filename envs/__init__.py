@@ -1,10 +1,11 @@
-"""Gymnasium grasping environments, Menagerie grippers, grasp planning from an estimated pose,
-and the closed-loop pose-to-task benchmark. Environments register on import:
+"""Gymnasium grasping environments, the robots that grasp, grasp sets and planning from an
+estimated pose, and the scripted attempt. Environments register on import:
 
 - ``t6d/YCBGraspTask-v0`` (:class:`envs.task_env.YCBGraspTaskEnv`): one pose-driven grasp per episode.
 - ``t6d/YCBGrasp-v0`` (:class:`envs.grasp_env.YCBGraspEnv`): low-level end-effector control.
 
-One benchmark episode (what ``t6d bench`` runs through ``envs.benchmark.run_episode``)::
+One benchmark episode (what ``t6d bench`` runs through ``benchmark.worker.run_episode``; the
+benchmark itself is the package ``benchmark`` above this one)::
 
     import gymnasium as gym, envs
     env = gym.make("t6d/YCBGraspTask-v0", library=lib, estimator="oracle")  # or an Estimator
@@ -16,9 +17,15 @@ One benchmark episode (what ``t6d bench`` runs through ``envs.benchmark.run_epis
 ``forkserver`` (``envs.vector``: a forked worker hangs in EGL once this process has rendered).
 
 With ``estimator=None`` the action is the target's pose (``envs.task_env.action_from_detections``).
-Modules: ``menagerie`` (robot folders), ``gripper`` (floating 2F-85), ``panda`` (Panda + IK),
-``scene`` (grasp scenes), ``grasps`` (grasp sets, ranking), ``placement`` (stable poses),
-``grasping`` (the scripted attempt, outcomes), ``world`` (what both envs share), ``video``.
+Modules: ``robots/`` (Menagerie folders, the floating 2F-85 or the built-in jaw, the Panda + IK,
+the gripper's geometry), ``robot_scene`` (a sim scene with the robot mounted), ``grasp_sets``
+(antipodal grasp sets in the object frame, ranking them for a pose), ``placement`` (stable poses
+that admit a grasp), ``grasp_execution`` (the scripted attempt), ``outcome`` (how it ends),
+``world`` (what both envs share: scene, render, plan, attempt), ``task_env`` and ``grasp_env``
+(the two envs), ``rl_camera``, ``vector``, ``video``, ``errors``.
+
+May import: ``sim``, and ``t6d`` only through the estimator interface (``t6d.estimators``,
+``t6d.detection``, ``t6d.metrics``); never ``benchmark`` or ``cli``.
 
 Conventions: metres and radians; world z up; camera frame OpenCV (x right, y down, z forward);
 poses ``T_a_b`` map frame-b points into frame a (``sim.pose.Pose``); MuJoCo quaternions (w, x, y, z).

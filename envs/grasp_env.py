@@ -9,8 +9,9 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.errors import ActionError, EnvConfigError
-from envs.grasping import Outcome, clear_instability_warnings, instability_warned
-from envs.gripper import CTRL_CLOSED, CTRL_OPEN, MAX_OPENING
+from envs.grasp_execution import clear_instability_warnings, instability_warned
+from envs.outcome import RUNNING, SUCCESS_INFO_KEY, Outcome
+from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, MAX_OPENING
 from envs.rl_camera import depth_to_uint8
 from envs.task_env import image_spaces
 from envs.world import GraspWorld, WorldConfig, choose_target
@@ -205,16 +206,16 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
             mujoco.mj_resetData(m, d)  # keep the observation finite; the episode is over
             mujoco.mj_forward(m, d)
             self._done = True
-            info.update(outcome=Outcome.UNSTABLE.value, target_height=float("nan"), reward_success=0.0,
-                        is_success=False)
+            info.update({"outcome": Outcome.UNSTABLE.value, "target_height": float("nan"), "reward_success": 0.0,
+                         SUCCESS_INFO_KEY: False})
             return self._obs(), 0.0, True, False, info
         obs = self._obs()
         height = self._target_height()
         touching = bool(obs["contacts"].any()) and self._touches_target()
         success = height >= w.config.execution.success_height and touching
         reward = 1.0 if success else 0.0
-        info.update(outcome=Outcome.SUCCESS.value if success else "running", target_height=height,
-                    reward_success=reward, is_success=success)
+        info.update({"outcome": Outcome.SUCCESS.value if success else RUNNING, "target_height": height,
+                     "reward_success": reward, SUCCESS_INFO_KEY: success})
         return obs, reward, success, False, info
 
     def _touches_target(self) -> bool:

@@ -1,7 +1,7 @@
 """Where the target goes: one of its stable resting poses that admits a 2F-85 grasp.
 
 "Admits a grasp" = at least ``min_grasps`` grasps of the object's set survive
-:func:`envs.grasps.rank_grasps` (no approach from below, every gripper box above the table)
+:func:`envs.grasp_sets.rank_grasps` (no approach from below, every gripper box above the table)
 with the object resting in that pose, close enough to the centre of mass for the pads to hold
 the torque (``max_com_moment``) -- so an object that is wider than the stroke in some
 resting pose (a cracker box lying flat) is never asked to be grasped from it. Feasibility does
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.grasps import GraspSet, RankConfig, rank_grasps
+from envs.grasp_sets import GraspSet, RankConfig, rank_grasps
 from sim.pose import Pose
 from sim.stable_poses import StablePose, stable_poses
 

@@ -10,10 +10,11 @@ import numpy as np
 from gymnasium import spaces
 
 from envs.errors import ActionError, EnvConfigError
+from envs.outcome import SUCCESS_INFO_KEY, Outcome
 from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
-from t6d.detection import Detection, nearest_rotation, pose_problem, select_target_detection
+from t6d.detection import Detection, select_target_detection
 from t6d.estimators import Estimator, make_estimator
 from t6d.metrics import rotation_error_deg
 
@@ -76,7 +77,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     does not read images (:func:`reads_images`: the oracles), its ``rgb`` and ``depth`` are
     zeros, not rendered (no depth noise drawn either; that generator feeds nothing else).
     The mask (``include_mask``) is the real one. The attempt, ``info`` and the reward are
-    identical (``tests/test_episode_speed.py``, ``bench/episode_speed.py``).
+    identical (``tests/test_episode_speed.py``, ``perf/episode_speed.py``).
 
     ## Rewards
     ``reward = reward_success``: 1 if the outcome is ``success`` (target >= 0.10 m above its
@@ -96,7 +97,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     (``T_cam_obj_used``, 4x4, None without a detection), the ground truth (``T_cam_obj_gt``),
     the pose errors (``errors``: ``add``, ``adds`` [m], ``rotation_error_deg`` [deg],
     ``translation_error`` [m]), the grasp executed (``T_world_grasp``, ``grasp_width`` [m]),
-    ``detail``, ``sim_time`` [s], ``target_final_height`` [m], ``reward_success``.
+    ``detail``, ``sim_time`` [s], ``target_final_height`` [m], ``reward_success`` and
+    ``is_success`` (``envs.outcome.SUCCESS_INFO_KEY``, the key ``t6d/YCBGrasp-v0`` uses too).
 
     ## Arguments
     - ``library``: ``ObjectLibrary``, a models folder path, or None (``$T6D_MODELS_DIR`` or stand-ins).
@@ -116,6 +118,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     - v0: initial version.
     - v0, issue #14: the ``invalid_estimate`` outcome (a non-finite or non-rotation pose no longer
       raises); a malformed action raises ``ValueError``; ``make_vec`` uses forkserver workers.
+    - v0, issue #18: success is ``info["is_success"]``, as in ``t6d/YCBGrasp-v0`` (was
+      ``info["success"]``); nothing else changed.
     """
 
     metadata = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 25}
@@ -189,10 +193,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         # visible masks suffice for the ground truth; 2-5x faster
         frame = w.render(full_masks=False, images=not w.config.lean or reads_images(self.estimator))
         dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
-        det = select_target_detection(dets, w.scene.objects[w.target_k].obj_id)
-        if det is None or pose_problem(det.T_cam_obj) is not None:
+        T_new = w.target_pose_in_world(dets)
+        if T_new is None:
             return None  # keep going on the last valid estimate
-        T_new = w.scene.T_world_cam @ Pose(nearest_rotation(det.R), det.t)
         T_old = self._T_world_obj_used
         dR = np.deg2rad(rotation_error_deg(T_new.R, T_old.R))
         if np.linalg.norm(T_new.t - T_old.t) <= self.replan_threshold and dR <= self.replan_threshold_rad:
@@ -230,10 +233,10 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
         else:
             dets = detections_from_action(action, w.scene.objects[w.target_k].obj_id)
-        det = select_target_detection(dets, w.scene.objects[w.target_k].obj_id)
-        valid = det is not None and pose_problem(det.T_cam_obj) is None
+        T_world_obj = w.target_pose_in_world(dets)
+        valid = T_world_obj is not None
         if valid:
-            self._T_world_obj_used = w.scene.T_world_cam @ Pose(nearest_rotation(det.R), det.t)
+            self._T_world_obj_used = T_world_obj
         replan = self._replan if (self.closed_loop_every > 0 and self.estimator is not None and valid) else None
         grab_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * w.config.execution.control_dt))))
         counter = {"n": 0}
@@ -245,9 +248,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
         info = w.attempt(dets, on_control_step=on_step if self.render_mode == "rgb_array_list" else None,
                          replan=replan, replan_every=self.closed_loop_every or None)
-        reward = 1.0 if info["outcome"] == "success" else 0.0
+        reward = 1.0 if info["outcome"] == Outcome.SUCCESS else 0.0
         info["reward_success"] = reward
-        info["success"] = bool(reward)
+        info[SUCCESS_INFO_KEY] = bool(reward)
         self._done = True
         # lean: the reset's frame again (copied: Gymnasium wants new arrays per call) -- nothing
         # reads a post-attempt image in the benchmark

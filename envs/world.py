@@ -18,31 +18,26 @@ from typing import Any, Literal
 import numpy as np
 
 from envs.errors import EnvConfigError, GraspSetError
-from envs.gripper import GRIPPER_CHOICES, GripperHandles, resolve_gripper
-from envs.grasping import GraspExecConfig, GraspExecutor, GraspTrace, Outcome
-from envs.grasps import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
+from envs.robots.geometry import DEFAULT_FORCE_LIMIT
+from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES, GripperHandles, resolve_gripper
+from envs.grasp_execution import GraspExecConfig, GraspExecutor, GraspTrace
+from envs.outcome import Outcome
+from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
 from envs.placement import PlacementConfig, admissible_stable_poses, sample_placement
-from envs.scene import VIEWER_CAMERA, build_grasp_scene
+from envs.robot_scene import VIEWER_CAMERA, build_grasp_scene
 from sim.bop import bbox_xywh_to_xyxy
 from sim.camera import ViewpointConfig, sample_viewpoint
 from sim.depth_noise import DepthNoiseConfig, add_depth_noise, frame_with_depth
 from sim.objects import ObjectLibrary
 from sim.pose import Pose
 from sim.render import SceneRenderer
+from sim.jsonsafe import non_finite_to_none
 from sim.scene import Scene, SceneConfig, drop_poses
 from sim.stable_poses import StablePose, center_of_mass, stable_poses
-from t6d.detection import Detection, nearest_rotation, pose_problem, select_target_detection
+from t6d.detection import Detection, target_estimate
 
 log = logging.getLogger(__name__)
 
-# The tendon actuator's force limit [N]. Menagerie's +-5 N let the 0.6-1.1 kg objects (mustard,
-# drill, bleach) slide out in 8 of 10 probe lifts; with 10 N they held in 10/10, but the
-# pitcher base -- held only by its handle, 81 mm or more off its centre of mass -- swung in
-# the pads (centre of mass 98 mm up after the 150 mm lift, 0/20); 20 N holds it. This is the
-# limit of the actuator, not the force at the pads: through the 2F-85's linkage Menagerie's model
-# squeezes 67-176 N across the stroke at 20 N (measured on a fixed box), inside the real
-# gripper's published 20-235 N; the built-in gripper's transmission gives 150 N (envs.builtin_gripper).
-DEFAULT_FORCE_LIMIT = 20.0
 
 
 @dataclass(frozen=True)
@@ -58,13 +53,13 @@ class WorldConfig:
         with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
         facing +x, starting from its home posture; grasps it cannot reach are skipped).
     gripper: ``"auto"`` (Menagerie's 2F-85 when found, else the built-in parallel jaw, with a
-        warning), ``"menagerie"`` (or an error) or ``"builtin"``; see ``envs.gripper.resolve_gripper``.
+        warning), ``"menagerie"`` (or an error) or ``"builtin"``; see ``envs.robots.gripper.resolve_gripper``.
     depth_noise: sensor noise added to every depth image the world renders
         (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
     prep_cache_size: how many objects' :class:`ObjectPrep` (grasp set, stable poses) a world keeps, least recently used evicted: 32 holds all 21 YCB-Video objects
         (a benchmark never recomputes one) and bounds a world's memory on larger libraries.
     lean: skip work that no outcome depends on (the benchmark's setting; default off, today's
-        path, kept to compare against -- ``bench/episode_speed.py``): one OpenGL context for
+        path, kept to compare against -- ``perf/episode_speed.py``): one OpenGL context for
         all the world's scenes (a new ``MjrContext`` per model, ``sim.render.rebind_renderer``);
         each move of an attempt interpolated once (``GraspExecutor(precompute_paths=True)``,
         the same mocap targets to the bit); and, in ``t6d/YCBGraspTask-v0``, no full silhouettes
@@ -98,8 +93,8 @@ class WorldConfig:
     def __post_init__(self) -> None:
         if self.gripper not in GRIPPER_CHOICES:
             raise EnvConfigError(f"gripper must be one of {GRIPPER_CHOICES}, found {self.gripper!r}")
-        if self.robot not in ("2f85", "panda"):
-            raise EnvConfigError(f"robot must be '2f85' or 'panda', found {self.robot!r}")
+        if self.robot not in ROBOT_CHOICES:
+            raise EnvConfigError(f"robot must be one of {ROBOT_CHOICES}, found {self.robot!r}")
         if self.placement not in ("stable", "clutter"):
             raise EnvConfigError(f"placement must be 'stable' or 'clutter', found {self.placement!r}")
         if self.prep_cache_size < 1:
@@ -122,7 +117,7 @@ class ObjectPrep:
 @dataclass(frozen=True)
 class ReferenceGrasp:
     """A grasp in the target's object frame: ``T_obj_grasp`` (the pinch frame of
-    ``envs.grasps``: origin between the pads, x = closing axis, z = approach axis) [m] and the
+    ``envs.grasp_sets``: origin between the pads, x = closing axis, z = approach axis) [m] and the
     jaw ``width`` [m] at which the pads meet the object."""
 
     T_obj_grasp: Pose
@@ -220,7 +215,7 @@ class GraspWorld:
                                   menagerie_path=cfg.menagerie_path, force_limit=cfg.force_limit,
                                   robot=cfg.robot, T_world_robot_base=base, gripper=self.gripper)
         if cfg.robot == "panda":
-            from envs.panda import PandaHandles
+            from envs.robots.panda import PandaHandles
 
             self.handles = PandaHandles.from_model(scene.model, scene.data)
             self.handles.teleport(scene.model, scene.data, None)  # home posture
@@ -352,6 +347,12 @@ class GraspWorld:
             idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
         return idx, R, t, score
 
+    def target_pose_in_world(self, detections: list[Detection]) -> Pose | None:
+        """``T_world_obj`` of the target's usable estimate (``t6d.detection.target_estimate``,
+        mapped through the scene camera's ``T_world_cam``), or None when there is none."""
+        est = target_estimate(detections, self.scene.objects[self.target_k].obj_id)
+        return self.scene.T_world_cam @ est.T_cam_obj if est.usable else None
+
     def reference_grasp(self) -> ReferenceGrasp | None:
         """The grasp planned from the target's *true* resting pose -- the one the oracle
         executes -- in the target's object frame, or None when no grasp is feasible for it
@@ -370,8 +371,8 @@ class GraspWorld:
 
     def attempt(self, detections: list[Detection], on_control_step=None, replan=None,
                 replan_every: int | None = None) -> dict[str, Any]:
-        """Pick the target's detection (``t6d.detection.select_target_detection``), plan from it,
-        execute, classify; the info dict. An estimate that is not a usable pose
+        """Pick the target's estimate (``t6d.detection.target_estimate``), plan from it, execute,
+        classify; the info dict. An estimate that is not a usable pose
         (``t6d.detection.pose_problem``) ends as ``invalid_estimate`` with its errors as misses."""
         from t6d import metrics
 
@@ -382,21 +383,20 @@ class GraspWorld:
         info: dict[str, Any] = {"target_obj_id": obj.obj_id, "target_name": obj.name,
                                 "T_cam_obj_gt": T_cam_gt.as_matrix(), "T_cam_obj_used": None,
                                 "n_detections": len(detections), **{k2: v for k2, v in self.placement_info.items()}}
-        det = select_target_detection(detections, obj.obj_id)
+        est = target_estimate(detections, obj.obj_id)
         errs = metrics.PoseErrors.miss(float("nan")).as_info()  # misses: None in the info, inf in the AUCs
         miss = dict(errors=errs, n_feasible_grasps=0, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
                     target_final_height=0.0)
-        if det is None:
+        if est.detection is None:
             info.update(outcome=Outcome.NO_DETECTION.value, detail="the estimator returned no pose for the target",
                         **miss)
-            return nan_to_none(info)
-        info["score"] = float(det.score)
-        problem = pose_problem(det.T_cam_obj)
-        if problem is not None:
-            log.info("invalid estimate of object %d: %s; nothing executed", obj.obj_id, problem)
-            info.update(outcome=Outcome.INVALID_ESTIMATE.value, detail=f"invalid estimate: {problem}", **miss)
-            return nan_to_none(info)
-        T_est = Pose(nearest_rotation(det.T_cam_obj.R), det.T_cam_obj.t)
+            return non_finite_to_none(info)
+        info["score"] = float(est.detection.score)
+        if not est.usable:
+            log.info("invalid estimate of object %d: %s; nothing executed", obj.obj_id, est.problem)
+            info.update(outcome=Outcome.INVALID_ESTIMATE.value, detail=f"invalid estimate: {est.problem}", **miss)
+            return non_finite_to_none(info)
+        T_est = est.T_cam_obj
         info["T_cam_obj_used"] = T_est.as_matrix()
         ref = self.reference_grasp()
         info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points,
@@ -406,7 +406,7 @@ class GraspWorld:
         if len(idx) == 0:
             info.update(outcome=Outcome.MISSED.value, detail="no feasible grasp for the estimated pose (nothing closed)",
                         grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0, target_final_height=0.0)
-            return nan_to_none(info)
+            return non_finite_to_none(info)
         prep = self.prep(obj.obj_id)
         info["grasp_width"] = float(prep.grasps.width[idx[0]])
         T_grasp = Pose(R[0], t[0])
@@ -421,7 +421,7 @@ class GraspWorld:
                     target_final_height=trace.target_final_height, target_push=trace.target_push,
                     closed_on_target=trace.closed_on_target, n_replans=trace.n_replans,
                     T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None)
-        return nan_to_none(info)
+        return non_finite_to_none(info)
 
 
 # The process that first made an OpenGL context through a GraspWorld. A forked child inherits
@@ -452,19 +452,6 @@ def choose_target(np_random: np.random.Generator, target_obj_ids: list[int],
     if target is None:
         target = target_obj_ids[int(np_random.integers(len(target_obj_ids)))]
     return int(target), np.random.default_rng(int(np_random.integers(2**63 - 1)))
-
-
-def nan_to_none(info: dict[str, Any]) -> dict[str, Any]:
-    """NaN floats -> None (recursively in dicts): info dicts must compare equal across
-    identical episodes (Gymnasium's determinism check) and serialise to strict JSON."""
-    out = {}
-    for k, v in info.items():
-        if isinstance(v, dict):
-            v = nan_to_none(v)
-        elif isinstance(v, float) and not np.isfinite(v):
-            v = None
-        out[k] = v
-    return out
 
 
 __all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "ReferenceGrasp", "DEFAULT_FORCE_LIMIT", "choose_target"]

@@ -3,7 +3,7 @@ and evaluation. The format is the contract between them (https://github.com/thod
 ``docs/bop_datasets_format.md``).
 
 Units: BOP files hold millimetres; everything this module returns or accepts is metres.
-The conversion happens only in :func:`m_to_mm` / :func:`mm_to_m`. Rotations are row-major
+Conversions between them go through :func:`sim.units.m_to_mm` / :func:`sim.units.mm_to_m`. Rotations are row-major
 3x3 lists (``cam_R_m2c``), translations 3-lists in mm (``cam_t_m2c``), ``cam_K`` row-major.
 Depth PNGs are uint16; ``depth_mm = png * depth_scale``. Boxes are ``(x, y, w, h)`` [px] as
 bop_toolkit's ``misc.calc_2d_bbox`` makes them: w = x_max - x_min of the pixel indices, so the
@@ -31,19 +31,9 @@ import numpy as np
 from sim.camera import Intrinsics
 from sim.errors import BopFormatError
 from sim.pose import Pose
+from sim.units import m_to_mm, mm_to_m
 
 DEPTH_SCALE_MM = 0.1  # [mm per uint16 unit]: 0.1 mm steps, up to 6.55 m
-_MM_PER_M = 1000.0
-
-
-def m_to_mm(x):
-    """Convert [m] to [mm] (the only place, with :func:`mm_to_m`)."""
-    return np.asarray(x, dtype=np.float64) * _MM_PER_M
-
-
-def mm_to_m(x):
-    """Convert [mm] to [m]."""
-    return np.asarray(x, dtype=np.float64) / _MM_PER_M
 
 
 def bbox_xywh_to_xyxy(bbox) -> tuple[int, int, int, int] | None:

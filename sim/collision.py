@@ -60,7 +60,7 @@ class CollisionSettings:
 
 
 def convex_parts(obj, settings: CollisionSettings | None = None) -> list[ConvexPart]:
-    """Convex parts of ``obj`` (an :class:`sim.objects.ObjectModel`) under ``settings``."""
+    """Convex parts of ``obj`` (an :class:`sim.object_model.ObjectModel`) under ``settings``."""
     settings = settings or CollisionSettings()
     mesh = obj.mesh
     if settings.method == "hull" or obj.is_standin:

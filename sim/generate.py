@@ -7,10 +7,12 @@ the run was resumed. Each scene is written to ``<split>/.tmp_<id>_<pid>/`` and r
 rerun skips the finished ones. Each scene folder also holds ``scene_sim.json`` (not BOP):
 whether it settled, in how long [s], and which obj_ids never settled or fell off the table.
 
-What a scene is comes from a *scene renderer* ``(library, scene_id, config) -> (frames,
-summary)``: :func:`render_scene` (clutter: 1-10 objects dropped and settled, the camera aimed
-at the clutter; the default) or one passed to :func:`generate` -- ``t6d generate --mode bench``
-passes ``envs.bench_data.render_bench_scene``, which builds the grasp benchmark's own scenes.
+What a scene is comes from a *scene source* (:class:`SceneSource`): :class:`ClutterScenes`
+(1-10 objects dropped and settled, the camera aimed at the clutter, all from
+:class:`GenerateConfig`; the default) or one passed to :func:`generate` -- ``t6d generate --mode
+bench`` passes ``benchmark.training_scenes.BenchScenes``, the grasp benchmark's own scenes, whose
+scene, viewpoints and intrinsics are the benchmark's (``envs.world.WorldConfig``), not the
+config's.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import logging
 import os
 import shutil
 from collections.abc import Callable
+from typing import Protocol
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -42,10 +45,10 @@ RUN_FILE = "t6d_generate.json"
 class GenerateConfig:
     """What a generation run renders. ``shadows``: shadow-casting lights (realism, ~5x slower).
 
-    mode: ``"clutter"`` (:func:`render_scene`) or ``"bench"`` (the grasp benchmark's scenes;
-        ``scene``, ``viewpoint`` and ``intrinsics`` are then the benchmark's, not these).
-    obj_ids: bench mode: the objects a scene's target is drawn from (() = every object).
-    depth_noise: sensor noise on the written depth (:mod:`sim.depth_noise`; None = exact).
+    ``images_per_scene``, ``seed``, ``split``, ``shadows`` and ``depth_noise`` (sensor noise on
+    the written depth, :mod:`sim.depth_noise`; None = exact) hold for every scene source;
+    ``intrinsics``, ``scene`` and ``viewpoint`` are :class:`ClutterScenes`' (another source,
+    such as the benchmark's scenes, has its own).
     """
 
     images_per_scene: int = 10
@@ -55,8 +58,6 @@ class GenerateConfig:
     intrinsics: Intrinsics = YCBV_INTRINSICS
     scene: SceneConfig = field(default_factory=SceneConfig)
     viewpoint: ViewpointConfig = field(default_factory=ViewpointConfig)
-    mode: str = "clutter"
-    obj_ids: tuple[int, ...] = ()
     depth_noise: DepthNoiseConfig | None = None
 
 
@@ -90,17 +91,45 @@ def settle_summary(settle: SettleResult | None) -> dict:
             "unsettled": list(settle.unsettled)}
 
 
-SceneRendererFn = Callable[[ObjectLibrary, int, GenerateConfig], tuple[list[Frame], dict]]
+class SceneSource(Protocol):
+    """What a dataset's scenes are: ``source(library, scene_id, config) -> (frames, summary)``
+    (the summary becomes ``scene_sim.json``), ``prepare(library, config)`` (once per run, before
+    the workers start: decompose the objects' collision geometry, cached on disk), and the
+    ``mode`` and ``obj_ids`` recorded in the run file. Picklable: workers are spawned."""
+
+    mode: str
+    obj_ids: tuple[int, ...]
+
+    def __call__(self, library: ObjectLibrary, scene_id: int, config: GenerateConfig) -> tuple[list[Frame], dict]:
+        ...
+
+    def prepare(self, library: ObjectLibrary, config: GenerateConfig) -> None:
+        ...
+
+
+@dataclass(frozen=True)
+class ClutterScenes:
+    """Clutter scenes (:func:`render_scene`): every object of the library may be dropped."""
+
+    mode = "clutter"
+    obj_ids: tuple[int, ...] = ()
+
+    def __call__(self, library: ObjectLibrary, scene_id: int, config: GenerateConfig) -> tuple[list[Frame], dict]:
+        return render_scene(library, scene_id, config)
+
+    def prepare(self, library: ObjectLibrary, config: GenerateConfig) -> None:
+        for obj in (library.by_id(i) for i in (self.obj_ids or library.obj_ids)):
+            obj.collision_parts(config.scene.collision)
 
 
 def write_scene(library: ObjectLibrary, split_dir: Path, scene_id: int, config: GenerateConfig,
-                render_fn: SceneRendererFn = render_scene) -> dict:
+                source: SceneSource = ClutterScenes()) -> dict:
     """Render scene ``scene_id`` into ``split_dir/<scene_id:06d>`` atomically; returns a summary."""
     final = Path(split_dir) / f"{scene_id:06d}"
     tmp = Path(split_dir) / f".tmp_{scene_id:06d}_{os.getpid()}"
     if tmp.exists():
         shutil.rmtree(tmp)
-    frames, sim_summary = render_fn(library, scene_id, config)
+    frames, sim_summary = source(library, scene_id, config)
     writer = SceneWriter(tmp)
     for im_id, frame in enumerate(frames):
         writer.add(im_id, frame)
@@ -112,12 +141,14 @@ def write_scene(library: ObjectLibrary, split_dir: Path, scene_id: int, config: 
     return summary
 
 
-def _run_record(config: GenerateConfig, library: ObjectLibrary) -> dict:
-    return {"config": json.loads(json.dumps(asdict(config), default=list)), "library": library.source,
+def _run_record(config: GenerateConfig, library: ObjectLibrary, source: SceneSource) -> dict:
+    settings = {**asdict(config), "mode": source.mode, "obj_ids": list(source.obj_ids)}
+    return {"config": json.loads(json.dumps(settings, default=list)), "library": library.source,
             "obj_ids": library.obj_ids}
 
 
-def prepare_output(out: Path, library: ObjectLibrary, config: GenerateConfig) -> tuple[Path, set[int]]:
+def prepare_output(out: Path, library: ObjectLibrary, config: GenerateConfig,
+                   source: SceneSource = ClutterScenes()) -> tuple[Path, set[int]]:
     """Create ``out`` (camera.json, models/, run record), drop stale temporary scene folders,
     and return the split folder and the ids of scenes already complete.
 
@@ -125,7 +156,7 @@ def prepare_output(out: Path, library: ObjectLibrary, config: GenerateConfig) ->
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    record = _run_record(config, library)
+    record = _run_record(config, library, source)
     run_file = out / RUN_FILE
     if run_file.is_file():
         with open(run_file, encoding="utf-8") as f:
@@ -151,27 +182,27 @@ def prepare_output(out: Path, library: ObjectLibrary, config: GenerateConfig) ->
 _WORKER: dict = {}
 
 
-def _init_worker(models_dir: str | None, config: GenerateConfig, split_dir: str, render_fn) -> None:
+def _init_worker(models_dir: str | None, config: GenerateConfig, split_dir: str, source: SceneSource) -> None:
     logging.basicConfig(level=logging.WARNING)
     _WORKER["library"] = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
     _WORKER["config"] = config
     _WORKER["split_dir"] = Path(split_dir)
-    _WORKER["render_fn"] = render_fn
+    _WORKER["source"] = source
 
 
 def _work(scene_id: int) -> dict:
-    return write_scene(_WORKER["library"], _WORKER["split_dir"], scene_id, _WORKER["config"], _WORKER["render_fn"])
+    return write_scene(_WORKER["library"], _WORKER["split_dir"], scene_id, _WORKER["config"], _WORKER["source"])
 
 
 def generate(out: Path, models_dir: str | None, n_scenes: int, config: GenerateConfig, workers: int = 1,
-             on_scene: Callable[[dict], None] | None = None, render_fn: SceneRendererFn = render_scene) -> list[dict]:
+             on_scene: Callable[[dict], None] | None = None, source: SceneSource = ClutterScenes()) -> list[dict]:
     """Write scenes ``0 .. n_scenes - 1`` of a dataset into ``out``, skipping complete ones.
 
     Args:
         models_dir: object models folder (``ObjectLibrary.load``); None for the stand-ins.
         workers: processes, each rendering whole scenes (1 = in this process).
         on_scene: called with each finished scene's summary (progress bars).
-        render_fn: the scene renderer (a module-level function: workers are spawned).
+        source: what the scenes are (:class:`SceneSource`; picklable: workers are spawned).
     Returns:
         Summaries of the scenes written by this call.
     """
@@ -179,15 +210,13 @@ def generate(out: Path, models_dir: str | None, n_scenes: int, config: GenerateC
         raise SimError(f"need scenes >= 0, workers >= 1, images per scene >= 1; found "
                        f"{n_scenes}, {workers}, {config.images_per_scene}")
     library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
-    split_dir, done = prepare_output(Path(out), library, config)
+    split_dir, done = prepare_output(Path(out), library, config, source)
     todo = [i for i in range(n_scenes) if i not in done]
-    # Decompose once here, not in every worker (cached on disk): the run's objects only.
-    for obj in (library.by_id(i) for i in (config.obj_ids or library.obj_ids)):
-        obj.collision_parts(config.scene.collision)
+    source.prepare(library, config)  # once here, not in every worker (cached on disk)
     summaries = []
     if workers == 1 or len(todo) <= 1:
         for scene_id in todo:
-            summaries.append(write_scene(library, split_dir, scene_id, config, render_fn))
+            summaries.append(write_scene(library, split_dir, scene_id, config, source))
             if on_scene:
                 on_scene(summaries[-1])
         return summaries
@@ -195,7 +224,7 @@ def generate(out: Path, models_dir: str | None, n_scenes: int, config: GenerateC
 
     # spawn, not fork: each worker makes its own OpenGL context from a clean process.
     ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, initializer=_init_worker, initargs=(models_dir, config, str(split_dir), render_fn)) as pool:
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(models_dir, config, str(split_dir), source)) as pool:
         for summary in pool.imap_unordered(_work, todo):
             summaries.append(summary)
             if on_scene:

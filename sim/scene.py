@@ -20,7 +20,8 @@ import numpy as np
 from sim.camera import YCBV_INTRINSICS, Intrinsics, configure_mujoco_camera, mujoco_camera_pose, opencv_camera_pose
 from sim.collision import CollisionSettings, part_volume
 from sim.errors import SceneError
-from sim.objects import ObjectLibrary, ObjectModel
+from sim.object_model import ObjectModel
+from sim.objects import ObjectLibrary
 from sim.pose import Pose
 
 log = logging.getLogger(__name__)

@@ -7,6 +7,10 @@ Conventions kept across the package:
   ``x_cam = R @ x_obj + t``.
 
 Importing this package does not import torch; import ``t6d.models`` for the network.
+
+Holds the network (``models/``), rotations, boxes, metrics, checkpoints, the dataset, training
+and evaluation, and every estimator (``estimators/``). May import ``sim`` (poses, units, the
+BOP formats, the object library); never ``envs``, ``benchmark`` or ``cli``.
 """
 
 __version__ = "0.1.0"

@@ -40,18 +40,51 @@ class Detection:
         return self.T_cam_obj.t
 
 
-def select_target_detection(detections: Iterable[Detection], obj_id: int) -> Detection | None:
-    """The detection of ``obj_id`` with the highest score (the first among equal scores; a NaN
-    score ranks below every number), or None when there is none. The one place that decides
-    which estimate a grasp is planned from."""
+def best_scoring(detections: Iterable[Detection]) -> Detection | None:
+    """The detection with the highest score (the first among equal scores; a NaN score ranks
+    below every number), or None when there is none: the one ranking rule, used for the target
+    of a grasp (:func:`select_target_detection`) and for the PoseCNN protocol's pick per object
+    and image (``t6d.pose_table.select_posecnn``)."""
     best, best_score = None, -math.inf
     for d in detections:
-        if d.obj_id != obj_id:
-            continue
         score = float(d.score) if np.isfinite(d.score) else -math.inf
         if best is None or score > best_score:
             best, best_score = d, score
     return best
+
+
+def select_target_detection(detections: Iterable[Detection], obj_id: int) -> Detection | None:
+    """The detection of ``obj_id`` with the highest score (:func:`best_scoring`), or None. The
+    one place that decides which estimate a grasp is planned from."""
+    return best_scoring(d for d in detections if d.obj_id == obj_id)
+
+
+@dataclass(frozen=True)
+class TargetEstimate:
+    """The estimate a grasp is planned from: ``detection`` (None when the estimator found no
+    detection of the target), ``problem`` (why its pose is unusable, :func:`pose_problem`; None
+    when usable) and ``T_cam_obj`` (its pose with the rotation projected onto SO(3),
+    :func:`nearest_rotation`; OpenCV camera frame, metres; None unless usable)."""
+
+    detection: Detection | None
+    problem: str | None = None
+    T_cam_obj: Pose | None = None
+
+    @property
+    def usable(self) -> bool:
+        return self.T_cam_obj is not None
+
+
+def target_estimate(detections: Iterable[Detection], obj_id: int) -> TargetEstimate:
+    """Select the target's detection, check its pose, clean its rotation: the one path from an
+    estimator's detections to the pose a grasp is planned from (``envs.world.GraspWorld``)."""
+    det = select_target_detection(detections, obj_id)
+    if det is None:
+        return TargetEstimate(None)
+    problem = pose_problem(det.T_cam_obj)
+    if problem is not None:
+        return TargetEstimate(det, problem)
+    return TargetEstimate(det, None, Pose(nearest_rotation(det.T_cam_obj.R), det.T_cam_obj.t))
 
 
 def pose_problem(T_cam_obj: Pose) -> str | None:

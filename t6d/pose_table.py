@@ -7,8 +7,7 @@ Flow: ground-truth instances (``GtPose``) and predictions (``PoseEstimate``) -> 
 same predictions for bop_toolkit's evaluation.
 
 Poses are ``sim.pose.Pose`` named ``T_cam_obj`` (object model frame -> OpenCV camera frame).
-Metres inside; millimetres only in BOP files, converted in ``save_bop_results`` and
-``load_bop_results``. Percentages only in the formatted tables. numpy and scipy only.
+Metres inside; millimetres only in BOP files, read and written by ``sim.bop_results``. Percentages only in the formatted tables. numpy and scipy only.
 """
 
 from __future__ import annotations
@@ -17,24 +16,25 @@ import csv
 import io
 import logging
 import math
+from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from sim.bop import m_to_mm, mm_to_m
+from sim.bop_results import read_bop19_results, write_bop19_results
+from sim.units import m_to_mm
 from sim.pose import Pose
 from sim.ycbv import YCBV_NAMES
 from t6d import metrics
+from t6d.detection import best_scoring
 
 log = logging.getLogger(__name__)
 
 # BOP ycbv object ids -> YCB-Video class names (the order of the YCB-Video classes.txt).
 YCBV_OBJECT_NAMES: dict[int, str] = {i + 1: name for i, name in enumerate(YCBV_NAMES)}
 
-BOP_RESULTS_HEADER = "scene_id,im_id,obj_id,score,R,t,time"
-_M_TO_MM = 1000.0  # BOP results store translations in [mm]; everything else here is [m].
 
 
 @dataclass(frozen=True)
@@ -94,7 +94,7 @@ class PoseRecord:
 
     @property
     def trans_err_mm(self) -> float:
-        return self.trans_err * _M_TO_MM  # Convert [m] to [mm] for reports.
+        return float(m_to_mm(self.trans_err))  # for reports
 
     def add_or_adds(self, symmetric: bool) -> float:
         """ADD(-S) [m]: ADD-S for a symmetric object, ADD otherwise."""
@@ -112,7 +112,8 @@ def select_posecnn(
     """Pair every ground-truth instance with a prediction, as PoseCNN's evaluation does.
 
     For each ground-truth object in an image, the highest-scoring estimate of that object id in
-    the same image (the first one on equal scores); ``None`` when there is none, which the
+    the same image (``t6d.detection.best_scoring``: the first one on equal scores, a NaN score
+    below every number); ``None`` when there is none, which the
     metrics count as a miss (YCB-Video toolbox evaluate_poses_keyframe.m: no roi of the class ->
     ``inf`` errors). Two ground-truth instances of one id in one image (never in YCB-Video) both
     get that id's best estimate.
@@ -120,11 +121,10 @@ def select_posecnn(
     Returns:
         One ``(gt, estimate or None)`` pair per ground-truth instance, in the order of ``gts``.
     """
-    best: dict[tuple[int, int, int], PoseEstimate] = {}
+    by_key: dict[tuple[int, int, int], list[PoseEstimate]] = defaultdict(list)
     for est in estimates:
-        key = (est.scene_id, est.im_id, est.obj_id)
-        if key not in best or est.score > best[key].score:
-            best[key] = est
+        by_key[(est.scene_id, est.im_id, est.obj_id)].append(est)
+    best = {key: best_scoring(group) for key, group in by_key.items()}
     return [(gt, best.get((gt.scene_id, gt.im_id, gt.obj_id))) for gt in gts]
 
 
@@ -316,56 +316,19 @@ def table_to_csv(rows: Sequence[TableRow]) -> str:
     return buf.getvalue()
 
 
-def _num(x: float) -> str:
-    return repr(float(x))  # Shortest text that parses back to the same float.
-
-
 def save_bop_results(path: str | Path, estimates: Iterable[PoseEstimate]) -> None:
-    """Write estimates as a BOP19 results CSV that bop_toolkit can score.
-
-    Format of bop_toolkit:bop_toolkit_lib/inout.py ``save_bop_results`` (version 'bop19'):
-    header ``scene_id,im_id,obj_id,score,R,t,time``; R row-major as 9 space-separated numbers;
-    t as 3 space-separated numbers in [mm]; time in [s], -1 if unknown.
-    """
-    lines = [BOP_RESULTS_HEADER]
-    for est in estimates:
-        R = " ".join(_num(x) for x in est.T_cam_obj.R.reshape(-1))  # row-major [9]
-        t_mm = m_to_mm(est.T_cam_obj.t)  # Convert [m] to [mm] (sim.bop, the one place).
-        t = " ".join(_num(x) for x in t_mm)
-        time = "-1" if not est.time >= 0 else _num(est.time)  # NaN and negatives: unknown.
-        ids = f"{int(est.scene_id)},{int(est.im_id)},{int(est.obj_id)}"
-        lines.append(f"{ids},{_num(est.score)},{R},{t},{time}")
-    Path(path).write_text("\n".join(lines) + "\n")
+    """Write estimates as a BOP19 results CSV that bop_toolkit can score
+    (:func:`sim.bop_results.write_bop19_results`: t in [mm], time [s] or -1)."""
+    write_bop19_results(path, estimates)
 
 
 def load_bop_results(path: str | Path) -> list[PoseEstimate]:
-    """Read a BOP19 results CSV (as bop_toolkit's ``load_bop_results``) into estimates [m].
+    """Read a BOP19 results CSV (:func:`sim.bop_results.read_bop19_results`) into estimates [m].
 
     Raises:
-        ValueError: a line does not have 7 comma-separated fields, or R/t the wrong count.
+        ValueError: naming the first line that does not parse (fields, numbers, R/t counts).
     """
-    estimates = []
-    for line_no, line in enumerate(Path(path).read_text().splitlines(), start=1):
-        if not line.strip() or (line_no == 1 and BOP_RESULTS_HEADER in line):
-            continue
-        elems = line.split(",")
-        if len(elems) != 7:
-            raise ValueError(f"Line {line_no} does not have 7 comma-sep. elements: {line!r}")
-        R = np.array([float(x) for x in elems[4].split()])
-        t_mm = np.array([float(x) for x in elems[5].split()])
-        if R.size != 9 or t_mm.size != 3:
-            raise ValueError(
-                f"Line {line_no}: expected 9 numbers in R and 3 in t, found {R.size} and "
-                f"{t_mm.size}"
-            )
-        estimates.append(
-            PoseEstimate(
-                scene_id=int(elems[0]),
-                im_id=int(elems[1]),
-                obj_id=int(elems[2]),
-                score=float(elems[3]),
-                T_cam_obj=Pose(R.reshape(3, 3), mm_to_m(t_mm)),  # Convert [mm] to [m].
-                time=float(elems[6]),
-            )
-        )
-    return estimates
+    rows, problems = read_bop19_results(path)
+    if problems:
+        raise ValueError(f"{path}: {problems[0]}" + (f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""))
+    return [PoseEstimate(r.scene_id, r.im_id, r.obj_id, r.score, r.T_cam_obj, r.time) for r in rows]

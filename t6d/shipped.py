@@ -53,7 +53,7 @@ def shipped_checkpoint_for(objects: dict[int, str], name: str = SHIPPED_NAME) ->
 def shipped_score_threshold(name: str = SHIPPED_NAME, default: float = 0.5) -> float:
     """The class-probability threshold the card recommends for this checkpoint (its
     ``score_threshold``: what keeps the right class for 90 % of held-out objects,
-    ``bench/ship_checkpoint.py``), or ``default`` when the card has none."""
+    ``scripts/ship_checkpoint.py``), or ``default`` when the card has none."""
     value = shipped_card(name).get("score_threshold")
     return default if value is None else float(value)
 

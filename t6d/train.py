@@ -97,7 +97,7 @@ def cpu_config(**overrides) -> TrainConfig:
     normalisation) and every layer trained, first pretrained for 600 iterations on per-cell
     segmentation of the training masks (:mod:`t6d.pretrain`, in place of ImageNet weights),
     no encoder and 3 decoder layers of width 128, 120x160 input, batch 8, lr 2e-4 everywhere,
-    2,500 iterations (x 0.1 from 2,125): ~50 minutes on one CPU thread (``bench/train_cpu.py``).
+    2,500 iterations (x 0.1 from 2,125): ~50 minutes on one CPU thread (``scripts/train_cpu.py``).
 
     Why no encoder: trained from scratch, the encoder's self-attention turned uniform within
     the first ~25 iterations and made all memory tokens the same vector (mean pairwise cosine

@@ -68,3 +68,20 @@ def tiny_bop_dataset(tmp_path_factory):
     for scene_id in range(3):
         write_scene(library, split_dir, scene_id, config)
     return root, "train_synt"
+
+
+# -- envs/: the one fast configuration of the env tests: small grasp sets (600 surface samples,
+# 60 pairs, 8 approach directions, 1,500 cloud points instead of 3,000 / 300 / 16 / 4,000) make a
+# world's per-object preparation ~5x cheaper; everything else is the benchmark's WorldConfig.
+@pytest.fixture(scope="session")
+def fast_grasp_set():
+    from envs.grasp_sets import GraspSetConfig
+
+    return GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500)
+
+
+@pytest.fixture(scope="session")
+def fast_world(fast_grasp_set):
+    from envs.world import WorldConfig
+
+    return WorldConfig(grasp_set=fast_grasp_set)

@@ -6,9 +6,10 @@ import os
 
 import pytest
 
-from envs.bench_grid import TIMING_FIELDS, EstimatorSpec, build_grid, estimator_specs
-from envs.bench_report import success_by_error, summarise, wilson_interval, write_report
-from envs.bench_runner import RECORDS, read_records, run_grid
+from benchmark.grid import TIMING_FIELDS, EstimatorSpec, build_grid, estimator_specs
+from benchmark.report import success_by_error, summarise, write_report
+from benchmark.stats import wilson_interval
+from benchmark.runner import RECORDS, read_records, run_grid
 
 from bench_fakes import fake_episode
 
@@ -108,7 +109,7 @@ def test_missing_poses_count_as_failures_in_the_auc(tmp_path):
 
 @pytest.mark.slow
 def test_t6d_bench_runs_real_grasps_and_writes_the_report(tmp_path, capsys):
-    from t6d.cli import main
+    from cli.main import main
 
     out = tmp_path / "bench"
     assert main(["bench", "--out", str(out), "--objects", "4", "--seeds", "1", "--workers", "1",
@@ -122,7 +123,7 @@ def test_t6d_bench_runs_real_grasps_and_writes_the_report(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_real_episodes_give_the_same_records_with_one_and_two_workers(tmp_path):
-    from envs.benchmark import init_worker, run_episode
+    from benchmark.worker import init_worker, run_episode
 
     specs = build_grid(estimator_specs(((20.0, 10.0),)), [4], [0])  # oracle + one noise level, one seed
     init_worker()
@@ -134,7 +135,7 @@ def test_real_episodes_give_the_same_records_with_one_and_two_workers(tmp_path):
 def test_a_bench_folder_holds_one_robot(tmp_path):
     import json
 
-    from envs.benchmark import run_benchmark
+    from benchmark.run import run_benchmark
     from envs.errors import EnvConfigError
 
     (tmp_path / "records.jsonl").write_text(json.dumps({"key": "oracle/4/0", "robot": "panda"}) + "\n")
@@ -143,7 +144,7 @@ def test_a_bench_folder_holds_one_robot(tmp_path):
 
 
 def test_t6d_score_threshold_is_part_of_the_estimator_and_its_key():
-    from envs.bench_grid import EpisodeSpec, estimator_specs
+    from benchmark.grid import EpisodeSpec, estimator_specs
 
     default = estimator_specs((), checkpoint="m.safetensors")[-1]
     low = estimator_specs((), checkpoint="m.safetensors", score_threshold=0.0)[-1]
@@ -153,7 +154,7 @@ def test_t6d_score_threshold_is_part_of_the_estimator_and_its_key():
 
 
 def test_a_bench_folder_holds_one_gripper(tmp_path):
-    from envs.benchmark import run_benchmark
+    from benchmark.run import run_benchmark
     from envs.errors import EnvConfigError
 
     # A record without a gripper field was written with Menagerie's (before the built-in one).
@@ -163,8 +164,8 @@ def test_a_bench_folder_holds_one_gripper(tmp_path):
 
 
 def test_records_summary_and_report_name_the_gripper(tmp_path):
-    from envs.bench_report import terminal_table
-    from envs.benchmark import init_worker, run_episode
+    from benchmark.report import terminal_table
+    from benchmark.worker import init_worker, run_episode
 
     specs = build_grid(estimator_specs(()), [4], [0])  # the oracle on the soup can stand-in
     init_worker(gripper="builtin")
@@ -184,7 +185,7 @@ def test_records_summary_and_report_name_the_gripper(tmp_path):
 def test_t6d_bench_robot_panda_without_menagerie_says_what_to_set_in_one_line(tmp_path, monkeypatch, capsys):
     import sys
 
-    from t6d.cli import main
+    from cli.main import main
 
     monkeypatch.delenv("MENAGERIE_ROOT", raising=False)
     monkeypatch.setitem(sys.modules, "mujoco_menagerie", None)
@@ -196,7 +197,7 @@ def test_t6d_bench_robot_panda_without_menagerie_says_what_to_set_in_one_line(tm
 def test_a_nan_estimator_finishes_the_run_and_the_report_counts_invalid_estimates(tmp_path, capsys):
     """Issue #14: ``t6d bench --estimator noisy --noise nan,0`` used to abort on scipy's "data must
     be finite"; now each such episode is an ``invalid_estimate`` scored as a miss, and a rerun resumes."""
-    from t6d.cli import main
+    from cli.main import main
 
     out = tmp_path / "nan"
     argv = ["bench", "--out", str(out), "--objects", "4", "--seeds", "1", "--workers", "1", "--estimator", "noisy",

@@ -8,11 +8,11 @@ import json
 import numpy as np
 import pytest
 
-from envs.bench_data import DATA_SEED_BASE, dataset_episode_seed
-from envs.bench_grid import BENCH_SEED_LIMIT, EstimatorSpec, build_grid
+from benchmark.training_scenes import DATA_SEED_BASE, dataset_episode_seed
+from benchmark.grid import BENCH_SEED_LIMIT, EstimatorSpec, build_grid
 from sim.bop import BopDataset
 from sim.depth_noise import KINECT, add_depth_noise, axial_sigma
-from t6d.cli import main
+from cli.main import main
 
 def test_dataset_seeds_never_meet_benchmark_seeds():
     seeds = {dataset_episode_seed(s, i) for s in (0, 1, 7) for i in (0, 1, 5000)}

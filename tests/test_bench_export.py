@@ -11,7 +11,7 @@ from t6d.pose_table import PoseEstimate, save_bop_results
 
 def graspable_obj_id() -> int:
     """An object the scripted grasp lifts (the stand-in tomato soup can; else the first)."""
-    from envs.benchmark import _library, available_objects
+    from benchmark.worker import _library, available_objects
 
     ids = available_objects()
     return next((i for i in ids if "tomato_soup" in _library().by_id(i).name), ids[0])
@@ -20,8 +20,8 @@ def graspable_obj_id() -> int:
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    from envs.bench_export import export_episodes
-    from envs.benchmark import available_objects
+    from benchmark.export import export_episodes
+    from benchmark.worker import available_objects
 
     obj_ids = [graspable_obj_id(), available_objects()[1]]
     out = tmp_path_factory.mktemp("export")
@@ -30,7 +30,7 @@ def exported(tmp_path_factory):
 
 
 def _bench(tmp_path, estimator, obj_ids, seeds, name, extra=()):
-    from t6d.cli import main
+    from cli.main import main
 
     out = tmp_path / name
     args = ["bench", "--estimator", estimator, "--objects", ",".join(map(str, obj_ids)), "--seeds", str(len(seeds)),
@@ -40,8 +40,8 @@ def _bench(tmp_path, estimator, obj_ids, seeds, name, extra=()):
 
 
 def test_the_export_is_a_bop_split_of_the_frames_the_estimator_sees(exported):
-    from envs import benchmark
-    from envs.bench_export import episode_frame
+    from benchmark import worker as benchmark
+    from benchmark.export import episode_frame
 
     out, obj_ids, seeds = exported
     for name in ("camera.json", "test_targets_bop19.json", "models/models_info.json", "export_info.json"):
@@ -84,7 +84,7 @@ def test_a_csv_of_the_exports_ground_truth_replays_as_the_oracle(exported, tmp_p
 
 
 def test_a_csv_of_the_noisy_oracles_poses_replays_as_the_noisy_oracle(exported, tmp_path, monkeypatch):
-    from envs import benchmark
+    from benchmark import worker as benchmark
     from t6d.estimators import Estimator
 
     out, obj_ids, seeds = exported
@@ -124,8 +124,8 @@ def test_a_csv_of_the_noisy_oracles_poses_replays_as_the_noisy_oracle(exported, 
 
 
 def test_unusable_rows_are_named_by_line_and_the_run_stops_in_one_line(tmp_path, capsys):
-    from t6d.bop_replay import BopReplayEstimator
-    from t6d.cli import main
+    from t6d.estimators.bop_replay import BopReplayEstimator
+    from cli.main import main
     from t6d.errors import BopResultsError
 
     eye = "1 0 0 0 1 0 0 0 1"
@@ -146,7 +146,7 @@ def test_unusable_rows_are_named_by_line_and_the_run_stops_in_one_line(tmp_path,
 
 
 def test_rows_of_images_outside_the_grid_are_reported(tmp_path):
-    from t6d.bop_replay import BopReplayEstimator
+    from t6d.estimators.bop_replay import BopReplayEstimator
 
     csv = tmp_path / "r.csv"
     csv.write_text("scene_id,im_id,obj_id,score,R,t,time\n1,0,1,0.9,1 0 0 0 1 0 0 0 1,0 0 800,-1\n"

@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 
-from envs.bench_grid import EpisodeSpec, EstimatorSpec
-from envs.bench_record import EpisodeRecord
-from envs.grasping import OUTCOMES, Outcome
+from benchmark.grid import EpisodeSpec, EstimatorSpec
+from benchmark.record import EpisodeRecord
+from envs.outcome import OUTCOMES, Outcome
 from sim.pose import Pose
 from t6d.metrics import PoseErrors
 
@@ -45,7 +45,7 @@ def test_a_record_round_trips_through_its_dict():
 
 
 def test_an_episode_whose_estimator_raises_is_recorded_as_estimator_error(monkeypatch):
-    from envs import benchmark
+    from benchmark import worker as benchmark
     from t6d.estimators import Estimator
 
     class Broken(Estimator):

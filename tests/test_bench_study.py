@@ -1,4 +1,4 @@
-"""envs.bench_study on crafted records: the tolerance rule and its bootstrap interval, the
+"""benchmark.study on crafted records: the tolerance rule and its bootstrap interval, the
 logistic fit, Kendall's tau against scipy, the paired scene bootstrap, strict JSON."""
 
 import json
@@ -8,9 +8,15 @@ import numpy as np
 import pytest
 from scipy.stats import kendalltau
 
-from envs.bench_report import wilson_interval
-from envs.bench_study import (bootstrap_counts, family_unit, kendall_tau, logistic_table, rank_correlation,
-                              study_markdown, study_plots, study_summary, tolerance_from_rates, tolerance_table)
+from benchmark.stats import wilson_interval
+from benchmark.stats import bootstrap_counts
+from benchmark.study.logistic import logistic_table
+from benchmark.study.markdown import study_markdown
+from benchmark.study.plots import study_plots
+from benchmark.study.rank import kendall_tau, rank_correlation
+from benchmark.study.records import family_unit
+from benchmark.study.summary import study_summary
+from benchmark.study.tolerance import tolerance_from_rates, tolerance_table
 from t6d.metrics import vocap_auc
 
 
@@ -253,6 +259,6 @@ def test_plots_are_written_and_a_degenerate_object_does_not_raise(tmp_path):
     study = study_summary(records, n_boot=10)
     json.dumps(study, allow_nan=False)
     assert not study["logistic"]["obj1"]["fitted"] and study["logistic"]["obj2"]["fitted"]
-    paths = study_plots(records, tmp_path)
+    paths = study_plots(study, records, tmp_path)
     assert {p.name for p in paths} == {"study_01_obj1.png", "study_02_obj2.png", "rank_correlation.png"}
     assert all(p.stat().st_size > 0 for p in paths)

@@ -2,8 +2,8 @@
 
 import json
 
-from envs.bench_report import wilson_interval
-from envs.bench_tolerance import (STUDY_FAMILIES, STUDY_LEVELS, family_levels, n_rounds, planned_episodes,
+from benchmark.stats import wilson_interval
+from benchmark.tolerance_study import (STUDY_FAMILIES, STUDY_LEVELS, family_levels, n_rounds, planned_episodes,
                                   round_estimators, study_seed_count)
 
 
@@ -38,13 +38,13 @@ def test_round_zero_is_the_oracle_then_every_level_for_the_objects_it_lifted():
 def test_the_study_runs_resumes_and_reports(tmp_path, capsys):
     """Two stand-in objects, one seed, through the CLI: the master chef can (wider than the
     stroke: the oracle fails, no family runs) and the soup can; a rerun adds nothing."""
-    from t6d.cli import main
+    from cli.main import main
 
     out = tmp_path / "study"
     args = ["bench", "--study", "tolerance", "--objects", "1,4", "--seeds", "1", "--workers", "1", "--out", str(out),
             "--no-progress"]
     out.mkdir()
-    from envs.gripper import resolve_gripper
+    from envs.robots.gripper import resolve_gripper
 
     other = {"key": "oracle|4|99", "estimator": "oracle", "kind": "oracle", "obj_id": 4, "seed": 99, "success": True,
              "robot": "2f85", "gripper": resolve_gripper("auto").label}

@@ -25,7 +25,7 @@ import pytest
 from sim.camera import YCBV_INTRINSICS, look_at, shifted_mujoco_camera
 from sim.render import SceneRenderer
 from sim.scene import SceneConfig, build_scene
-from t6d.cli import main
+from cli.main import main
 
 _W, _H = YCBV_INTRINSICS.width, YCBV_INTRINSICS.height
 

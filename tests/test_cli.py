@@ -3,20 +3,23 @@
 import subprocess
 import sys
 
-from t6d.cli import main
+import pytest
+
+from cli.main import main
 
 
 def test_t6d_help_lists_the_verbs(capsys):
-    try:
+    with pytest.raises(SystemExit) as exit_info:
         main(["--help"])
-    except SystemExit as e:
-        assert e.code == 0
+    assert exit_info.value.code == 0
     out = capsys.readouterr().out
-    assert "usage: t6d" in out and "info" in out
+    assert "usage: t6d" in out
+    for verb in ("info", "generate", "train", "eval", "bench", "serve", "viz"):
+        assert verb in out
 
 
 def test_t6d_help_runs_as_a_program_without_importing_torch():
-    code = ("import sys; from t6d.cli import build_parser; build_parser(); "
+    code = ("import sys; from cli.main import build_parser; build_parser(); "
             "assert 'torch' not in sys.modules, 'torch imported by --help'")
     subprocess.run([sys.executable, "-c", code], check=True)
 
@@ -70,9 +73,7 @@ def test_every_bad_input_gets_one_line_on_stderr_and_a_non_zero_exit(tmp_path, c
 
 def test_an_os_error_on_a_path_the_user_did_not_give_is_not_hidden(tmp_path, monkeypatch):
     """The one-line handler is for the user's paths; the project's own bugs keep their traceback."""
-    import pytest
-
-    from t6d import cli_info
+    from cli import info as cli_info
 
     def broken(args):
         open("/nonexistent/t6d/internal/file")
@@ -84,6 +85,6 @@ def test_an_os_error_on_a_path_the_user_did_not_give_is_not_hidden(tmp_path, mon
 
 def test_bad_inputs_fail_the_same_way_as_a_program(tmp_path):
     """One of them through the real entry point: exit status and stderr as a user sees them."""
-    proc = subprocess.run([sys.executable, "-m", "t6d.cli", "bench", "--seeds", "-1", "--out", str(tmp_path)],
+    proc = subprocess.run([sys.executable, "-m", "cli.main", "bench", "--seeds", "-1", "--out", str(tmp_path)],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--seeds" in proc.stderr

@@ -52,7 +52,7 @@ def test_resizing_keeps_normalised_boxes_and_poses(tiny_bop_dataset):
     root, split = tiny_bop_dataset
     native = BopPoseDataset(root, split, TINY_BOP_OBJ_IDS)
     half = BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, input_size=(60, 80))
-    (a, ta, _), (b, tb, _) = native[1], half[1]
+    (_, ta, _), (b, tb, _) = native[1], half[1]
     assert b.shape == (3, 60, 80)
     assert torch.equal(ta.boxes, tb.boxes) and torch.equal(ta.translation, tb.translation)
 

@@ -9,12 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from envs.builtin_gripper import LABEL, MASS, PINCH_Z, SQUEEZE_PER_NEWTON
+from envs.robots.builtin_gripper import LABEL, MASS, PINCH_Z, SQUEEZE_PER_NEWTON
 from envs.errors import EnvConfigError, MenagerieNotFoundError
-from envs.gripper import (CTRL_CLOSED, CTRL_OPEN, MAX_OPENING, GripperHandles, GripperModel,
+from envs.robots.gripper import (CTRL_CLOSED, CTRL_OPEN, MAX_OPENING, GripperHandles, GripperModel,
                           add_floating_gripper, resolve_gripper)
-from envs.menagerie import MENAGERIE_ENV_VAR
-from envs.world import DEFAULT_FORCE_LIMIT, WorldConfig
+from envs.robots.menagerie import MENAGERIE_ENV_VAR
+from envs.robots.geometry import DEFAULT_FORCE_LIMIT
+from envs.world import WorldConfig
 from sim.pose import Pose
 
 BUILTIN = GripperModel("builtin")
@@ -87,14 +88,14 @@ def test_builtin_gripper_closes_on_a_box_with_the_force_limit():
         assert f == pytest.approx(SQUEEZE_PER_NEWTON * DEFAULT_FORCE_LIMIT, rel=0.1)
 
 
-def test_oracle_lifts_a_standin_with_the_builtin_gripper(standin_library):
+def test_oracle_lifts_a_standin_with_the_builtin_gripper(standin_library, fast_world):
+    import dataclasses
+
     import gymnasium as gym
 
     import envs  # noqa: F401
-    from envs.grasps import GraspSetConfig
 
-    cfg = WorldConfig(gripper="builtin", grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8,
-                                                                  n_cloud=1500))
+    cfg = dataclasses.replace(fast_world, gripper="builtin")
     env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[4], config=cfg)
     assert env.unwrapped.world.gripper.label == LABEL
     env.reset(seed=0)
@@ -111,7 +112,7 @@ def _no_menagerie(monkeypatch):
 
 def test_auto_falls_back_to_the_builtin_gripper_with_one_warning(monkeypatch, caplog):
     _no_menagerie(monkeypatch)
-    with caplog.at_level("WARNING", logger="envs.gripper"):
+    with caplog.at_level("WARNING", logger="envs.robots.gripper"):
         found = resolve_gripper("auto")
     assert found == BUILTIN and found.label == LABEL
     assert len(caplog.records) == 1 and MENAGERIE_ENV_VAR in caplog.records[0].getMessage()

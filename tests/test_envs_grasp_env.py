@@ -10,16 +10,14 @@ import gymnasium as gym
 from gymnasium.utils.env_checker import check_env
 
 import envs  # noqa: F401
-from envs.grasps import GraspSetConfig
-from envs.world import WorldConfig
+from sim.pose import Pose
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
-FAST = WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500))
 SOUP = 4
 
 
-def test_check_env_passes(standin_library):
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+def test_check_env_passes(standin_library, fast_world):
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=fast_world,
                    render_mode="rgb_array")
     check_env(env.unwrapped)
     frame = env.unwrapped.render()
@@ -27,8 +25,8 @@ def test_check_env_passes(standin_library):
     env.close()
 
 
-def test_translation_actions_move_the_grasp_frame_by_the_scaled_delta(standin_library):
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+def test_translation_actions_move_the_grasp_frame_by_the_scaled_delta(standin_library, fast_world):
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=fast_world,
                    image_obs=False)
     obs, _ = env.reset(seed=0)
     assert "rgb" not in obs and env.observation_space.contains(obs)
@@ -49,8 +47,8 @@ def test_translation_actions_move_the_grasp_frame_by_the_scaled_delta(standin_li
     env.close()
 
 
-def test_same_seed_same_trajectory(standin_library):
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+def test_same_seed_same_trajectory(standin_library, fast_world):
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=fast_world,
                    image_obs=False)
     poses = []
     for _ in range(2):
@@ -63,12 +61,12 @@ def test_same_seed_same_trajectory(standin_library):
     env.close()
 
 
-def test_a_scripted_low_level_grasp_earns_the_reward(standin_library):
+def test_a_scripted_low_level_grasp_earns_the_reward(standin_library, fast_world):
     from scipy.spatial.transform import Rotation
 
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=fast_world,
                    image_obs=False)
-    env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     u = env.unwrapped
     idx, R, t, _ = u.world.plan(u.world.T_world_target_rest)  # the ground-truth pose
     a_dir = R[0][:, 2]
@@ -77,12 +75,13 @@ def test_a_scripted_low_level_grasp_earns_the_reward(standin_library):
     rewards = []
     for target, grip, n in waypoints:
         for _ in range(n):
-            T = u._T_cmd
+            qw, qx, qy, qz = obs["gripper_pose"][3:]  # what a policy sees: the grasp frame in the world
+            T = Pose(Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), obs["gripper_pose"][:3])
             a = np.zeros(7, np.float32)
             a[:3] = np.clip((target - T.t) / u.max_translation, -1, 1)
             a[3:6] = np.clip(Rotation.from_matrix(R[0] @ T.R.T).as_rotvec() / u.max_rotation, -1, 1)
             a[6] = grip
-            _, r, terminated, truncated, info = env.step(a)
+            obs, r, terminated, truncated, info = env.step(a)
             rewards.append(r)
             if terminated:
                 break
@@ -99,8 +98,8 @@ def test_a_scripted_low_level_grasp_earns_the_reward(standin_library):
     (np.zeros((1, 7), np.float32), "Expected (7,)"),
     (np.array(["a"] * 7), "dtype"),
 ])
-def test_a_non_finite_or_malformed_action_raises_a_value_error(standin_library, action, words):
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+def test_a_non_finite_or_malformed_action_raises_a_value_error(standin_library, action, words, fast_world):
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=fast_world,
                    image_obs=False)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=__import__("re").escape(words)):
@@ -108,9 +107,9 @@ def test_a_non_finite_or_malformed_action_raises_a_value_error(standin_library, 
     env.close()
 
 
-def test_a_mujoco_instability_warning_ends_the_episode_as_unstable(standin_library):
+def test_a_mujoco_instability_warning_ends_the_episode_as_unstable(standin_library, fast_world):
     """MuJoCo resets a diverged state itself (time 0, finite again): the env must not go on."""
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=fast_world,
                    image_obs=False)
     env.reset(seed=0)
     env.step(np.zeros(7, np.float32))

@@ -6,25 +6,24 @@ import numpy as np
 import pytest
 import trimesh
 
-from envs.grasps import (OPEN_HALF_WIDTH, GraspSetConfig, RankConfig, compute_grasp_set, grasp_set_for,
+from envs.robots.geometry import OPEN_HALF_WIDTH
+from envs.grasp_sets import (GraspSetConfig, RankConfig, compute_grasp_set, grasp_set_for,
                          rank_grasps)
 from sim.pose import Pose
 
-FAST = GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500)
-
 
 @pytest.fixture(scope="module")
-def box_grasps():
+def box_grasps(fast_grasp_set):
     mesh = trimesh.creation.box(extents=(0.05, 0.12, 0.08))
-    return mesh, compute_grasp_set(mesh, FAST)
+    return mesh, compute_grasp_set(mesh, fast_grasp_set)
 
 
-def test_grasp_frames_are_rotations_and_widths_fit_the_stroke(box_grasps):
+def test_grasp_frames_are_rotations_and_widths_fit_the_stroke(box_grasps, fast_grasp_set):
     _, gs = box_grasps
     assert len(gs) > 50
     np.testing.assert_allclose(np.einsum("nij,nkj->nik", gs.R, gs.R), np.broadcast_to(np.eye(3), gs.R.shape), atol=1e-9)
     np.testing.assert_allclose(np.linalg.det(gs.R), 1.0, atol=1e-9)
-    assert gs.width.max() <= FAST.max_width + 1e-9 and 2 * OPEN_HALF_WIDTH > FAST.max_width
+    assert gs.width.max() <= fast_grasp_set.max_width + 1e-9 and 2 * OPEN_HALF_WIDTH > fast_grasp_set.max_width
 
 
 def test_box_grasps_close_across_a_narrow_side(box_grasps):
@@ -37,8 +36,8 @@ def test_box_grasps_close_across_a_narrow_side(box_grasps):
     np.testing.assert_allclose(gs.width[axis == 0], 0.05, atol=0.004)
 
 
-def test_an_object_wider_than_the_stroke_has_no_grasps():
-    gs = compute_grasp_set(trimesh.creation.box(extents=(0.1, 0.1, 0.1)), FAST)
+def test_an_object_wider_than_the_stroke_has_no_grasps(fast_grasp_set):
+    gs = compute_grasp_set(trimesh.creation.box(extents=(0.1, 0.1, 0.1)), fast_grasp_set)
     assert len(gs) == 0
 
 
@@ -56,17 +55,17 @@ def test_ranking_drops_grasps_from_below_and_under_the_table(box_grasps):
     assert len(idx_hi) >= len(idx)
 
 
-def test_grasp_set_is_cached_on_disk(tmp_path, monkeypatch, standin_library):
+def test_grasp_set_is_cached_on_disk(tmp_path, monkeypatch, standin_library, fast_grasp_set):
     monkeypatch.setenv("T6D_CACHE_DIR", str(tmp_path))
     obj = standin_library.by_name("standin_061_foam_brick")
-    a = grasp_set_for(obj, FAST)
+    a = grasp_set_for(obj, fast_grasp_set)
     files = list((tmp_path / "grasps").glob("*.npz"))
     assert len(files) == 1
-    b = grasp_set_for(obj, FAST)
+    b = grasp_set_for(obj, fast_grasp_set)
     np.testing.assert_array_equal(a.t, b.t)
 
 
-def test_stable_poses_rest_on_the_plane_and_admit_grasps(standin_library):
+def test_stable_poses_rest_on_the_plane_and_admit_grasps(standin_library, fast_grasp_set):
     from envs.placement import admissible_stable_poses
     from sim.stable_poses import stable_poses
 
@@ -76,7 +75,7 @@ def test_stable_poses_rest_on_the_plane_and_admit_grasps(standin_library):
     for p in poses:
         z = p.T_plane_obj.transform_points(obj.mesh.vertices)[:, 2]
         assert abs(z.min()) < 1e-6
-    gs = compute_grasp_set(obj.mesh, FAST)
+    gs = compute_grasp_set(obj.mesh, fast_grasp_set)
     adm = admissible_stable_poses(obj, gs, np.zeros(3))
     # Lying flat (60 mm up) a cracker box is wider than the stroke every way; on its side it is not.
     assert 0 < len(adm) < len(poses)
@@ -85,14 +84,14 @@ def test_stable_poses_rest_on_the_plane_and_admit_grasps(standin_library):
         assert abs(up[0]) < 0.5  # never resting with the 60 mm side vertical
 
 
-def test_a_can_on_its_side_is_one_stable_pose_and_admits_a_grasp():
+def test_a_can_on_its_side_is_one_stable_pose_and_admits_a_grasp(fast_grasp_set):
     """A flat can (86 mm across, 34 mm tall: wider than the stroke lying flat) has its round
     side split over the hull's facets; turns about its axis are merged into one resting pose,
     which keeps its probability (the ~1/3 of drops that end on the side) and admits grasps."""
     import trimesh
 
     from envs.placement import admissible_stable_poses
-    from sim.objects import ObjectModel
+    from sim.object_model import ObjectModel
     from sim.stable_poses import stable_poses, z_rotation_symmetric
 
     mesh = trimesh.creation.cylinder(radius=0.043, height=0.034, sections=96)
@@ -104,7 +103,7 @@ def test_a_can_on_its_side_is_one_stable_pose_and_admits_a_grasp():
     sides = [p for p in poses if abs(p.T_plane_obj.R[2, 2]) < 0.1]  # model z horizontal
     assert len(sides) == 1 and sides[0].probability > 0.15
     assert len(poses) == 3 and abs(sum(p.probability for p in poses) - 1) < 1e-6
-    adm = admissible_stable_poses(obj, compute_grasp_set(mesh, FAST), np.zeros(3))
+    adm = admissible_stable_poses(obj, compute_grasp_set(mesh, fast_grasp_set), np.zeros(3))
     assert [abs(p.T_plane_obj.R[2, 2]) < 0.1 for p in adm] == [True]
 
 
@@ -129,7 +128,7 @@ def test_a_thin_walled_mug_has_rim_grasps_from_above_that_admit_it_upright():
     the closing axis: few lie in the cone one by one, but their resultant does (v9). The v8
     test (>= 1/4 of the touched normals in the cone) left 025_mug 3 grasps and no pose."""
     from envs.placement import admissible_stable_poses
-    from sim.objects import ObjectModel
+    from sim.object_model import ObjectModel
 
     mesh = _thin_walled_mug()
     cfg = GraspSetConfig(n_samples=1500, max_pairs=120, n_approach=8, n_cloud=4000)
@@ -145,7 +144,7 @@ def test_a_thin_walled_mug_has_rim_grasps_from_above_that_admit_it_upright():
 
 
 def test_a_pad_holds_on_a_bead_but_not_on_a_shoulder():
-    from envs.grasps import _resultant_in_cone
+    from envs.grasp_sets import _resultant_in_cone
 
     cos_cone = float(np.cos(np.arctan(GraspSetConfig().contact_mu)))
     # A bead the cloud touched only on its flanks: no normal within the 26.6 deg cone one by one

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from envs.errors import MenagerieNotFoundError
-from envs.menagerie import MENAGERIE_ENV_VAR, resolve_robot_folder
+from envs.robots.menagerie import MENAGERIE_ENV_VAR, resolve_robot_folder
 
 
 def _fake_root(tmp_path):

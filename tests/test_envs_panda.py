@@ -12,7 +12,7 @@ from sim.scene import SceneConfig
 
 @pytest.fixture(scope="module")
 def panda_scene(menagerie, standin_library):
-    from envs.panda import build_panda_scene
+    from envs.robot_scene import build_panda_scene
 
     cfg = SceneConfig()
     return build_panda_scene(standin_library, np.random.default_rng(0), cfg, [4],
@@ -52,21 +52,19 @@ def test_servos_track_the_ik_solution(panda_scene):
 
 
 # -- the Panda carrying the 2F-85 in the envs ------------------------------------------------
-def _panda_config(gripper: str = "auto"):
-    from envs.grasps import GraspSetConfig
-    from envs.world import WorldConfig
+def _panda_config(fast_world, gripper: str = "auto"):
+    import dataclasses
 
-    return WorldConfig(robot="panda", gripper=gripper,
-                       grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500))
+    return dataclasses.replace(fast_world, robot="panda", gripper=gripper)
 
 
 @pytest.mark.parametrize("obj_id,seed", [(4, 0), (21, 1)])
-def test_panda_task_env_lifts_with_the_oracle(panda_scene, standin_library, obj_id, seed):
+def test_panda_task_env_lifts_with_the_oracle(panda_scene, standin_library, obj_id, seed, fast_world):
     import gymnasium as gym
 
     import envs  # noqa: F401
 
-    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[obj_id], config=_panda_config())
+    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[obj_id], config=_panda_config(fast_world))
     env.reset(seed=seed)
     world = env.unwrapped.world
     arm_q = world.scene.data.qpos[world.handles.ik.qadr].copy()
@@ -80,13 +78,13 @@ def test_panda_task_env_lifts_with_the_oracle(panda_scene, standin_library, obj_
     env.close()
 
 
-def test_panda_low_level_env_passes_the_checker_and_follows_actions(panda_scene, standin_library):
+def test_panda_low_level_env_passes_the_checker_and_follows_actions(panda_scene, standin_library, fast_world):
     import gymnasium as gym
     from gymnasium.utils.env_checker import check_env
 
     import envs  # noqa: F401
 
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[4], config=_panda_config(),
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[4], config=_panda_config(fast_world),
                    image_obs=False)
     check_env(env.unwrapped, skip_render_check=True)
     obs, _ = env.reset(seed=0)
@@ -101,13 +99,13 @@ def test_panda_low_level_env_passes_the_checker_and_follows_actions(panda_scene,
     env.close()
 
 
-def test_panda_carries_the_builtin_gripper_through_the_same_handles(panda_scene, standin_library):
+def test_panda_carries_the_builtin_gripper_through_the_same_handles(panda_scene, standin_library, fast_world):
     import gymnasium as gym
 
     import envs  # noqa: F401
 
     env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[4],
-                   config=_panda_config("builtin"))
+                   config=_panda_config(fast_world, "builtin"))
     env.reset(seed=0)
     assert env.unwrapped.world.gripper.label == "builtin_parallel_jaw"
     _, reward, terminated, _, info = env.step(0)

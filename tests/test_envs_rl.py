@@ -11,22 +11,19 @@ import pytest
 import gymnasium as gym
 
 import envs  # noqa: F401
-from envs.grasps import GraspSetConfig
-from envs.world import WorldConfig
 
-FAST = WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500))
 SOUP = 4
 
 
-def _make(library, **kw):
-    return gym.make("t6d/YCBGrasp-v0", library=library, target_obj_ids=[SOUP], config=FAST,
+def _make(library, fast_world, **kw):
+    return gym.make("t6d/YCBGrasp-v0", library=library, target_obj_ids=[SOUP], config=fast_world,
                     camera_size=(128, 128), **kw)
 
 
-def test_learning_images_are_hwc_uint8_of_the_same_view(standin_library):
+def test_learning_images_are_hwc_uint8_of_the_same_view(standin_library, fast_world):
     from envs.rl_camera import DEPTH_RANGE
 
-    env = _make(standin_library)
+    env = _make(standin_library, fast_world)
     obs, _ = env.reset(seed=0)
     assert obs["rgb"].shape == (128, 128, 3) and obs["depth"].shape == (128, 128, 1)
     assert obs["rgb"].dtype == obs["depth"].dtype == np.uint8 and obs["K"].shape == (9,)
@@ -42,11 +39,11 @@ def test_learning_images_are_hwc_uint8_of_the_same_view(standin_library):
     env.close()
 
 
-def test_sb3_check_env_passes_without_warnings(standin_library):
+def test_sb3_check_env_passes_without_warnings(standin_library, fast_world):
     sb3 = pytest.importorskip("stable_baselines3")
     from stable_baselines3.common.env_checker import check_env
 
-    env = _make(standin_library)
+    env = _make(standin_library, fast_world)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped, warn=True, skip_render_check=True)
@@ -57,12 +54,12 @@ def test_sb3_check_env_passes_without_warnings(standin_library):
 
 
 @pytest.mark.slow
-def test_ppo_runs_256_steps_on_two_vectorised_copies(standin_library):
+def test_ppo_runs_256_steps_on_two_vectorised_copies(standin_library, fast_world):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    venv = make_vec_env(lambda: _make(standin_library, image_obs=True), n_envs=2)
+    venv = make_vec_env(lambda: _make(standin_library, fast_world, image_obs=True), n_envs=2)
     model = PPO("MultiInputPolicy", venv, n_steps=128, batch_size=64, n_epochs=1, seed=0, device="cpu")
     n_params = sum(p.numel() for p in model.policy.parameters())
     assert n_params < 10_000_000  # 640 x 480 depth flattened gave 109 M

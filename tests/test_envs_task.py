@@ -11,32 +11,31 @@ import gymnasium as gym
 from gymnasium.utils.env_checker import check_env
 
 import envs  # noqa: F401  (registers)
-from envs.grasping import GraspExecConfig, OUTCOMES
-from envs.grasps import GraspSetConfig
+from envs.grasp_execution import GraspExecConfig
+from envs.outcome import OUTCOMES
 from envs.world import WorldConfig
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
-FAST = WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500))
 SOUP, SUGAR, BRICK = 4, 3, 21  # stand-in obj_ids
 
 
-def _make(library, **kw):
-    kw.setdefault("config", FAST)
+def _make(library, fast_world, **kw):
+    kw.setdefault("config", fast_world)
     kw.setdefault("target_obj_ids", [SOUP])
     return gym.make("t6d/YCBGraspTask-v0", library=library, **kw)
 
 
-def test_check_env_passes_with_an_estimator_and_with_poses_as_actions(standin_library):
-    env = _make(standin_library, render_mode="rgb_array")
+def test_check_env_passes_with_an_estimator_and_with_poses_as_actions(standin_library, fast_world):
+    env = _make(standin_library, fast_world, render_mode="rgb_array")
     check_env(env.unwrapped)
     env.close()
-    env = _make(standin_library, estimator=None)
+    env = _make(standin_library, fast_world, estimator=None)
     check_env(env.unwrapped, skip_render_check=True)
     env.close()
 
 
-def test_same_seed_same_scene_images_grasp_and_outcome(standin_library):
-    env = _make(standin_library, target_obj_ids=[SOUP, SUGAR])
+def test_same_seed_same_scene_images_grasp_and_outcome(standin_library, fast_world):
+    env = _make(standin_library, fast_world, target_obj_ids=[SOUP, SUGAR])
     runs = []
     for seed in (7, 7, 8):
         obs, _ = env.reset(seed=seed)
@@ -53,8 +52,8 @@ def test_same_seed_same_scene_images_grasp_and_outcome(standin_library):
 
 
 @pytest.mark.parametrize("obj_id,seed", [(SOUP, 0), (SUGAR, 1), (BRICK, 2)])
-def test_oracle_grasp_lifts_standins(standin_library, obj_id, seed):
-    env = _make(standin_library, target_obj_ids=[obj_id])
+def test_oracle_grasp_lifts_standins(standin_library, obj_id, seed, fast_world):
+    env = _make(standin_library, fast_world, target_obj_ids=[obj_id])
     obs, info0 = env.reset(seed=seed)
     assert obs["rgb"].shape == (480, 640, 3) and obs["rgb"].dtype == np.uint8
     assert info0["placement_admits_grasp"]
@@ -70,8 +69,8 @@ def test_oracle_grasp_lifts_standins(standin_library, obj_id, seed):
     env.close()
 
 
-def test_no_pose_for_the_target_is_no_detection(standin_library):
-    env = _make(standin_library, estimator=None)
+def test_no_pose_for_the_target_is_no_detection(standin_library, fast_world):
+    env = _make(standin_library, fast_world, estimator=None)
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step({"detected": 0, "R_cam_obj": np.eye(3), "t_cam_obj": np.zeros(3)})
     assert terminated and reward == 0.0 and info["outcome"] == "no_detection"
@@ -79,12 +78,12 @@ def test_no_pose_for_the_target_is_no_detection(standin_library):
     env.close()
 
 
-def test_a_far_off_pose_fails_and_the_outcome_is_one_of_the_classes(standin_library):
+def test_a_far_off_pose_fails_and_the_outcome_is_one_of_the_classes(standin_library, fast_world):
     from envs.task_env import action_from_detections
     from sim.pose import Pose
     from t6d.detection import Detection
 
-    env = _make(standin_library, estimator=None)
+    env = _make(standin_library, fast_world, estimator=None)
     obs, _ = env.reset(seed=1)
     T = env.unwrapped.world.scene.T_world_cam.inverse() @ env.unwrapped.world.T_world_target_rest
     wrong = Pose(T.R, T.t + np.array([0.15, 0.0, 0.0]))  # 15 cm off in the camera's x
@@ -106,8 +105,8 @@ def _gt_action(env):
     ("R_cam_obj", np.diag([1.0, 1.0, 0.0])),  # rank-deficient
 ])
 def test_a_non_finite_or_non_rotation_pose_ends_as_invalid_estimate_and_scores_as_a_miss(standin_library, key,
-                                                                                         value):
-    env = _make(standin_library, estimator=None)
+                                                                                         value, fast_world):
+    env = _make(standin_library, fast_world, estimator=None)
     env.reset(seed=0)
     action = {**_gt_action(env), key: value}
     _, reward, terminated, truncated, info = env.step(action)
@@ -117,7 +116,7 @@ def test_a_non_finite_or_non_rotation_pose_ends_as_invalid_estimate_and_scores_a
     env.close()
 
 
-def test_an_estimator_returning_nan_gives_invalid_estimate_not_an_exception(standin_library):
+def test_an_estimator_returning_nan_gives_invalid_estimate_not_an_exception(standin_library, fast_world):
     from sim.pose import Pose
     from t6d.detection import Detection
     from t6d.estimators import Estimator
@@ -126,7 +125,7 @@ def test_an_estimator_returning_nan_gives_invalid_estimate_not_an_exception(stan
         def estimate(self, rgb, depth, K):
             return [Detection(SOUP, 0.9, Pose(np.eye(3), [np.nan, 0.0, 0.7]))]
 
-    env = _make(standin_library, estimator=Broken(), closed_loop_every=5)
+    env = _make(standin_library, fast_world, estimator=Broken(), closed_loop_every=5)
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step(0)
     assert terminated and reward == 0.0 and info["outcome"] == "invalid_estimate"
@@ -143,8 +142,8 @@ def test_an_estimator_returning_nan_gives_invalid_estimate_not_an_exception(stan
     ({"t_cam_obj": None}, "'t_cam_obj'"),
     ({"score": 1.0}, "unknown ['score']"),
 ])
-def test_a_malformed_action_raises_a_value_error_naming_the_key(standin_library, change, words):
-    env = _make(standin_library, estimator=None)
+def test_a_malformed_action_raises_a_value_error_naming_the_key(standin_library, change, words, fast_world):
+    env = _make(standin_library, fast_world, estimator=None)
     env.reset(seed=0)
     with pytest.raises(ValueError, match=__import__("re").escape(words)):
         env.step({**_gt_action(env), **change})
@@ -157,9 +156,9 @@ def test_a_malformed_action_raises_a_value_error_naming_the_key(standin_library,
     env.close()
 
 
-def test_diverging_physics_ends_with_unstable_not_an_exception(standin_library):
-    cfg = WorldConfig(grasp_set=FAST.grasp_set, execution=GraspExecConfig(max_speed=1e-3))
-    env = _make(standin_library, config=cfg)
+def test_diverging_physics_ends_with_unstable_not_an_exception(standin_library, fast_world):
+    cfg = WorldConfig(grasp_set=fast_world.grasp_set, execution=GraspExecConfig(max_speed=1e-3))
+    env = _make(standin_library, fast_world, config=cfg)
     env.reset(seed=0)
     obs, reward, terminated, _, info = env.step(0)
     assert terminated and reward == 0.0 and info["outcome"] == "unstable"
@@ -167,8 +166,8 @@ def test_diverging_physics_ends_with_unstable_not_an_exception(standin_library):
     env.close()
 
 
-def test_noisy_estimator_and_closed_loop_run(standin_library):
-    env = _make(standin_library, estimator="noisy",
+def test_noisy_estimator_and_closed_loop_run(standin_library, fast_world):
+    env = _make(standin_library, fast_world, estimator="noisy",
                 estimator_kwargs=dict(translation_sigma_mm=8.0, rotation_sigma_deg=4.0),
                 closed_loop_every=5, replan_threshold=0.002)
     env.reset(seed=3)
@@ -179,9 +178,9 @@ def test_noisy_estimator_and_closed_loop_run(standin_library):
     env.close()
 
 
-def test_async_vector_env_with_two_envs(standin_library):
+def test_async_vector_env_with_two_envs(standin_library, fast_world):
     # spawn, not fork: a forked child inherits this process's EGL contexts and hangs in them.
-    fns = [lambda: _make(standin_library) for _ in range(2)]
+    fns = [lambda: _make(standin_library, fast_world) for _ in range(2)]
     venv = gym.vector.AsyncVectorEnv(fns, context="spawn")
     obs, _ = venv.reset(seed=[0, 1])
     assert obs["rgb"].shape == (2, 480, 640, 3)
@@ -191,7 +190,7 @@ def test_async_vector_env_with_two_envs(standin_library):
     venv.close()
 
 
-def test_episode_video_holds_the_whole_attempt(standin_library, tmp_path):
+def test_episode_video_holds_the_whole_attempt(standin_library, tmp_path, fast_world):
     """With moviepy (a test dependency): one MP4 with every frame of the grasp, not only the
     last frame of the step's list (what RecordVideo keeps)."""
     import cv2
@@ -199,7 +198,7 @@ def test_episode_video_holds_the_whole_attempt(standin_library, tmp_path):
     pytest.importorskip("moviepy")
     from envs.video import EpisodeVideo, record_episodes
 
-    env = _make(standin_library, render_mode="rgb_array_list")
+    env = _make(standin_library, fast_world, render_mode="rgb_array_list")
     wrapped = record_episodes(env, tmp_path, name_prefix="grasp")
     assert isinstance(wrapped, EpisodeVideo)
     wrapped.reset(seed=0)
@@ -215,7 +214,7 @@ def test_episode_video_holds_the_whole_attempt(standin_library, tmp_path):
     assert n > 50  # ~6 s of attempt at 25 fps
 
 
-def test_record_video_on_the_low_level_env(standin_library, tmp_path):
+def test_record_video_on_the_low_level_env(standin_library, tmp_path, fast_world):
     import cv2
 
     pytest.importorskip("moviepy")
@@ -223,7 +222,7 @@ def test_record_video_on_the_low_level_env(standin_library, tmp_path):
 
     from envs.video import record_episodes
 
-    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=FAST,
+    env = gym.make("t6d/YCBGrasp-v0", library=standin_library, target_obj_ids=[SOUP], config=fast_world,
                    render_mode="rgb_array", image_obs=False, max_episode_steps=12)
     wrapped = record_episodes(env, tmp_path, name_prefix="low")
     assert isinstance(wrapped, RecordVideo)
@@ -238,13 +237,13 @@ def test_record_video_on_the_low_level_env(standin_library, tmp_path):
     cap.release()
 
 
-def test_episode_frames_are_dumped_without_a_video_encoder(standin_library, tmp_path, monkeypatch):
+def test_episode_frames_are_dumped_without_a_video_encoder(standin_library, tmp_path, monkeypatch, fast_world):
     import sys
 
     from envs.video import FrameDump, record_episodes
 
     monkeypatch.setitem(sys.modules, "moviepy", None)  # as if moviepy were not installed
-    env = _make(standin_library, render_mode="rgb_array_list")
+    env = _make(standin_library, fast_world, render_mode="rgb_array_list")
     wrapped = record_episodes(env, tmp_path)
     assert isinstance(wrapped, FrameDump)
     wrapped.reset(seed=0)
@@ -267,9 +266,9 @@ def test_oracle_grasp_lifts_real_ycb_objects(ycb_library, name, seed):
 
 
 @pytest.mark.parametrize("placement", ["stable", "clutter"])
-def test_distractors_are_placed_and_classified(standin_library, placement):
-    cfg = WorldConfig(grasp_set=FAST.grasp_set, placement=placement, n_distractors=(2, 2))
-    env = _make(standin_library, config=cfg, include_mask=True)
+def test_distractors_are_placed_and_classified(standin_library, placement, fast_world):
+    cfg = WorldConfig(grasp_set=fast_world.grasp_set, placement=placement, n_distractors=(2, 2))
+    env = _make(standin_library, fast_world, config=cfg, include_mask=True)
     obs, info = env.reset(seed=5)
     scene = env.unwrapped.world.scene
     assert len(scene.objects) == 3 and scene.objects[0].obj_id == SOUP
@@ -280,7 +279,7 @@ def test_distractors_are_placed_and_classified(standin_library, placement):
 
 
 @pytest.mark.slow
-def test_t6d_estimator_drives_the_task_env(standin_library, tmp_path):
+def test_t6d_estimator_drives_the_task_env(standin_library, tmp_path, fast_world):
     import torch
 
     from t6d.checkpoint import save_model
@@ -289,7 +288,7 @@ def test_t6d_estimator_drives_the_task_env(standin_library, tmp_path):
 
     torch.manual_seed(0)
     ckpt = save_model(build_model(tiny_config(num_classes=21)).eval(), tmp_path / "tiny.safetensors")
-    env = _make(standin_library, estimator="t6d", estimator_kwargs=dict(model=ckpt, score_threshold=0.0))
+    env = _make(standin_library, fast_world, estimator="t6d", estimator_kwargs=dict(model=ckpt, score_threshold=0.0))
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step(0)
     # An untrained network: whatever it finds, the attempt is classified and nothing raises.

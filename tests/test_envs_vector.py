@@ -3,6 +3,7 @@ with forkserver, not fork, so rendering in the parent first (``check_env``, ``re
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import textwrap
@@ -20,12 +21,12 @@ SCRIPT = textwrap.dedent("""
     import numpy as np
 
     import envs
-    from envs.grasps import GraspSetConfig
+    from envs.grasp_sets import GraspSetConfig
     from envs.world import WorldConfig
     from sim.objects import ObjectLibrary
 
     lib = ObjectLibrary.standins()
-    fast = WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500))
+    fast = WorldConfig(grasp_set=GraspSetConfig(**GRASP_SET))
     kw = dict(library=lib, target_obj_ids=[4], config=fast)
     # The parent renders first: its env's camera and viewer, and a bare mujoco.Renderer.
     env = gym.make("t6d/YCBGrasp-v0", render_mode="rgb_array", **kw)
@@ -48,8 +49,14 @@ SCRIPT = textwrap.dedent("""
 """)
 
 
-def test_make_vec_after_rendering_in_the_parent_does_not_hang():
-    proc = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=420)
+def _with_grasp_set(script: str, grasp_set) -> str:
+    """The child script with the suite's fast grasp-set settings (conftest's ``fast_grasp_set``)."""
+    return f"GRASP_SET = {dataclasses.asdict(grasp_set)!r}\n" + script
+
+
+def test_make_vec_after_rendering_in_the_parent_does_not_hang(fast_grasp_set):
+    proc = subprocess.run([sys.executable, "-c", _with_grasp_set(SCRIPT, fast_grasp_set)], capture_output=True,
+                          text=True, timeout=420)
     assert proc.returncode == 0 and proc.stdout.strip().endswith("OK"), proc.stderr[-3000:]
 
 
@@ -67,12 +74,12 @@ FORKED = textwrap.dedent("""
     import numpy as np
 
     import envs
-    from envs.grasps import GraspSetConfig
+    from envs.grasp_sets import GraspSetConfig
     from envs.world import WorldConfig
     from sim.objects import ObjectLibrary
 
     kw = dict(library=ObjectLibrary.standins(), target_obj_ids=[4], image_obs=False,
-              config=WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500)))
+              config=WorldConfig(grasp_set=GraspSetConfig(**GRASP_SET)))
     env = gym.make("t6d/YCBGrasp-v0", **kw)
     env.reset(seed=0)  # renders (the scene camera's context)
     venv = gym.make_vec("t6d/YCBGrasp-v0", num_envs=2, vectorization_mode="async", **kw)  # forks
@@ -84,6 +91,7 @@ FORKED = textwrap.dedent("""
 """)
 
 
-def test_an_explicitly_forked_worker_after_rendering_fails_loudly_instead_of_hanging():
-    proc = subprocess.run([sys.executable, "-c", FORKED], capture_output=True, text=True, timeout=300)
+def test_an_explicitly_forked_worker_after_rendering_fails_loudly_instead_of_hanging(fast_grasp_set):
+    proc = subprocess.run([sys.executable, "-c", _with_grasp_set(FORKED, fast_grasp_set)], capture_output=True,
+                          text=True, timeout=300)
     assert "REFUSED:" in proc.stdout and "forkserver" in proc.stdout, (proc.stdout[-2000:], proc.stderr[-3000:])

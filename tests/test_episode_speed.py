@@ -13,14 +13,17 @@ import numpy as np
 import pytest
 
 import envs  # noqa: F401  (registers)
-from envs.grasps import GraspSetConfig
-from envs.world import GraspWorld, WorldConfig
+from envs.world import GraspWorld
 from sim.depth_noise import parse_depth_noise
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
-FAST = WorldConfig(grasp_set=GraspSetConfig(n_samples=600, max_pairs=60, n_approach=8, n_cloud=1500),
-                   depth_noise=parse_depth_noise("kinect"))
 SOUP, SUGAR = 4, 3  # stand-in obj_ids
+
+
+@pytest.fixture(scope="module")
+def kinect_world(fast_world):
+    """The suite's fast world with the benchmark's Kinect depth noise (the images differ per path if anything does)."""
+    return dataclasses.replace(fast_world, depth_noise=parse_depth_noise("kinect"))
 
 
 def _same(a, b, where="info") -> None:
@@ -38,7 +41,7 @@ def _same(a, b, where="info") -> None:
 def test_interpolated_paths_are_the_per_step_slerps_to_the_bit():
     from scipy.spatial.transform import Rotation
 
-    from envs.grasping import _interp, _interp_path, _min_jerk
+    from envs.grasp_execution import _interp, _interp_path, _min_jerk
     from sim.pose import Pose
 
     rng = np.random.default_rng(3)
@@ -51,12 +54,12 @@ def test_interpolated_paths_are_the_per_step_slerps_to_the_bit():
             assert T.R.tobytes() == ref.R.tobytes() and T.t.tobytes() == ref.t.tobytes(), (trial, i)
 
 
-def test_a_rebound_renderer_draws_the_bytes_of_a_new_one(standin_library):
+def test_a_rebound_renderer_draws_the_bytes_of_a_new_one(standin_library, kinect_world):
     import mujoco
 
     from sim.render import SceneRenderer
 
-    world = GraspWorld(standin_library, FAST)
+    world = GraspWorld(standin_library, kinect_world)
     world.build(np.random.default_rng(0), SOUP)
     shared = mujoco.Renderer(world.scene.model, height=world.scene.intrinsics.height,
                              width=world.scene.intrinsics.width)
@@ -76,11 +79,11 @@ def test_a_rebound_renderer_draws_the_bytes_of_a_new_one(standin_library):
 
 
 @pytest.mark.parametrize("obj_id,seed", [(SOUP, 0), (SUGAR, 1)])
-def test_the_lean_env_runs_the_same_attempt_to_the_bit(standin_library, obj_id, seed):
+def test_the_lean_env_runs_the_same_attempt_to_the_bit(standin_library, obj_id, seed, kinect_world):
     runs = []
     for lean in (False, True):
         env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[obj_id],
-                       config=dataclasses.replace(FAST, lean=lean), include_mask=True)
+                       config=dataclasses.replace(kinect_world, lean=lean), include_mask=True)
         obs0, info0 = env.reset(seed=seed)
         obs1, reward, terminated, _, info = env.step(0)
         assert env.observation_space.contains(obs1) and terminated
@@ -99,8 +102,8 @@ def test_the_lean_env_runs_the_same_attempt_to_the_bit(standin_library, obj_id, 
 
 
 def test_benchmark_records_are_the_same_on_both_paths(monkeypatch):
-    from envs import benchmark
-    from envs.bench_grid import TIMING_FIELDS, EpisodeSpec, EstimatorSpec
+    from benchmark import worker as benchmark
+    from benchmark.grid import TIMING_FIELDS, EpisodeSpec, EstimatorSpec
 
     monkeypatch.delenv("T6D_MODELS_DIR", raising=False)  # the stand-ins
     specs = [EpisodeSpec(EstimatorSpec("oracle"), SOUP, 0, "kinect"),
@@ -131,7 +134,7 @@ def test_only_the_oracles_are_known_not_to_read_images():
     assert reads_images(Subclass()) and not reads_images(Declares()) and reads_images(None)
 
 
-def test_a_renderer_that_cannot_be_rebound_falls_back_to_one_per_scene(standin_library, monkeypatch, caplog):
+def test_a_renderer_that_cannot_be_rebound_falls_back_to_one_per_scene(standin_library, monkeypatch, caplog, kinect_world):
     """Another mujoco release may lack the private fields: the lean world then makes a new
     renderer per scene (one warning), and rebind_renderer itself says so in one line."""
     import mujoco
@@ -139,7 +142,7 @@ def test_a_renderer_that_cannot_be_rebound_falls_back_to_one_per_scene(standin_l
     from sim import render
 
     monkeypatch.setattr(render, "_RENDERER_FIELDS", ("_no_such_field",))
-    world = GraspWorld(standin_library, dataclasses.replace(FAST, lean=True))
+    world = GraspWorld(standin_library, dataclasses.replace(kinect_world, lean=True))
     try:
         with caplog.at_level("WARNING"):
             world.build(np.random.default_rng(0), SOUP)

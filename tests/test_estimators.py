@@ -106,8 +106,28 @@ def test_bad_inputs_and_names_raise_value_errors():
 
 
 def test_learned_estimators_ignore_ground_truth():
+    """T6D-Direct (a tiny random network) gives the same detections before and after it is
+    handed the truth, and none of them is a true pose: the truth reaches only the oracles."""
+    import torch
+
+    from t6d.models import build_model
+    from tests.model_helpers import tiny_config
+
     assert not Estimator.uses_ground_truth and OracleEstimator.uses_ground_truth
-    Estimator().set_ground_truth(_truth())  # accepted, ignored
+    torch.manual_seed(0)
+    est = make_estimator("t6d", model=build_model(tiny_config()).eval(), score_threshold=0.0, num_threads=1)
+    assert not est.uses_ground_truth
+    rgb = np.random.default_rng(1).integers(0, 255, (48, 64, 3), dtype=np.uint8)
+    before = est.estimate(rgb, DEPTH, K)
+    truth = [Detection(d.obj_id, 1.0, Pose(Rotation.random(random_state=i).as_matrix(), [0.01 * i, 0.0, 0.7]))
+             for i, d in enumerate(before)]
+    est.set_ground_truth(truth)
+    after = est.estimate(rgb, DEPTH, K)
+    assert len(after) == len(before) > 0
+    for a, b, gt in zip(after, before, truth):
+        assert a.obj_id == b.obj_id and a.score == b.score
+        np.testing.assert_array_equal(a.T_cam_obj.as_matrix(), b.T_cam_obj.as_matrix())
+        assert not np.allclose(a.t, gt.t)
 
 
 @pytest.mark.slow

@@ -9,7 +9,7 @@ import torch
 
 from t6d.attention import attention_maps
 from t6d.checkpoint import save_model
-from t6d.cli import main
+from cli.main import main
 from t6d.models import build_model
 from t6d.pose_table import load_bop_results
 

@@ -429,7 +429,7 @@ def test_bop_results_csv_round_trips_and_stores_translations_in_millimetres(tmp_
 def test_loading_bop_results_rejects_a_line_without_seven_fields(tmp_path):
     path = tmp_path / "bad.csv"
     path.write_text("scene_id,im_id,obj_id,score,R,t,time\n1,2,3,0.5,1 0 0 0 1 0 0 0 1,0 0 1\n")
-    with pytest.raises(ValueError, match="Line 2 does not have 7"):
+    with pytest.raises(ValueError, match="line 2: 6 comma-separated fields, expected 7"):
         load_bop_results(path)
 
 

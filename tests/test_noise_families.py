@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from envs.bench_grid import EpisodeSpec, EstimatorSpec, estimator_specs
+from benchmark.grid import EpisodeSpec, EstimatorSpec, estimator_specs
 from sim.pose import Pose
 from t6d.detection import Detection
 from t6d.estimators import NOISE_FAMILIES, StructuredNoiseEstimator, make_estimator, parse_noise_family
@@ -142,7 +142,7 @@ def test_family_and_level_are_part_of_the_label_key_and_record():
 
 def test_every_record_carries_the_split():
     """A real episode on the stand-ins: the ray family's record has the promised components."""
-    from envs import benchmark
+    from benchmark import worker as benchmark
 
     benchmark.init_worker()
     obj_id = benchmark._library().obj_ids[0]

@@ -6,7 +6,6 @@ import torch
 
 from t6d.models import build_model
 from t6d.models.criterion import build_criterion
-from t6d.models.matcher import Target
 
 from model_helpers import object_models, random_target, tiny_config
 

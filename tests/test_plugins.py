@@ -2,13 +2,12 @@
 
 import json
 import sys
-import textwrap
 
 import pytest
 
 from t6d.errors import EstimatorPluginError
 from t6d.estimators import make_estimator, parse_estimator_args
-from t6d.plugins import load_plugin, registered_estimators
+from t6d.estimators.plugins import load_plugin, registered_estimators
 
 PLUGIN = '''
 from t6d.estimators import NoisyOracleEstimator, OracleEstimator
@@ -79,7 +78,7 @@ def test_estimator_arguments_are_literals_or_strings():
 
 
 def test_list_estimators_prints_builtin_and_registered(plugin_dir, capsys):
-    from t6d.cli import main
+    from cli.main import main
 
     assert main(["bench", "--list-estimators"]) == 0
     out = capsys.readouterr().out
@@ -87,7 +86,7 @@ def test_list_estimators_prints_builtin_and_registered(plugin_dir, capsys):
 
 
 def test_bench_with_a_bad_plugin_exits_2_in_one_line(plugin_dir, tmp_path, capsys):
-    from t6d.cli import main
+    from cli.main import main
 
     assert main(["bench", "--estimator", "my_t6d_plugin:boom", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip()
@@ -95,8 +94,8 @@ def test_bench_with_a_bad_plugin_exits_2_in_one_line(plugin_dir, tmp_path, capsy
 
 
 def test_bench_runs_a_plugin_and_labels_it_by_its_name(plugin_dir, tmp_path, capsys):
-    from envs.benchmark import available_objects
-    from t6d.cli import main
+    from benchmark.worker import available_objects
+    from cli.main import main
 
     obj = available_objects()[0]
     out = tmp_path / "bench"

@@ -18,7 +18,7 @@ from t6d.detection import Detection
 from t6d.estimators import Estimator, NoisyOracleEstimator, OracleEstimator, make_estimator
 from t6d.icp import ModelCloud, icp_point_to_plane
 from t6d.metrics import adds, rotation_error_deg
-from t6d.refine_depth import DepthRefiner
+from t6d.estimators.refine_depth import DepthRefiner
 
 OBJECT = "standin_003_cracker_box"  # a box with three distinct extents (60 x 158 x 210 mm)
 HULL = CollisionSettings(method="hull")

@@ -12,7 +12,7 @@ import pytest
 zmq = pytest.importorskip("zmq")
 
 from t6d.errors import RemoteEstimatorError  # noqa: E402
-from t6d.remote import (PROTOCOL_VERSION, RemoteEstimator, _dumps, _loads, pack_array,  # noqa: E402
+from t6d.estimators.remote import (PROTOCOL_VERSION, RemoteEstimator, _dumps, _loads, pack_array,  # noqa: E402
                         parse_address, unpack_array)
 
 DYING = '''
@@ -36,7 +36,7 @@ def make():
 
 def graspable_obj_id() -> int:
     """An object the scripted grasp lifts (the stand-in tomato soup can; else the first)."""
-    from envs.benchmark import _library, available_objects
+    from benchmark.worker import _library, available_objects
 
     ids = available_objects()
     return next((i for i in ids if "tomato_soup" in _library().by_id(i).name), ids[0])
@@ -46,7 +46,7 @@ def start_server(*args, pythonpath=None):
     env = dict(os.environ, MUJOCO_GL="egl")
     if pythonpath:
         env["PYTHONPATH"] = os.pathsep.join([str(pythonpath), env.get("PYTHONPATH", "")])
-    proc = subprocess.Popen([sys.executable, "-m", "t6d.cli", "serve", "--port", "0", *args], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-m", "cli.main", "serve", "--port", "0", *args], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=env)
     line = proc.stdout.readline()
     if not line.startswith("serving"):
@@ -112,7 +112,7 @@ def test_the_server_refuses_pickles_and_other_versions(servers):
 
 
 def _bench(tmp_path, estimators, name, obj_ids, seeds=2, extra=()):
-    from t6d.cli import main
+    from cli.main import main
 
     out = tmp_path / name
     assert main(["bench", "--estimator", estimators, "--objects", ",".join(map(str, obj_ids)), "--seeds", str(seeds),
@@ -139,7 +139,7 @@ def test_a_served_estimator_drives_the_closed_loop_as_the_local_one(servers):
     import gymnasium
 
     import envs  # noqa: F401
-    from envs.benchmark import _library, init_worker
+    from benchmark.worker import _library, init_worker
     from t6d.estimators import NoisyOracleEstimator
 
     _, endpoint = servers("--estimator", "noisy", "--estimator-arg", "translation_sigma_mm=5")
@@ -180,7 +180,7 @@ def test_a_killed_server_gives_estimator_error_records_and_a_finished_run(server
 
 
 def test_bench_against_no_server_is_one_line(tmp_path, capsys):
-    from t6d.cli import main
+    from cli.main import main
 
     assert main(["bench", "--estimator", "remote:tcp://127.0.0.1:9?timeout=0.5", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip()

@@ -41,7 +41,7 @@ def test_the_shipped_checkpoint_is_refused_for_other_objects(standin_library):
 
 
 def test_bench_t6d_without_checkpoint_on_standins_is_one_line(tmp_path, monkeypatch, capsys):
-    from t6d.cli import main
+    from cli.main import main
 
     monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
     assert main(["bench", "--estimator", "t6d", "--objects", "4", "--seeds", "1", "--out", str(tmp_path / "b")]) == 2

@@ -7,7 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from sim.bop import DEPTH_SCALE_MM, BopDataset, bbox_xywh_to_xyxy, m_to_mm, mm_to_m, write_models
+from sim.bop import DEPTH_SCALE_MM, BopDataset, bbox_xywh_to_xyxy, write_models
+from sim.units import m_to_mm, mm_to_m
 from sim.errors import BopFormatError
 from sim.generate import GenerateConfig, prepare_output, render_scene, write_scene
 from sim.objects import ObjectLibrary

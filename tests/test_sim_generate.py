@@ -7,7 +7,7 @@ import json
 import pytest
 
 from sim.bop import BopDataset
-from t6d.cli import main
+from cli.main import main
 
 _ARGS = ["--images-per-scene", "2", "--max-objects", "3", "--no-shadows", "--seed", "5"]
 

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from sim.errors import MeshError, ModelFolderError, SimError
-from sim.objects import MODELS_ENV_VAR, POSECNN_SYMMETRIC_IDS, YCBV_NAMES, ObjectLibrary
+from sim.objects import MODELS_ENV_VAR, ObjectLibrary
+from sim.ycbv import POSECNN_SYMMETRIC_IDS, YCBV_NAMES
 
 
 def test_standins_have_the_documented_attributes(standin_library):
@@ -112,7 +113,7 @@ def test_the_real_library_has_21_objects_in_bop_order(ycb_library):
         assert obj.points.shape == (1500, 3)
         assert obj.texture_path is not None and obj.texture_path.is_file()
         # manifest diameters agree with the mesh's own vertex diameter (to 0.5 mm)
-        from sim.objects import mesh_diameter
+        from sim.object_model import mesh_diameter
 
         assert obj.diameter == pytest.approx(mesh_diameter(obj.mesh), abs=5e-4)
 
@@ -137,5 +138,5 @@ def test_sim_imports_no_torch():
     import sys
 
     code = ("import sys, sim.objects, sim.collision, sim.scene, sim.render, sim.bop, sim.generate, "
-            "sim.cli_generate; sys.exit('torch' in sys.modules)")
+            "cli.generate; sys.exit('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0, "sim/ must not import torch"

@@ -22,7 +22,7 @@ def _assert_no_warnings(data):
 
 
 def _object_contacts(scene):
-    m, d = scene.model, scene.data
+    d = scene.data
     inst = scene.geom_instance
     return [(inst[c.geom1], inst[c.geom2]) for c in d.contact[: d.ncon] if inst[c.geom1] >= 0 and inst[c.geom2] >= 0]
 

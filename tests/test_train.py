@@ -110,7 +110,7 @@ def test_two_process_ddp_equals_single_process_with_the_same_global_batch(tiny_b
     env = dict(os.environ, OMP_NUM_THREADS="1")
     subprocess.run([sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--nnodes", "1",
                     "--master_addr", "127.0.0.1", "--master_port", str(_free_port()),
-                    "-m", "t6d.cli_train", "--data", str(root), "--out", str(tmp_path / "ddp"),
+                    "-m", "cli.train", "--data", str(root), "--out", str(tmp_path / "ddp"),
                     "--config", str(config_file), "--threads", "1"],
                    check=True, env=env, timeout=600, capture_output=True)
     single = read_losses(tmp_path / "single" / "losses.csv")

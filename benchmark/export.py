@@ -1,0 +1,71 @@
+"""``t6d bench export``: the benchmark's episodes as a BOP split, for an estimator that runs
+elsewhere; its BOP19 results CSV comes back as ``t6d bench --estimator bop:results.csv``
+(:mod:`t6d.estimators.bop_replay`).
+
+Mapping (documented, fixed): one BOP scene per object and one image per seed,
+``scene_id = obj_id``, ``im_id = seed`` -- an episode is (object, seed) and its scene does not
+depend on the estimator. Layout (``sim.bop``'s, split ``test``)::
+
+    OUT/camera.json, OUT/export_info.json (grid, robot, depth noise, the mapping)
+    OUT/models/models_info.json, obj_%06d.ply          (mm)
+    OUT/test_targets_bop19.json                        (one target per image: the episode's object)
+    OUT/test/<obj_id:06d>/rgb/<seed:06d>.png           (the estimator's rgb, bit-identical)
+    OUT/test/<obj_id:06d>/depth/<seed:06d>.png         (uint16, depth_scale 0.1 mm: quantised)
+    OUT/test/<obj_id:06d>/depth_exact/<seed:06d>.npy   (float32 [m], bit-identical; not BOP)
+    OUT/test/<obj_id:06d>/scene_camera.json, scene_gt.json, scene_gt_info.json, mask/, mask_visib/
+
+The images are the frame the estimator sees at the start of the episode (``reset``), with the
+run's depth noise. A replay is open loop: one frame per episode; closed loop needs a live
+estimator (a plug-in, or ``t6d serve`` and ``remote:tcp://...``).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+EXPORT_SPLIT = "test"
+MAPPING = "scene_id = obj_id, im_id = seed"
+
+
+def export_episodes(out: str | Path, obj_ids: list[int], seeds: list[int], models_dir: str | None = None,
+                    depth_noise: str = "off", robot: str = "2f85", gripper: str = "auto") -> Path:
+    """Write the episodes (object x seed) of a benchmark grid as a BOP split into ``out``."""
+    from benchmark import worker
+    from envs.robots.gripper import resolve_gripper
+    from sim.bop import SceneWriter, write_camera_json, write_models
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    worker.init_worker(models_dir, "cpu", 1, robot, resolve_gripper(gripper).kind)
+    library = worker._library()
+    env = worker._env(depth_noise)
+    task = env.unwrapped
+    targets = []
+    for obj_id in obj_ids:
+        scene_dir = out / EXPORT_SPLIT / f"{obj_id:06d}"
+        writer = SceneWriter(scene_dir)
+        (scene_dir / "depth_exact").mkdir(exist_ok=True)
+        for seed in seeds:
+            frame = episode_frame(env, obj_id, seed)
+            writer.add(seed, frame)
+            np.save(scene_dir / "depth_exact" / f"{seed:06d}.npy", np.asarray(frame.depth, dtype=np.float32))
+            targets.append({"im_id": int(seed), "inst_count": 1, "obj_id": int(obj_id), "scene_id": int(obj_id)})
+        writer.close()
+    write_camera_json(out, task.world.scene.intrinsics)
+    write_models(out / "models", library)  # every object: the distractors are in scene_gt too
+    (out / "test_targets_bop19.json").write_text(json.dumps(targets, indent=1))
+    info = {"mapping": MAPPING, "split": EXPORT_SPLIT, "obj_ids": [int(i) for i in obj_ids],
+            "seeds": [int(s) for s in seeds], "robot": robot, "gripper": task.world.gripper.label,
+            "depth_noise": depth_noise, "objects": {str(i): library.by_id(i).name for i in obj_ids},
+            "depth_png": "uint16, depth_mm = png * depth_scale (0.1 mm steps); depth_exact/*.npy: float32 [m]"}
+    (out / "export_info.json").write_text(json.dumps(info, indent=1))
+    return out
+
+
+def episode_frame(env, obj_id: int, seed: int):
+    """The ``sim.render.Frame`` the estimator sees in the benchmark episode (obj_id, seed)."""
+    env.reset(seed=seed, options={"target_obj_id": obj_id})
+    return env.unwrapped._frame

@@ -1,0 +1,150 @@
+"""One benchmark episode's record, typed: what ``benchmark.worker.run_episode`` returns (as a
+dict, one JSON line of ``records.jsonl``) and what ``benchmark.report`` reads.
+
+The one way an episode becomes a record is :meth:`EpisodeRecord.from_info` (the task env's
+``info`` of the attempt) or :meth:`EpisodeRecord.failed` (the estimator raised, e.g. a served
+estimator that is gone: outcome ``estimator_error``, no pose). Units: errors [m] but
+``trans_err_mm`` [mm] and ``rot_err_deg`` [deg]; times [s]. ``None`` where there was no pose
+(strict JSON; the report counts it as an infinite error). Records are functions of the episode
+(``EpisodeSpec``) but for :data:`benchmark.grid.TIMING_FIELDS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+from typing import Any
+
+from benchmark.grid import EpisodeSpec
+from envs.outcome import Outcome
+from sim.jsonsafe import finite_or_none
+from sim.units import m_to_mm
+
+
+@dataclass(frozen=True)
+class EpisodeRecord:
+    """One grasp attempt of the benchmark.
+
+    Identity: ``key`` (``EpisodeSpec.key``), ``estimator`` (its label), ``kind``, ``refine``,
+    ``source`` (a plug-in's import path, a replayed CSV, a server's address; else ""),
+    ``depth_noise``, ``trans_sigma_mm`` / ``rot_sigma_deg`` (None when not finite),
+    ``noise_family`` / ``noise_level`` (``EstimatorSpec.noise``: a structured family and its level
+    [mm or deg], ``iso_t`` / ``iso_r`` / ``iso`` for the isotropic Gaussian, "" / 0 for the oracle),
+    ``robot``, ``gripper``, ``obj_id``, ``object``, ``seed``, ``symmetric``, ``diameter`` [m] (the
+    object model's, for ADD(-S) 0.1d).
+    Pose: ``score`` of the detection used, ``add``, ``adds``, ``add_s`` (ADD-S for a symmetric
+    object, else ADD) [m], ``rot_err_deg`` [deg], ``trans_err_mm`` [mm]; its split
+    (``t6d.metrics.PoseErrors``): ``trans_ray_mm`` (signed, along the camera ray through the true
+    origin, > 0 = too far) and ``trans_lateral_mm`` (across it) [mm], ``rot_axis_obj`` (the
+    rotation error's unit axis in the object frame, None when there is none), ``pad_err_mm`` (the
+    pose error at the pads of the grasp planned from the true pose, ``envs.world.ReferenceGrasp``;
+    None when that object has no feasible grasp) [mm].
+    Task: ``outcome`` (an ``envs.outcome.Outcome`` value), ``success``, ``detail``,
+    ``admits_grasp`` (the target's resting pose admits a grasp), ``n_feasible_grasps``,
+    ``sim_time`` [s] simulated.
+    Timings: ``estimate_time`` (the estimator's calls) and ``wall_time`` (the attempt) [s];
+    ``reported_time``: the time the estimator reports itself [s] (a replayed CSV's time column;
+    a function of the episode, so not a timing field), None when it reports none.
+    """
+
+    key: str
+    estimator: str
+    kind: str
+    refine: str
+    source: str
+    depth_noise: str
+    trans_sigma_mm: float | None
+    rot_sigma_deg: float | None
+    robot: str
+    gripper: str
+    obj_id: int
+    object: str
+    seed: int
+    symmetric: bool
+    score: float | None
+    add: float | None
+    adds: float | None
+    add_s: float | None
+    rot_err_deg: float | None
+    trans_err_mm: float | None
+    outcome: str
+    success: bool
+    detail: str
+    admits_grasp: bool | None
+    n_feasible_grasps: int
+    sim_time: float
+    estimate_time: float
+    wall_time: float
+    reported_time: float | None = None
+    noise_family: str = ""
+    noise_level: float | None = None
+    trans_ray_mm: float | None = None
+    trans_lateral_mm: float | None = None
+    rot_axis_obj: list[float] | None = None
+    pad_err_mm: float | None = None
+    diameter: float | None = None
+
+    @classmethod
+    def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
+        e = spec.estimator
+        family, level = e.noise
+        return dict(key=spec.key, estimator=label, kind=e.kind, refine=e.refine, source=e.source,
+                    noise_family=family, noise_level=level,
+                    depth_noise=spec.depth_noise, trans_sigma_mm=finite_or_none(e.trans_sigma_mm),
+                    rot_sigma_deg=finite_or_none(e.rot_sigma_deg), robot=robot, gripper=gripper,
+                    obj_id=int(spec.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric),
+                    diameter=float(obj.diameter))
+
+    @classmethod
+    def from_info(cls, spec: EpisodeSpec, info: dict[str, Any], reward: float, *, label: str, robot: str,
+                  gripper: str, obj, estimate_time: float, wall_time: float,
+                  reported_time: float | None = None) -> EpisodeRecord:
+        """The record of an attempt from the task env's ``info`` and ``reward``; ``obj`` is the
+        target's ``sim.object_model.ObjectModel``."""
+        errors = info.get("errors") or {}
+        add, adds = errors.get("add"), errors.get("adds")
+        trans = errors.get("translation_error")
+        admits = info.get("placement_admits_grasp")
+        axis = errors.get("rotation_axis_obj")
+        return cls(**cls._identity(spec, label, robot, gripper, obj),
+                   score=info.get("score"), add=add, adds=adds, add_s=adds if obj.symmetric else add,
+                   rot_err_deg=errors.get("rotation_error_deg"), trans_err_mm=_mm(trans),
+                   trans_ray_mm=_mm(errors.get("translation_along_ray")),
+                   trans_lateral_mm=_mm(errors.get("translation_lateral")),
+                   rot_axis_obj=None if axis is None else [float(v) for v in axis],
+                   pad_err_mm=_mm(errors.get("pad_error")),
+                   outcome=str(Outcome(info["outcome"])), success=bool(reward > 0), detail=str(info.get("detail", "")),
+                   admits_grasp=None if admits is None else bool(admits),
+                   n_feasible_grasps=int(info.get("n_feasible_grasps") or 0),
+                   sim_time=float(info.get("sim_time") or 0.0),
+                   estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
+                   reported_time=None if reported_time is None else float(reported_time))
+
+    @classmethod
+    def failed(cls, spec: EpisodeSpec, error: Exception, *, label: str, robot: str, gripper: str, obj,
+               estimate_time: float, wall_time: float) -> EpisodeRecord:
+        """The record of an attempt whose estimator raised ``error``: outcome ``estimator_error``,
+        nothing executed, no pose."""
+        return cls(**cls._identity(spec, label, robot, gripper, obj),
+                   score=None, add=None, adds=None, add_s=None, rot_err_deg=None, trans_err_mm=None,
+                   outcome=str(Outcome.ESTIMATOR_ERROR), success=False, detail=f"{type(error).__name__}: {error}",
+                   admits_grasp=None, n_feasible_grasps=0, sim_time=0.0,
+                   estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON line (plain types only)."""
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> EpisodeRecord:
+        """From a JSON line; fields added after it was written get their defaults (empty
+        strings, None, 0)."""
+        defaults = {"refine": "", "source": "", "depth_noise": "off", "robot": "2f85", "gripper": "", "detail": "",
+                    "admits_grasp": None, "n_feasible_grasps": 0, "sim_time": 0.0, "estimate_time": 0.0,
+                    "score": None}
+        names = {f.name for f in fields(cls)}
+        return cls(**{**defaults, **{k: v for k, v in d.items() if k in names}})
+
+
+def _mm(value_m: float | None) -> float | None:
+    """[m] -> [mm] (None stays None)."""
+    return None if value_m is None else float(m_to_mm(value_m))

@@ -1,0 +1,222 @@
+"""The benchmark's outputs from its records: ``summary.json``, ``report.md``, plots, a terminal table.
+
+Records are ``benchmark.record.EpisodeRecord`` dicts (the fields are documented there); this
+module reads them as plain dicts, so records written before a field existed still report. A
+record (one grasp attempt) holds at least: ``estimator`` (label), ``obj_id``, ``object``,
+``seed``, ``symmetric``, ``add``, ``adds``, ``add_s`` (ADD-S for symmetric objects, else ADD)
+[m] (None when the estimator gave no pose), ``rot_err_deg``, ``trans_err_mm``, ``outcome``,
+``success``, ``wall_time`` [s]; and ``robot`` and ``gripper`` (``robotiq_2f85 (Menagerie)`` or
+``builtin_parallel_jaw``), which the summary (per estimator) and the report repeat.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.stats import group_by, success_in_bins, wilson_interval, wilson_yerr
+from benchmark.study.markdown import study_markdown
+from benchmark.study.plots import study_plots
+from benchmark.study.summary import study_summary
+from envs.outcome import OUTCOMES
+from sim.units import m_to_mm
+from t6d.metrics import vocap_auc, vocap_curve
+
+
+def _err(value) -> float:
+    return math.inf if value is None else float(value)
+
+
+def summarise(records: list[dict]) -> dict:
+    """Per estimator: success rate (with its interval), outcome counts, pose AUCs; per object too."""
+    summary = {}
+
+    def order(item):  # oracle, then increasing noise (family by family), then learned estimators
+        r = item[1][0]
+        return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("noise_family") or "",
+                r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, r.get("noise_level") or 0, item[0])
+
+    for (label,), rs in sorted(group_by(records, "estimator").items(), key=order):
+        n, k = len(rs), sum(r["success"] for r in rs)
+        per_object = {}
+        for (obj_id, name), ors in sorted(group_by(rs, "obj_id", "object").items()):
+            ok = sum(r["success"] for r in ors)
+            per_object[name] = {"obj_id": obj_id, "episodes": len(ors), "success_rate": ok / len(ors),
+                                "auc_adds": vocap_auc([_err(r["adds"]) for r in ors]),
+                                "auc_add_s": vocap_auc([_err(r["add_s"]) for r in ors])}
+        summary[label] = {
+            "robot": _joined(r.get("robot", "2f85") for r in rs), "gripper": _joined(record_gripper(r) for r in rs),
+            "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
+            "outcomes": dict(Counter(r["outcome"] for r in rs)),
+            "auc_adds": vocap_auc([_err(r["adds"]) for r in rs]),
+            "auc_add_s": vocap_auc([_err(r["add_s"]) for r in rs]),
+            "mean_wall_time": float(np.mean([r["wall_time"] for r in rs])),
+            "median_estimate_time": float(np.median([r.get("estimate_time", 0.0) for r in rs])),
+            "per_object": per_object,
+        }
+    return summary
+
+
+def record_gripper(record: dict) -> str:
+    """The gripper of a record; records written before the built-in gripper existed had Menagerie's."""
+    from envs.robots.gripper import MENAGERIE_LABEL
+
+    return record.get("gripper", MENAGERIE_LABEL)
+
+
+def _joined(values) -> str:
+    """The distinct values, sorted, comma-separated (one, in a folder the runner wrote)."""
+    return ", ".join(sorted(set(values)))
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def _object_table(objects, summary: dict, cell, total) -> list[str]:
+    """Rows = objects + all, columns = estimators; ``cell(per_object)``, ``total(summary)``."""
+    labels = list(summary)
+    lines = ["| Object | " + " | ".join(labels) + " |", "|---|" + "---:|" * len(labels)]
+    for _, name in objects:
+        cells = [cell(summary[l]["per_object"][name]) if name in summary[l]["per_object"] else "-" for l in labels]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    lines.append("| **all** | " + " | ".join(total(summary[l]) for l in labels) + " |")
+    return lines
+
+
+def markdown_report(records: list[dict], summary: dict) -> str:
+    objects = sorted({(r["obj_id"], r["object"]) for r in records})
+    lines = ["# Pose-to-task benchmark", "",
+             f"{len(records)} grasp attempts: {len(summary)} estimators x {len(objects)} objects x "
+             f"{len({r['seed'] for r in records})} seeds.", "",
+             f"Robot: {_joined(r.get('robot', '2f85') for r in records)}; "
+             f"gripper: {_joined(record_gripper(r) for r in records)}; "
+             f"depth noise: {_joined(r.get('depth_noise', 'off') for r in records)}.", "", "## Grasp success per object [%]", ""]
+    lines += _object_table(objects, summary, lambda po: f"{_pct(po['success_rate'])} ({po['episodes']})",
+                           lambda s: f"**{_pct(s['success_rate'])}** [{_pct(s['success_ci95'][0])}, "
+                                     f"{_pct(s['success_ci95'][1])}]")
+    lines += ["", "(episodes in parentheses; 95 % Wilson interval of the overall rate in brackets)", "",
+              "## Pose accuracy per object: AUC of ADD-S / AUC of ADD(-S) [%]", ""]
+    lines += _object_table(objects, summary, lambda po: f"{_pct(po['auc_adds'])} / {_pct(po['auc_add_s'])}",
+                           lambda s: f"{_pct(s['auc_adds'])} / {_pct(s['auc_add_s'])}")
+    lines += ["", "## Outcomes", "", "| Estimator | " + " | ".join(OUTCOMES) + " |", "|---|" + "---:|" * len(OUTCOMES)]
+    for label, s in summary.items():
+        lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in OUTCOMES) + " |")
+    lines += ["", "## Time per estimate", "", "| Estimator | median [ms] |", "|---|---:|"]
+    lines += [f"| {label} | {1000 * s['median_estimate_time']:.1f} |" for label, s in summary.items()]
+    lines += ["", "## Plots", "", "- `pose_to_task.png`: grasp success vs. ADD(-S) error (binned, 95 % Wilson intervals),",
+              "  overall and per object.", "- `accuracy_threshold.png`: ADD and ADD-S accuracy-threshold curves with their AUC.",
+              "- `outcomes.png`: outcome breakdown per estimator.", ""]
+    return "\n".join(lines)
+
+
+def terminal_table(summary: dict) -> str:
+    grippers = _joined(s.get("gripper", "") for s in summary.values())
+    rows = [f"gripper: {grippers}", f"{'estimator':28s} {'episodes':>8s} {'success':>8s} {'AUC ADD-S':>10s} "
+                                    f"{'AUC ADD(-S)':>12s} {'estimate ms':>12s}"]
+    for label, s in summary.items():
+        rows.append(f"{label:28s} {s['episodes']:8d} {_pct(s['success_rate']):>7s}% "
+                    f"{_pct(s['auc_adds']):>9s}% {_pct(s['auc_add_s']):>11s}% {1000 * s['median_estimate_time']:12.1f}")
+    return "\n".join(rows)
+
+
+BIN_EDGES_M = np.array([0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.25, np.inf])
+
+
+def success_by_error(records: list[dict], edges=BIN_EDGES_M) -> list[dict]:
+    """Success rate in ADD(-S) bins [m] with 95 % Wilson intervals; no pose goes in the last bin."""
+    return success_in_bins([_err(r["add_s"]) for r in records], [bool(r["success"]) for r in records], edges)
+
+
+def plot_all(records: list[dict], summary: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    objects = sorted({(r["obj_id"], r["object"]) for r in records})
+    panels = [("all objects", records)] + [(name, [r for r in records if r["obj_id"] == i]) for i, name in objects]
+    cols = min(4, len(panels))
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4 * cols, 3 * rows), squeeze=False, sharey=True)
+    for ax, (title, rs) in zip(axes.flat, panels):
+        bins = success_by_error(rs)
+        x = np.arange(len(bins))
+        rate = [b["rate"] for b in bins]
+        ax.bar(x, rate, yerr=wilson_yerr(rate, [b["ci95"] for b in bins]), capsize=3, color="tab:blue", alpha=0.8)
+        ax.set_xticks(x, [f"<{float(m_to_mm(b['hi'])):g}" if np.isfinite(b["hi"]) else f">{float(m_to_mm(b['lo'])):g}" for b in bins],
+                      rotation=45, fontsize=7)
+        ax.set_title(title, fontsize=9)
+        ax.set_ylim(0, 1.05)
+        ax.set_xlabel("ADD(-S) [mm]", fontsize=8)
+    for ax in axes.flat[len(panels):]:
+        ax.axis("off")
+    axes[0, 0].set_ylabel("grasp success rate")
+    fig.suptitle("Pose-to-task curve: grasp success vs. pose error (95 % Wilson intervals)")
+    fig.tight_layout(rect=(0, 0, 1, 0.97))  # room for the title
+    paths.append(out / "pose_to_task.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    for ax, metric, title in ((axes[0], "add", "ADD"), (axes[1], "adds", "ADD-S")):
+        for label in summary:
+            errors = [_err(r[metric]) for r in records if r["estimator"] == label]
+            mrec, mpre = vocap_curve(errors)
+            ax.step(m_to_mm(mrec), mpre, where="pre", label=f"{label} (AUC {100 * vocap_auc(errors):.1f})")
+        ax.set_title(f"{title} accuracy-threshold curve")
+        ax.set_xlabel("threshold [mm]")
+        ax.set_xlim(0, 100)
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("accuracy")
+    fig.tight_layout()
+    paths.append(out / "accuracy_threshold.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(summary)), 4))
+    bottom = np.zeros(len(summary))
+    for outcome in OUTCOMES:
+        frac = np.array([s["outcomes"].get(outcome, 0) / s["episodes"] for s in summary.values()])
+        ax.bar(list(summary), frac, bottom=bottom, label=outcome)
+        bottom += frac
+    ax.set_ylabel("fraction of attempts")
+    ax.set_title("Outcomes per estimator")
+    ax.legend(fontsize=7, bbox_to_anchor=(1.01, 1), loc="upper left")
+    plt.setp(ax.get_xticklabels(), rotation=30, ha="right", fontsize=7)
+    fig.tight_layout()
+    paths.append(out / "outcomes.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
+
+
+# The study's analyses (benchmark.study) need this many estimators to rank.
+STUDY_MIN_ESTIMATORS = 3
+
+
+def write_report(records: list[dict], out: str | Path) -> dict:
+    """Write summary.json, report.md and the plots into ``out``; returns the per-estimator summary.
+
+    ``summary.json`` is ``{"estimators": {label: summarise(...)[label]}, "study": ...}``: with at
+    least :data:`STUDY_MIN_ESTIMATORS` estimators, ``study`` holds ``benchmark.study.summary``'s
+    per-object tolerances, logistic fits and rank correlation of the pose metrics with grasp
+    success (also appended to report.md, with its plots), else None."""
+    out = Path(out)
+    summary = summarise(records)
+    study = None
+    text = markdown_report(records, summary)
+    if len(summary) >= STUDY_MIN_ESTIMATORS:
+        study = study_summary(records)
+        text += "\n" + "\n".join(study_markdown(study)) + "\n"
+    plot_all(records, summary, out)
+    if study is not None:
+        study_plots(study, records, out)
+    (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study}, indent=2, allow_nan=False))
+    (out / "report.md").write_text(text)
+    return summary

@@ -1,0 +1,44 @@
+"""``run_benchmark``: a grid of episodes run (or resumed) into a folder, then its report.
+
+The episodes run in worker processes (:mod:`benchmark.worker`) through the backends of
+:mod:`benchmark.runner`; the report is :mod:`benchmark.report`'s.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from pathlib import Path
+
+from benchmark.grid import EpisodeSpec
+from benchmark.report import record_gripper, write_report
+from benchmark.runner import read_records, run_grid
+from benchmark.worker import init_worker, ray_episode, run_episode
+from envs.errors import EnvConfigError
+from envs.robots.gripper import resolve_gripper
+
+
+def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, backend: str = "local",
+                  models_dir: str | None = None, device: str = "cpu", ray_address: str | None = None,
+                  progress: bool = True, robot: str = "2f85", gripper: str = "auto", report: bool = True) -> dict:
+    """Run (or resume) the grid into ``out`` and write its report (``report=False``: not, and
+    return {} -- the tolerance study's intermediate rounds); returns the summary.
+
+    ``gripper`` (``envs.world.WorldConfig.gripper``) is resolved here, once: the workers get the
+    gripper found (no second lookup, no second fallback warning). A folder holds one robot's
+    and one gripper's records: resuming it with another is an error."""
+    found = resolve_gripper(gripper)
+    existing = read_records(out)
+    others = sorted({r.get("robot", "2f85") for r in existing} - {robot})
+    if others:
+        raise EnvConfigError(f"{out}: holds records of robot {others}, not {robot!r}; use another --out")
+    others = sorted({record_gripper(r) for r in existing} - {found.label})
+    if others:
+        raise EnvConfigError(f"{out}: holds records of gripper {others}, not {found.label!r}; use another --out")
+    initializer = partial(init_worker, models_dir, device, 1, robot, found.kind)
+    if backend == "ray":
+        episode = partial(ray_episode, models_dir, device, robot, found.kind)
+    else:
+        episode = run_episode
+    records = run_grid(specs, out, episode, workers=workers, backend=backend, ray_address=ray_address,
+                       progress=progress, initializer=initializer)
+    return write_report(records, out) if report else {}

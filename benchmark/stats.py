@@ -1,0 +1,55 @@
+"""Statistics of success rates shared by the report and the study: the Wilson interval, success
+in bins of an error, bootstrap multiplicities, and records grouped by their fields."""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+
+import numpy as np
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion (Wilson, JASA 1927)."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def group_by(records, *keys) -> dict[tuple, list[dict]]:
+    """Records grouped by the values of ``keys``: ``{(v1, v2, ...): [records]}``, in first-seen order."""
+    groups = defaultdict(list)
+    for r in records:
+        groups[tuple(r[k] for k in keys)].append(r)
+    return groups
+
+
+def success_in_bins(values, success, edges) -> list[dict]:
+    """Success rate in the bins ``[edges[i], edges[i+1])`` of ``values`` (an infinite last edge
+    takes everything from its lower edge on, inf included), with 95 % Wilson intervals; empty
+    bins are left out. Each bin: ``lo``, ``hi``, ``n``, ``rate``, ``ci95``, ``mask`` (the values in it)."""
+    values, success = np.asarray(values, dtype=np.float64), np.asarray(success, dtype=bool)
+    bins = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        sel = (values >= lo) & (values < hi) if np.isfinite(hi) else values >= lo
+        n, k = int(sel.sum()), int(success[sel].sum())
+        if n:
+            bins.append({"lo": float(lo), "hi": float(hi), "n": n, "rate": k / n, "ci95": wilson_interval(k, n),
+                         "mask": sel})
+    return bins
+
+
+def wilson_yerr(rates, cis) -> np.ndarray:
+    """(2, n) matplotlib ``yerr`` of success rates and their (lo, hi) intervals, clipped at 0:
+    at k = 0 or k = n the Wilson bound equals the rate up to rounding."""
+    return np.clip(np.array([[r - c[0], c[1] - r] for r, c in zip(rates, cis)]).T.reshape(2, -1), 0.0, None)
+
+
+def bootstrap_counts(n_scenes: int, n_boot: int, rng: np.random.Generator) -> np.ndarray:
+    """(n_boot, n_scenes) multiplicities of the scenes in each bootstrap replicate (``n_scenes``
+    draws with replacement); applied to every estimator alike."""
+    draws = rng.integers(0, n_scenes, size=(n_boot, n_scenes))
+    return np.stack([np.bincount(d, minlength=n_scenes) for d in draws]) if n_boot else np.zeros((0, n_scenes), int)

@@ -1,0 +1,115 @@
+"""Training data drawn from the grasp benchmark's own scenes (``t6d generate --mode bench``).
+
+A dataset scene *is* a benchmark episode's scene: :class:`BenchScenes` (the scene source of
+``sim.generate.generate``) seeds Gymnasium's
+generator exactly as ``YCBGraspTaskEnv.reset(seed=...)`` does, draws the target and the scene
+generator with the same :func:`envs.world.choose_target`, and builds the scene with the same
+:class:`envs.world.GraspWorld` (target in an admissible stable pose, its distractors, the
+parked gripper, the benchmark's viewpoint sampler, image size and intrinsics). Image 0 is the
+benchmark's camera for that episode; images 1.. are further viewpoints from the same sampler.
+
+Seed streams. A benchmark episode's seed is below :data:`benchmark.grid.BENCH_SEED_LIMIT`
+(2^31; ``t6d bench`` refuses larger ones). Scene ``i`` of a dataset generated with run seed
+``s`` uses the episode seed ``DATA_SEED_BASE + s * SCENES_PER_RUN + i`` (2^32 + s 2^24 + i), so
+no dataset image is ever a benchmark episode, and runs with different seeds (training vs.
+held-out) never share a scene.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from benchmark.grid import BENCH_SEED_LIMIT
+from envs.errors import EnvConfigError
+from envs.world import GraspWorld, WorldConfig, choose_target
+from sim.generate import GenerateConfig
+from sim.objects import ObjectLibrary
+from sim.render import Frame
+
+DATA_SEED_BASE = 2**32
+SCENES_PER_RUN = 2**24
+MAX_RUN_SEED = 2**20
+
+_WORLDS: dict = {}  # per process: one GraspWorld per (library, settings), keeps per-object caches
+
+
+def dataset_episode_seed(run_seed: int, scene_id: int) -> int:
+    """The episode seed of scene ``scene_id`` of a bench-mode dataset with run seed ``run_seed``."""
+    if not 0 <= run_seed < MAX_RUN_SEED or not 0 <= scene_id < SCENES_PER_RUN:
+        raise EnvConfigError(f"bench-mode data needs 0 <= seed < {MAX_RUN_SEED} and scene ids below "
+                             f"{SCENES_PER_RUN}, found seed {run_seed}, scene {scene_id}")
+    seed = DATA_SEED_BASE + run_seed * SCENES_PER_RUN + scene_id
+    assert seed >= BENCH_SEED_LIMIT
+    return seed
+
+
+def bench_world_config(config: GenerateConfig) -> WorldConfig:
+    """The benchmark's world settings (its scene, viewpoints, intrinsics, placement), with the
+    dataset's shadows and depth noise: the only fields of ``config`` bench mode reads besides
+    ``images_per_scene``, ``seed`` and ``split``."""
+    return WorldConfig(shadows=config.shadows, depth_noise=config.depth_noise)
+
+
+def _world(library: ObjectLibrary, config: GenerateConfig) -> GraspWorld:
+    key = (id(library), config.shadows, config.depth_noise)
+    if key not in _WORLDS:
+        _WORLDS.clear()
+        _WORLDS[key] = GraspWorld(library, bench_world_config(config))
+    return _WORLDS[key]
+
+
+def build_episode_scene(world: GraspWorld, seed: int, target_obj_ids: list[int]):
+    """Build the scene of the task env's ``reset(seed=seed)`` (no options: the target is drawn
+    from ``target_obj_ids``); returns the scene generator, to draw further viewpoints from."""
+    from gymnasium.utils import seeding
+
+    np_random, _ = seeding.np_random(int(seed))
+    target, scene_rng = choose_target(np_random, target_obj_ids, None)
+    world.build(scene_rng, target)
+    return scene_rng
+
+
+def render_bench_scene(library: ObjectLibrary, scene_id: int, config: GenerateConfig,
+                       obj_ids: tuple[int, ...] = ()) -> tuple[list[Frame], dict]:
+    """The frames of dataset scene ``scene_id`` (image 0 = the benchmark episode's own camera),
+    the target drawn from ``obj_ids`` (() = every object), and its ``scene_sim.json`` summary."""
+    ids = list(obj_ids) or library.obj_ids
+    unknown = [i for i in ids if i not in library]
+    if unknown:
+        raise EnvConfigError(f"objects {unknown} not in the library; available: {library.obj_ids}")
+    world = _world(library, config)
+    seed = dataset_episode_seed(config.seed, scene_id)
+    rng = build_episode_scene(world, seed, ids)
+    try:
+        frames = [world.render()]
+        for _ in range(config.images_per_scene - 1):
+            world.aim_camera(rng)
+            frames.append(world.render())
+        info = world.placement_info
+        summary = {"settled": bool(info.get("settled")), "settle_time": None, "fell_off": [], "unsettled": [],
+                   "episode_seed": seed, "target_obj_id": int(world.scene.objects[0].obj_id),
+                   "stable_pose_index": info.get("stable_pose_index")}
+    finally:
+        world.close_scene()
+    return frames, summary
+
+
+@dataclass(frozen=True)
+class BenchScenes:
+    """``sim.generate.SceneSource`` of ``t6d generate --mode bench``: the benchmark's scenes,
+    targets drawn from ``obj_ids`` (() = every object of the library)."""
+
+    mode = "bench"
+    obj_ids: tuple[int, ...] = ()
+
+    def __call__(self, library: ObjectLibrary, scene_id: int, config: GenerateConfig) -> tuple[list[Frame], dict]:
+        return render_bench_scene(library, scene_id, config, self.obj_ids)
+
+    def prepare(self, library: ObjectLibrary, config: GenerateConfig) -> None:
+        collision = bench_world_config(config).scene.collision
+        for obj in (library.by_id(i) for i in (self.obj_ids or library.obj_ids)):
+            obj.collision_parts(collision)
+
+
+__all__ = ["DATA_SEED_BASE", "SCENES_PER_RUN", "BenchScenes", "bench_world_config", "build_episode_scene",
+           "dataset_episode_seed", "render_bench_scene"]

@@ -1,0 +1,70 @@
+"""Argument types shared by the ``t6d`` verbs (``type=`` of ``argparse``): a bad value is
+refused by the parser in one line (``t6d bench: error: argument --seeds: ...``), before any
+work. Torch-free, so every verb (``cli.generate`` too) can use them."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+
+def int_range(lo: int | None = None, hi: int | None = None):
+    """An ``int`` type accepting ``lo <= value < hi`` (either bound None = open)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, found {text!r}") from None
+        if (lo is not None and value < lo) or (hi is not None and value >= hi):
+            raise argparse.ArgumentTypeError(f"expected an integer in [{lo if lo is not None else '-inf'}, "
+                                             f"{hi if hi is not None else 'inf'}), found {value}")
+        return value
+
+    parse.__name__ = "integer"  # argparse names the type in its messages
+    return parse
+
+
+positive_int = int_range(1)
+non_negative_int = int_range(0)
+
+
+def finite_float(lo: float | None = None):
+    """A finite ``float`` type accepting ``value >= lo`` (None: any finite value)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
+        if not math.isfinite(value) or (lo is not None and value < lo):
+            raise argparse.ArgumentTypeError(f"expected a finite number{f' >= {lo:g}' if lo is not None else ''}, "
+                                             f"found {text!r}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def writable_folder(path: str) -> Path:
+    """Create the output folder ``path`` (and its parents) and check that files can be written
+    in it, before a verb does any work; an ``OSError`` naming ``path`` otherwise (which
+    ``cli.main.main`` prints in one line)."""
+    import errno
+    import os
+    import tempfile
+
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise OSError(errno.ENOTDIR, "exists and is not a folder", os.fspath(path))
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as e:
+        raise OSError(e.errno or errno.EACCES, f"cannot write in the folder ({e.strerror or e})", os.fspath(path)) from e
+    return folder
+
+
+__all__ = ["finite_float", "writable_folder", "int_range", "non_negative_int", "positive_int"]

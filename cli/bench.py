@@ -1,0 +1,298 @@
+"""``t6d bench``: how pose accuracy turns into grasp success, per object.
+
+Runs the task env over estimators x objects x seeds, streams one record per attempt to
+``<out>/records.jsonl`` (a rerun resumes), and writes ``summary.json``, ``report.md`` and the
+plots. On its defaults (the main job): every available object, the oracle and three noise
+levels, 2 seeds. The gripper is Menagerie's 2F-85 when found, else the built-in parallel jaw
+(``--gripper``); the records, the summary and the report name it. The Panda needs Menagerie.
+
+Estimators from outside (issue #12): a plug-in (``--estimator package.module:factory`` or a
+registered name, ``--estimator-arg key=value``, ``--list-estimators``); ``t6d bench export
+--out D`` writes the grid's episodes as a BOP split (``benchmark.export``) and
+``--estimator bop:results.csv`` replays an estimator's BOP19 results for them
+(``t6d.estimators.bop_replay``) -- open loop, one frame per episode; closed loop needs a live estimator, a
+plug-in or ``remote:tcp://HOST:PORT`` served by ``t6d serve`` (``t6d.estimators.remote``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+
+from benchmark.grid import BENCH_SEED_LIMIT
+from cli.args import finite_float, int_range, positive_int, writable_folder
+from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("action", nargs="?", choices=["run", "export"], default="run",
+                        help="run the benchmark (default), or export its episodes (objects x seeds, with the same "
+                             "--robot and --depth-noise) as a BOP split into --out (benchmark.export: scene_id = "
+                             "obj_id, im_id = seed) for an estimator elsewhere, whose results CSV replays with "
+                             "--estimator bop:CSV -- open loop, one frame per episode (closed loop needs a plug-in "
+                             "or t6d serve)")
+    parser.add_argument("--out", default="runs/bench", help="output folder (a rerun resumes it)")
+    parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")
+    parser.add_argument("--seeds", type=positive_int, default=None,
+                        help="seeds 0 .. N-1 per (estimator, object) (default 2; with --study tolerance the preset's "
+                             "17: a 95 %% Wilson interval +-15 points wide at 90 %% success)")
+    parser.add_argument("--study", choices=["tolerance"],
+                        help="tolerance: the preset study (benchmark.tolerance_study) -- every object (--objects), the "
+                             "oracle and each structured noise family (ray, lateral, rot_x, rot_y, rot_z, rot_close, "
+                             "rot_approach) at five levels on every seed, for each object the oracle lifts at least "
+                             "once; --estimator, when given, adds estimators on the same episodes. The report "
+                             "adds per-object tolerances, logistic fits and the rank correlation of pose metrics "
+                             "with grasp success")
+    parser.add_argument("--seed-offset", type=int_range(0, BENCH_SEED_LIMIT), default=0,
+                        help=f"first seed (seeds lie in [0, {BENCH_SEED_LIMIT}))")
+    parser.add_argument("--estimator", default=None,
+                        help="comma-separated (default oracle,noisy): oracle, noisy (the --noise sweep), t6d (--checkpoint, else the shipped "
+                             "one when it knows the objects), a plug-in 'package.module:factory' or registered name "
+                             "(--list-estimators), 'bop:results.csv' (replay a BOP19 results CSV of 't6d bench "
+                             "export'), 'remote:tcp://HOST:PORT' ('t6d serve'); any of them + '+depth' (refined on "
+                             "the depth image, t6d.estimators.refine_depth) or '+depth_box' (the refiner from the box alone)")
+    parser.add_argument("--estimator-arg", action="append", default=[], metavar="KEY=VALUE",
+                        help="keyword argument of the plug-in factories (repeatable; Python literals, else strings)")
+    parser.add_argument("--list-estimators", action="store_true",
+                        help="print the built-in and the registered (entry point t6d_grasp.estimators) names, exit")
+    parser.add_argument("--noise", type=noise_levels, default="quick",
+                        help="'quick' (3 levels), 'full' (11: translation and rotation alone and combined), "
+                             "or ';'-separated levels, each 't_mm,r_deg' (isotropic Gaussian sigmas >= 0; 'nan' makes "
+                             "a deliberately broken estimator whose poses are NaN, to test that invalid estimates are "
+                             "counted) or 'family:level', an error of exactly that size [mm or deg] in one component: "
+                             "ray (along the camera ray), lateral (across it), rot_x, rot_y, rot_z (about the model's "
+                             "axes), rot_close, rot_approach (about the grasp's closing / approach axis), or parts "
+                             "joined by '+' (e.g. 'ray+rot_close:10')")
+    parser.add_argument("--checkpoint", help="T6D-Direct checkpoint for the t6d estimator (default: the shipped one)")
+    parser.add_argument("--depth-noise", choices=["kinect", "off"], default="kinect",
+                        help="depth-sensor noise on the estimator's depth images (sim.depth_noise; part of the "
+                             "episode key): a Kinect-like sensor (default) or exact rendered depth")
+    parser.add_argument("--score-threshold", type=finite_float(0.0), default=None,
+                        help="the t6d estimator keeps detections with at least this class probability (default: "
+                             "the shipped checkpoint's card value, which keeps the right class for 90 %% of its "
+                             "held-out objects; 0.5 for a --checkpoint)")
+    parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
+    parser.add_argument("--robot", choices=ROBOT_CHOICES, default="2f85",
+                        help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK; "
+                             "needs MuJoCo Menagerie)")
+    parser.add_argument("--gripper", choices=GRIPPER_CHOICES, default="auto",
+                        help="Menagerie's Robotiq 2F-85 ('auto': when MENAGERIE_ROOT or the mujoco_menagerie "
+                             "package has it, else the built-in parallel jaw) or the built-in gripper")
+    parser.add_argument("--workers", type=positive_int, default=2, help="worker processes (local backend)")
+    parser.add_argument("--backend", choices=["local", "ray"], default="local")
+    parser.add_argument("--ray-address", help="join this Ray cluster (default: a local instance)")
+    parser.add_argument("--device", default="cpu", help="torch device of the t6d estimator")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def noise_levels(text: str) -> tuple:
+    """``--noise``: ``quick``, ``full`` or ``;``-separated levels, each ``t_mm,r_deg`` (the
+    isotropic Gaussian's sigmas) or ``family:level`` (a structured family of
+    ``t6d.estimators.NOISE_FAMILIES`` or a ``+`` combination, and its error [mm or deg]) -> the
+    noise levels, or an ``argparse.ArgumentTypeError`` saying what is wrong (argparse prints it
+    in one line)."""
+    from benchmark.grid import DEFAULT_NOISE_LEVELS, QUICK_NOISE_LEVELS
+    from t6d.estimators import parse_noise_family
+
+    if text == "quick":
+        return QUICK_NOISE_LEVELS
+    if text == "full":
+        return DEFAULT_NOISE_LEVELS
+    levels = []
+    for level in (part.strip() for part in text.split(";") if part.strip()):
+        if ":" in level:
+            family, _, value = level.partition(":")
+            try:
+                family = "+".join(parse_noise_family(family))
+                size = float(value)
+            except ValueError as e:
+                raise argparse.ArgumentTypeError(f"{level!r}: {e}" if "family" in str(e) else
+                                                 f"a structured level is 'family:number', found {level!r}") from None
+            if not math.isfinite(size) or size < 0:
+                raise argparse.ArgumentTypeError(f"a noise level must be finite and >= 0, found {level!r}")
+            levels.append((family, size))
+            continue
+        values = level.split(",")
+        try:
+            sigmas = tuple(float(v) for v in values)
+        except ValueError:
+            sigmas = ()
+        if len(sigmas) != 2:
+            raise argparse.ArgumentTypeError(f"each level is 't_mm,r_deg' (two numbers) or 'family:level' (e.g. "
+                                             f"ray:10, rot_close:15), found {level!r}; or use quick or full")
+        if any(math.isinf(v) or v < 0 for v in sigmas):
+            raise argparse.ArgumentTypeError(f"noise sigmas must be finite and >= 0 (or nan), found {level!r}")
+        levels.append(sigmas)
+    if not levels:
+        raise argparse.ArgumentTypeError(f"expected quick, full or 't_mm,r_deg;family:level;...', found {text!r}")
+    return tuple(levels)
+
+
+def run(args: argparse.Namespace) -> int:
+    from benchmark.grid import BUILTIN_KINDS, build_grid, estimator_specs
+    from benchmark.report import terminal_table
+    from benchmark.run import run_benchmark
+    from envs.errors import EnvsError
+    from sim.errors import SimError
+    from t6d.errors import T6DError
+    from t6d.estimators import check_known, parse_estimator_name
+
+    if args.list_estimators:
+        return _list_estimators()
+    writable_folder(args.out)
+    estimator_names = args.estimator if args.estimator is not None else ("oracle" if args.study else "oracle,noisy")
+    names = [k.strip() for k in estimator_names.split(",") if k.strip()]
+    if not names:
+        print("t6d bench: --estimator is empty; choose from oracle, noisy, t6d, a plug-in, bop:CSV, remote:URL",
+              file=sys.stderr)
+        return 2
+    try:
+        parsed = [check_known(parse_estimator_name(n), builtin=BUILTIN_KINDS) for n in names]
+        bases = {p.base for p in parsed}
+        displays = _check_sources(parsed, args.estimator_arg)
+    except (T6DError, ValueError) as e:
+        print(f"t6d bench: {e}", file=sys.stderr)
+        return 2
+    if args.robot == "panda" and not _panda_found():
+        print("t6d bench: --robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
+              "export MENAGERIE_ROOT=/path/to/mujoco_menagerie, or use --robot 2f85", file=sys.stderr)
+        return 2
+    try:
+        from sim.objects import ObjectLibrary
+
+        library = ObjectLibrary.load(args.models_dir) if args.models_dir else ObjectLibrary.from_env()
+        obj_ids = library.select(args.objects)
+        checkpoint, score_threshold = "", 0.5 if args.score_threshold is None else args.score_threshold
+        if "t6d" in bases:
+            checkpoint = args.checkpoint
+            if not checkpoint:
+                from t6d.shipped import shipped_checkpoint_for, shipped_score_threshold
+
+                checkpoint = str(shipped_checkpoint_for({i: library.by_id(i).name for i in obj_ids}))
+                if args.score_threshold is None:
+                    score_threshold = shipped_score_threshold()
+                print(f"t6d: the shipped checkpoint {checkpoint}, score threshold {score_threshold:g}"
+                      + (" (its card's)" if args.score_threshold is None else ""))
+        # The oracle is the reference every other estimator is read against: always on the same seeds.
+        estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
+                                     score_threshold=score_threshold, names=tuple(names),
+                                     plugin_args=tuple(args.estimator_arg), displays=displays)
+        if args.seeds is None:
+            from benchmark.tolerance_study import study_seed_count
+
+            args.seeds = study_seed_count() if args.study else 2
+        if args.seed_offset + args.seeds > BENCH_SEED_LIMIT:
+            print(f"t6d bench: seeds {args.seed_offset} .. {args.seed_offset + args.seeds - 1} pass the benchmark's "
+                  f"limit {BENCH_SEED_LIMIT - 1} (larger seeds are training data's)", file=sys.stderr)
+            return 2
+        seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
+        _warn_rows_outside(parsed, obj_ids, seeds)
+        specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise)
+        from envs.robots.gripper import resolve_gripper
+
+        if args.action == "export":
+            from benchmark.export import export_episodes
+
+            export_episodes(args.out, obj_ids, seeds, models_dir=args.models_dir, depth_noise=args.depth_noise,
+                            robot=args.robot, gripper=args.gripper)
+            print(f"exported {len(obj_ids) * len(seeds)} episodes to {args.out} (BOP split 'test': scene_id = obj_id, "
+                  f"im_id = seed)")
+            return 0
+
+        gripper = resolve_gripper(args.gripper)  # the fallback warning, once, before the run
+        run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
+                          ray_address=args.ray_address, progress=not args.no_progress, robot=args.robot,
+                          gripper=gripper.kind)
+        start = time.perf_counter()
+        if args.study:
+            from benchmark.tolerance_study import planned_episodes, run_tolerance_study
+
+            print(f"tolerance study: at most {planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} "
+                  f"objects x {len(seeds)} seeds; no families for an object the oracle never lifts)"
+                  + (f", and {sum(s.estimator.kind != 'oracle' for s in specs)} of --estimator {args.estimator}"
+                     if args.estimator else "")
+                  + f" ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers")
+            summary = run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise,
+                                          extra_specs=specs if args.estimator else [], **run_kwargs)
+        else:
+            print(f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} "
+                  f"seeds ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
+                  f"{args.backend} backend")
+            summary = run_benchmark(specs, args.out, **run_kwargs)
+    except (KeyError, SimError, T6DError, EnvsError) as e:
+        print(f"t6d bench: {e}", file=sys.stderr)
+        return 2
+    print(terminal_table(summary))
+    print(f"{time.perf_counter() - start:.0f} s; report: {args.out}/report.md")
+    return 0
+
+
+def _panda_found() -> bool:
+    from envs.errors import MenagerieNotFoundError
+    from envs.robots.menagerie import FRANKA_PANDA, resolve_robot_folder
+
+    try:
+        resolve_robot_folder(FRANKA_PANDA)
+    except MenagerieNotFoundError:
+        return False
+    return True
+
+
+def _list_estimators() -> int:
+    from benchmark.grid import BUILTIN_KINDS
+    from t6d.estimators.plugins import ENTRY_POINT_GROUP, registered_estimators
+
+    print("built-in: " + ", ".join(BUILTIN_KINDS) + " (each optionally +depth or +depth_box)")
+    registered = registered_estimators()
+    print(f"registered ({ENTRY_POINT_GROUP}): " + (", ".join(f"{n} ({ep.value})" for n, ep in sorted(registered.items()))
+                                                   or "none"))
+    print("also: package.module:factory, bop:results.csv, remote:tcp://HOST:PORT")
+    return 0
+
+
+def _check_sources(names, plugin_args: list[str]) -> dict[str, str]:
+    """Check every non-built-in estimator of ``names`` (parsed, ``t6d.estimators.EstimatorName``)
+    before the run, so a bad one is one line at the start: a plug-in is built once (its ``name``
+    becomes the label), a CSV is read, a server asked for its name. Returns base name -> label
+    for the plug-ins that have a name."""
+    from t6d.estimators import parse_estimator_args
+    from t6d.estimators.bop_replay import BopReplayEstimator
+    from t6d.estimators.plugins import load_plugin, plugin_label
+    from t6d.estimators.remote import RemoteEstimator
+
+    kwargs = parse_estimator_args(plugin_args)
+    displays = {}
+    for name in names:
+        if name.kind == "plugin":
+            estimator = load_plugin(name.source, **kwargs)
+            try:
+                label = plugin_label(estimator, name.source)
+            finally:
+                estimator.close()
+            if label != name.source:
+                displays[name.base] = label
+        elif name.kind == "bop":
+            BopReplayEstimator(name.source)
+        elif name.kind == "remote":
+            RemoteEstimator(name.source).close()
+    return displays
+
+
+def _warn_rows_outside(names, obj_ids: list[int], seeds: list[int]) -> None:
+    """One line on stderr per replayed CSV (of ``names``, parsed) with rows of images outside
+    this grid (their line numbers): they are not used, and not silently."""
+    from t6d.estimators.bop_replay import BopReplayEstimator
+
+    frames = {(o, s) for o in obj_ids for s in seeds}
+    for name in names:
+        if name.kind != "bop":
+            continue
+        source = name.source
+        lines = BopReplayEstimator(source).rows_outside(frames)
+        if lines:
+            shown = ", ".join(map(str, lines[:10])) + (f" and {len(lines) - 10} more" if len(lines) > 10 else "")
+            print(f"t6d bench: warning: {source}: {len(lines)} rows of images outside this grid "
+                  f"(scene_id = obj_id in {sorted(obj_ids)}, im_id = seed in {seeds[0]}..{seeds[-1]}) are not used: "
+                  f"lines {shown}", file=sys.stderr)

@@ -1,0 +1,93 @@
+"""``t6d generate``: write a synthetic BOP dataset of settled YCB scenes (resumable)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from cli.args import non_negative_int, positive_int, writable_folder
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, help="output dataset folder (created; reruns resume it)")
+    parser.add_argument("--scenes", type=non_negative_int, default=10, help="number of scenes")
+    parser.add_argument("--images-per-scene", type=positive_int, default=10, help="camera viewpoints per scene")
+    parser.add_argument("--workers", type=positive_int, default=1, help="processes, each rendering its own scenes")
+    parser.add_argument("--seed", type=non_negative_int, default=0, help="run seed; scene i uses SeedSequence([seed, i])")
+    parser.add_argument("--split", default="train_synt", help="BOP split folder name")
+    parser.add_argument("--models-dir", default=None,
+                        help="object models folder (default: $T6D_MODELS_DIR; unset: primitive stand-ins)")
+    parser.add_argument("--min-objects", type=positive_int, default=None,
+                        help="clutter mode: fewest objects per scene (default 1)")
+    parser.add_argument("--max-objects", type=positive_int, default=None,
+                        help="clutter mode: most objects per scene (default 10)")
+    parser.add_argument("--no-shadows", action="store_true", help="no shadow-casting lights (faster)")
+    parser.add_argument("--mode", choices=["clutter", "bench"], default="clutter",
+                        help="clutter: 1-10 objects dropped and settled; bench: the grasp benchmark's own scenes "
+                             "(benchmark.training_scenes: the target in a stable pose, the parked gripper, the benchmark's "
+                             "viewpoints), on seeds no benchmark episode uses")
+    parser.add_argument("--objects", default="all",
+                        help="bench mode: the targets, comma-separated BOP ids or names, or 'all'")
+    parser.add_argument("--depth-noise", choices=["off", "kinect"], default="off",
+                        help="sensor noise on the written depth (sim.depth_noise; off by default)")
+    parser.add_argument("--collision", choices=["auto", "coacd", "hull"], default=None,
+                        help="clutter mode: collision geometry: coacd where non-convex (auto, the default), always "
+                             "coacd, or one hull (bench mode uses the benchmark's)")
+
+
+def run(args: argparse.Namespace) -> int:
+    import logging
+    import sys
+
+    from tqdm import tqdm
+
+    from sim.collision import CollisionSettings
+    from sim.depth_noise import parse_depth_noise
+    from sim.errors import SimError
+    from sim.generate import ClutterScenes, GenerateConfig, generate
+    from sim.objects import MODELS_ENV_VAR
+    from sim.scene import SceneConfig
+
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    writable_folder(args.out)
+    models_dir = args.models_dir or os.environ.get(MODELS_ENV_VAR) or None
+    clutter_only = [f"--{name.replace('_', '-')}" for name in ("min_objects", "max_objects", "collision")
+                    if getattr(args, name) is not None]
+    if args.mode == "bench" and clutter_only:
+        print(f"t6d generate: {', '.join(clutter_only)} set the clutter scenes; --mode bench draws the benchmark's "
+              "own scenes (its objects, collision geometry and viewpoints)", file=sys.stderr)
+        return 2
+    if args.mode == "clutter" and args.objects != "all":
+        print("t6d generate: --objects chooses bench mode's targets; clutter scenes draw from every object",
+              file=sys.stderr)
+        return 2
+    try:
+        source = ClutterScenes()
+        if args.mode == "bench":
+            from benchmark.training_scenes import BenchScenes
+            from sim.objects import ObjectLibrary
+
+            obj_ids = ()
+            if args.objects != "all":
+                library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
+                obj_ids = tuple(library.select(args.objects))
+            source = BenchScenes(obj_ids)
+        config = GenerateConfig(
+            images_per_scene=args.images_per_scene, seed=args.seed, split=args.split,
+            shadows=not args.no_shadows, depth_noise=parse_depth_noise(args.depth_noise),
+            scene=SceneConfig(n_objects=(args.min_objects or 1, args.max_objects or 10),
+                              collision=CollisionSettings(method=args.collision or "auto")),
+        )
+        bar = tqdm(total=args.scenes * args.images_per_scene, unit="img", desc="generate")
+        summaries = generate(args.out, models_dir, args.scenes, config, workers=args.workers,
+                             on_scene=lambda s: bar.update(s["images"]), source=source)
+        bar.close()
+    except (SimError, KeyError, ValueError) as e:
+        print(f"t6d generate: error: {e}", file=sys.stderr)
+        return 2
+    skipped = args.scenes - len(summaries)
+    unsettled = sum(not s["settled"] for s in summaries)
+    fell = sum(len(s["fell_off"]) for s in summaries)
+    print(f"wrote {len(summaries)} scenes ({skipped} already complete) to {args.out}; "
+          f"{unsettled} did not settle in time, {fell} objects fell off the table")
+    return 0

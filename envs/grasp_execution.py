@@ -1,0 +1,337 @@
+"""One scripted grasp attempt with the gripper (Menagerie's 2F-85 or the built-in parallel jaw;
+floating, or on the Panda), traced step by step.
+
+Phases (all driven through ``handles.set_target``: the mocap of the floating 2F-85, or the
+Panda's IK; metres and seconds of simulated time):
+``move`` (park -> a point ``approach_start`` behind the grasp, along its approach axis) ->
+``pregrasp`` (straight to ``pregrasp_distance`` behind) -> ``approach`` (straight, slowly, to
+the grasp) -> ``close`` (ramp the actuator 0 -> 255 over ``close_ramp``, then wait until the
+fingers stop) -> ``lift`` (``lift_height`` straight up) -> ``hold`` (``hold_time``).
+
+Outcomes: :class:`envs.outcome.Outcome`. Following the prototype, contacts are
+sampled during the lift and hold, not only at the end of closing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from envs.outcome import Outcome
+from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, GripperHandles
+from sim.pose import Pose
+from sim.units import m_to_mm
+from t6d.metrics import rotation_error_deg
+
+# MuJoCo's warnings that it found the state diverged (and, by default, reset it).
+_INSTABILITY_WARNINGS = ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")
+
+
+def clear_instability_warnings(data) -> None:
+    """Zero the counters of MuJoCo's divergence warnings (before a step is checked)."""
+    import mujoco
+
+    for name in _INSTABILITY_WARNINGS:
+        data.warning[int(getattr(mujoco.mjtWarning, name))].number = 0
+
+
+def instability_warned(data) -> bool:
+    """Whether MuJoCo warned of a diverged state since :func:`clear_instability_warnings`:
+    it then resets ``data`` (time back to 0, bodies at their initial poses) and goes on, so
+    a finite state after the step proves nothing."""
+    import mujoco
+
+    return any(data.warning[int(getattr(mujoco.mjtWarning, name))].number > 0 for name in _INSTABILITY_WARNINGS)
+
+
+@dataclass(frozen=True)
+class GraspExecConfig:
+    """Timing and thresholds of one attempt (lengths [m], times [s], angles [rad])."""
+
+    control_dt: float = 0.02  # mocap target update period (substeps = control_dt / timestep)
+    move_time: float = 1.0
+    approach_start: float = 0.20
+    pregrasp_distance: float = 0.10
+    pregrasp_time: float = 0.5
+    approach_speed: float = 0.10  # [m/s]
+    close_ramp: float = 0.5  # the prototype's ramp of ctrl 0 -> 255
+    close_max: float = 1.2  # give up waiting for the fingers to stop after this
+    # [m/s] pad-gap speed under which the fingers count as stopped: 0.05 rad/s of the Menagerie
+    # 2F-85's driver, whose 0.8 rad span its 85 mm stroke (0.05 x 0.085 / 0.8)
+    finger_still: float = 0.0053
+    lift_height: float = 0.15
+    lift_time: float = 1.0
+    hold_time: float = 2.0
+    success_height: float = 0.10
+    push_tolerance: float = 0.02
+    topple_angle: float = np.deg2rad(20.0)
+    max_speed: float = 50.0  # [m/s or rad/s] any qvel above this = physics diverged
+    sag_gain: float = 0.04  # (per control step; 0.1 oscillated) integral gain of the load-sag compensation during lift and hold
+    max_sag_offset: float = 0.1
+    replan_every: int = 10  # control steps between closed-loop re-estimates (0.2 s)
+
+
+@dataclass
+class GraspTrace:
+    """What happened during an attempt (world frame). ``phase_end_time`` maps phase -> time [s]."""
+
+    outcome: Outcome
+    detail: str = ""
+    target_rest_z: float = float("nan")
+    target_final_height: float = float("nan")  # above the resting height [m]
+    target_push: float = float("nan")  # displacement at the end of the approach [m]
+    target_tilt: float = float("nan")  # rotation at the end of the approach [rad]
+    closed_on_target: bool = False
+    opening_after_close: float = float("nan")  # [m]
+    phase_end_time: dict = field(default_factory=dict)
+    sim_time: float = 0.0
+    n_replans: int = 0
+    T_world_grasp_final: Pose | None = None  # the grasp executed (after any re-planning)
+
+
+def _min_jerk(s: float) -> float:
+    s = min(max(s, 0.0), 1.0)
+    return s * s * s * (10 - 15 * s + 6 * s * s)
+
+
+def _interp(T0: Pose, T1: Pose, s: float) -> Pose:
+    from scipy.spatial.transform import Rotation, Slerp
+
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0.R, T1.R])))
+    return Pose(slerp([s]).as_matrix()[0], (1 - s) * T0.t + s * T1.t)
+
+
+def _interp_path(T0: Pose, T1: Pose, n: int) -> list[Pose]:
+    """``[_interp(T0, T1, _min_jerk(i / n)) for i in 1..n]`` with one ``Slerp`` evaluated once on
+    all n fractions (scipy's rotations are computed element by element, so the poses are the
+    same bits; ``tests/test_episode_speed.py`` checks it) instead of building two scipy
+    ``Rotation`` objects and a ``Slerp`` every control step."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    s = [_min_jerk(i / n) for i in range(1, n + 1)]
+    slerp = Slerp([0.0, 1.0], Rotation.from_matrix(np.stack([T0.R, T1.R])))
+    Rs = slerp(s).as_matrix()
+    return [Pose(R, (1 - si) * T0.t + si * T1.t) for R, si in zip(Rs, s)]
+
+
+class GraspExecutor:
+    """Runs attempts on a compiled scene with the gripper (``GripperHandles`` or ``PandaHandles``).
+
+    Args:
+        model, data: the MuJoCo model/data (``sim.scene.Scene.model`` / ``.data``).
+        handles: the gripper's ids.
+        body_ids: object body ids (index = instance k); geom_instance: (ngeom,) instance or -1.
+        config: timing and thresholds.
+        on_control_step: called after every control step (e.g. to grab video frames).
+        precompute_paths: interpolate each straight move once, for all its control steps
+            (:func:`_interp_path`, the same poses to the bit), and reuse the last move's poses
+            when the next move is the same (the 100 one-step hold moves), instead of one scipy
+            ``Slerp`` per control step (``envs.world.WorldConfig.lean``). The mocap targets, so
+            the physics and the outcome, are identical.
+    """
+
+    def __init__(self, model, data, handles: GripperHandles, body_ids, geom_instance: np.ndarray,
+                 config: GraspExecConfig = GraspExecConfig(),
+                 on_control_step: Callable[[], None] | None = None, precompute_paths: bool = False) -> None:
+        self.precompute_paths = bool(precompute_paths)
+        self._last_path: tuple[tuple, list[Pose]] | None = None
+        self.m, self.d, self.h = model, data, handles
+        self.body_ids = tuple(body_ids)
+        self.geom_instance = geom_instance
+        self.cfg = config
+        self.on_control_step = on_control_step
+        self.nsub = max(1, int(round(config.control_dt / model.opt.timestep)))
+        self._pad_mask = np.zeros(model.nbody, dtype=bool)
+        self._pad_mask[list(handles.pad_bodies)] = True
+
+    # -- low level -----------------------------------------------------------------------
+    def _target(self, T_from: Pose, T_to: Pose, i: int, n: int) -> Pose:
+        """The mocap target of control step ``i`` of ``n`` of the min-jerk move ``T_from -> T_to``."""
+        if not self.precompute_paths:
+            return _interp(T_from, T_to, _min_jerk(i / n))
+        key = (T_from.R.tobytes(), T_from.t.tobytes(), T_to.R.tobytes(), T_to.t.tobytes(), n)
+        if self._last_path is None or self._last_path[0] != key:
+            self._last_path = (key, _interp_path(T_from, T_to, n))
+        return self._last_path[1][i - 1]
+
+    def _step(self) -> bool:
+        """One control step; False when physics diverged."""
+        import mujoco
+
+        clear_instability_warnings(self.d)
+        mujoco.mj_step(self.m, self.d, nstep=self.nsub)
+        if instability_warned(self.d):
+            return False
+        if self.on_control_step is not None:
+            self.on_control_step()
+        return self.physics_ok()
+
+    def physics_ok(self) -> bool:
+        """Finite positions and velocities, all speeds below ``max_speed``."""
+        d = self.d
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return False
+        return float(np.abs(d.qvel).max(initial=0.0)) <= self.cfg.max_speed
+
+    def _move(self, T_from: Pose, T_to: Pose, duration: float, ctrl: float | None = None,
+              compensate: bool = False) -> bool:
+        """Min-jerk mocap path ``T_from -> T_to``. With ``compensate``, an integral term on the
+        position error cancels the soft weld's sag under a held load (~6 cm for 1.1 kg)."""
+        n = max(1, int(round(duration / self.cfg.control_dt)))
+        for i in range(1, n + 1):
+            T = self._target(T_from, T_to, i, n)
+            if compensate:
+                self._offset += self.cfg.sag_gain * (T.t - self.h.T_world_grasp(self.d).t)
+                self._offset = np.clip(self._offset, -self.cfg.max_sag_offset, self.cfg.max_sag_offset)
+                T = Pose(T.R, T.t + self._offset)
+            self.h.set_target(self.d, T)
+            if ctrl is not None:
+                self.d.ctrl[self.h.actuator] = ctrl
+            if not self._step():
+                return False
+        return True
+
+    def _touched_by(self, bodies: np.ndarray) -> set[int]:
+        """Object instances in contact with a body flagged in ``bodies`` (bool (nbody,))."""
+        m, d = self.m, self.d
+        touched: set[int] = set()
+        for i in range(d.ncon):
+            c = d.contact[i]
+            s1, s2 = bodies[m.geom_bodyid[c.geom1]], bodies[m.geom_bodyid[c.geom2]]
+            if s1 != s2:
+                other = c.geom2 if s1 else c.geom1
+                k = int(self.geom_instance[other]) if other < len(self.geom_instance) else -1
+                if k >= 0:
+                    touched.add(k)
+        return touched
+
+    def _pad_touch(self) -> set[int]:
+        """Object instances touched by either pad."""
+        return self._touched_by(self._pad_mask)
+
+    def _any_gripper_touch(self) -> set[int]:
+        """Instances touched by any gripper geom."""
+        return self._touched_by(self.h.gripper_bodies)
+
+    def _obj_pose(self, k: int) -> Pose:
+        b = self.body_ids[k]
+        return Pose(self.d.xmat[b].reshape(3, 3).copy(), self.d.xpos[b].copy())
+
+    # -- one attempt ---------------------------------------------------------------------
+    def run(self, target: int, T_world_grasp: Pose,
+            replan: Callable[[], Pose | None] | None = None) -> GraspTrace:
+        """Execute one grasp of instance ``target`` at ``T_world_grasp`` (computed from the
+        estimate); ground truth (object poses) is read only to classify the outcome.
+
+        ``replan`` (closed loop): called every ``replan_every`` control steps of the approach;
+        it returns a new grasp pose (from a fresh render and estimate) or None to keep going;
+        a new grasp restarts the straight approach from the current pose."""
+        cfg, d, h = self.cfg, self.d, self.h
+        t0 = float(d.time)
+        rest = self._obj_pose(target)
+        # Heights are those of the centres of mass (``xipos``): an object hanging rotated in the
+        # grasp has been lifted even if its model origin swung down.
+        heights0 = np.array([d.xipos[b][2] for b in self.body_ids])
+        trace = GraspTrace(outcome=Outcome.UNSTABLE, target_rest_z=float(heights0[target]))
+
+        def unstable(phase: str) -> GraspTrace:
+            trace.outcome, trace.detail = Outcome.UNSTABLE, f"physics diverged during {phase}"
+            trace.sim_time = float(d.time) - t0 if np.isfinite(d.time) else float("nan")
+            return trace
+
+        a = T_world_grasp.R[:, 2]
+        back = lambda dist: Pose(T_world_grasp.R, T_world_grasp.t - dist * a)  # noqa: E731
+        T_now = h.T_world_grasp(d)
+        d.ctrl[h.actuator] = CTRL_OPEN
+        if not self._move(T_now, back(cfg.approach_start), cfg.move_time, CTRL_OPEN):
+            return unstable("move")
+        if not self._move(back(cfg.approach_start), back(cfg.pregrasp_distance), cfg.pregrasp_time):
+            return unstable("pregrasp")
+        trace.phase_end_time["pregrasp"] = float(d.time) - t0
+        T_from, n = back(cfg.pregrasp_distance), int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
+        i = 0
+        while i < n:
+            i += 1
+            self.h.set_target(d, self._target(T_from, T_world_grasp, i, n))
+            if not self._step():
+                return unstable("approach")
+            if replan is not None and i % cfg.replan_every == 0 and i < n:
+                new = replan()
+                if new is not None:
+                    trace.n_replans += 1
+                    T_from, T_world_grasp = h.T_world_grasp(d), new
+                    dist = float(np.linalg.norm(new.t - T_from.t))
+                    n, i = max(1, int(round(dist / cfg.approach_speed / cfg.control_dt))), 0
+        trace.T_world_grasp_final = T_world_grasp
+        trace.phase_end_time["approach"] = float(d.time) - t0
+        now = self._obj_pose(target)
+        trace.target_push = float(np.linalg.norm(now.t - rest.t))
+        trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, rest.R)))
+        if trace.target_push > cfg.push_tolerance or trace.target_tilt > cfg.topple_angle:
+            trace.outcome = Outcome.COLLISION
+            trace.detail = f"target pushed {float(m_to_mm(trace.target_push)):.0f} mm, tilted {np.rad2deg(trace.target_tilt):.0f} deg"
+            trace.sim_time = float(d.time) - t0
+            return trace
+
+        # Close: ramp, then wait for the fingers to stop.
+        n_ramp = max(1, int(round(cfg.close_ramp / cfg.control_dt)))
+        for i in range(1, n_ramp + 1):
+            d.ctrl[h.actuator] = CTRL_OPEN + (CTRL_CLOSED - CTRL_OPEN) * i / n_ramp
+            if not self._step():
+                return unstable("close")
+        waited = 0.0
+        prev = h.opening(d)
+        while waited < cfg.close_max - cfg.close_ramp:
+            if not self._step():
+                return unstable("close")
+            waited += cfg.control_dt
+            cur = h.opening(d)
+            if abs(cur - prev) / cfg.control_dt < cfg.finger_still and waited >= 0.1:
+                break
+            prev = cur
+        trace.phase_end_time["close"] = float(d.time) - t0
+        trace.opening_after_close = h.opening(d)
+        touched = self._pad_touch()
+        trace.closed_on_target = target in touched
+        closed_on_other = bool(touched - {target})
+
+        # Lift and hold, sampling contacts.
+        T_grip = h.T_world_grasp(d)
+        T_lift = Pose(T_grip.R, T_grip.t + np.array([0.0, 0.0, cfg.lift_height]))
+        held_steps = 0
+        steps = 0
+        self._offset = np.zeros(3)
+        if not self._move(T_grip, T_lift, cfg.lift_time, compensate=True):
+            return unstable("lift")
+        trace.phase_end_time["lift"] = float(d.time) - t0
+        n_hold = max(1, int(round(cfg.hold_time / cfg.control_dt)))
+        ever_held_target = trace.closed_on_target
+        T_hold = Pose(T_lift.R, T_lift.t)
+        for _ in range(n_hold):
+            if not self._move(T_hold, T_hold, cfg.control_dt, compensate=True):
+                return unstable("hold")
+            touched = self._pad_touch()
+            steps += 1
+            if target in touched:
+                held_steps += 1
+                ever_held_target = True
+        trace.phase_end_time["hold"] = float(d.time) - t0
+        trace.sim_time = float(d.time) - t0
+        height = float(d.xipos[self.body_ids[target]][2] - heights0[target])
+        trace.target_final_height = height
+        touched_end = self._pad_touch()
+        lifted = np.array([d.xipos[b][2] for b in self.body_ids]) - heights0 >= cfg.success_height
+        if height >= cfg.success_height and target in (touched_end | self._any_gripper_touch()):
+            trace.outcome = Outcome.SUCCESS
+        elif (closed_on_other and not trace.closed_on_target) or any(
+                lifted[k] for k in range(len(lifted)) if k != target):
+            trace.outcome, trace.detail = Outcome.WRONG_OBJECT, f"held {sorted(touched_end - {target})}"
+        elif ever_held_target:
+            trace.outcome = Outcome.SLIPPED
+            trace.detail = f"target {float(m_to_mm(height)):.0f} mm above rest at the end, held {held_steps}/{steps} hold steps"
+        else:
+            trace.outcome = Outcome.MISSED
+            trace.detail = f"closed to {float(m_to_mm(trace.opening_after_close)):.0f} mm on nothing"
+        return trace

@@ -1,0 +1,100 @@
+"""Do two benchmark output folders hold the same episodes? Compares ``records.jsonl`` record by
+record (matched by ``key``) on every field but the timing fields (``benchmark.grid.TIMING_FIELDS``),
+``summary.json`` on every value not named for a time, and every other file byte for byte except
+``report.md`` and the plots (which show timings); exits 1 on any difference, printing the first few.
+
+    python scripts/compare_runs.py runs/before runs/after
+
+Each argument is a ``t6d bench`` folder or a folder of them (compared by their relative paths);
+a ``t6d bench export`` folder (no records) is compared file by file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+from benchmark.grid import TIMING_FIELDS
+
+RECORDS = "records.jsonl"
+SUMMARY = "summary.json"
+# Outputs that show timings or are drawn from them: not part of the equality.
+SKIPPED = {"report.md", SUMMARY}
+
+
+def _records(path: Path) -> dict[str, dict]:
+    out = {}
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            if line.strip():
+                r = json.loads(line)
+                out[r["key"]] = {k: v for k, v in r.items() if k not in TIMING_FIELDS}
+    return out
+
+
+def _without_times(value):
+    """``value`` (a parsed summary) without the entries whose key names a time."""
+    if isinstance(value, dict):
+        return {k: _without_times(v) for k, v in value.items() if "time" not in str(k)}
+    if isinstance(value, list):
+        return [_without_times(v) for v in value]
+    return value
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def compare(a: Path, b: Path) -> list[str]:
+    """The differences between folders ``a`` and ``b`` (empty when they hold the same episodes)."""
+    problems = []
+    files_a = {p.relative_to(a) for p in a.rglob("*") if p.is_file()}
+    files_b = {p.relative_to(b) for p in b.rglob("*") if p.is_file()}
+    for rel in sorted(files_a ^ files_b):
+        if rel.name not in SKIPPED and rel.suffix != ".png" and rel.suffix != ".log":
+            problems.append(f"{rel}: only in {a if rel in files_a else b}")
+    for rel in sorted(files_a & files_b):
+        if rel.name == RECORDS:
+            ra, rb = _records(a / rel), _records(b / rel)
+            for key in sorted(set(ra) ^ set(rb)):
+                problems.append(f"{rel}: episode {key!r} only in {a if key in ra else b}")
+            for key in sorted(set(ra) & set(rb)):
+                fields = sorted(f for f in set(ra[key]) | set(rb[key]) if ra[key].get(f) != rb[key].get(f))
+                if fields:
+                    problems.append(f"{rel}: {key!r} differs in {fields}: "
+                                    + "; ".join(f"{f} {ra[key].get(f)!r} vs {rb[key].get(f)!r}" for f in fields[:3]))
+        elif rel.name == SUMMARY:
+            sa, sb = (_without_times(json.loads((d / rel).read_text())) for d in (a, b))
+            if sa != sb:
+                problems.append(f"{rel}: the summaries differ (beyond their times)")
+        elif rel.name not in SKIPPED and rel.suffix not in (".png", ".log") and _digest(a / rel) != _digest(b / rel):
+            problems.append(f"{rel}: the bytes differ")
+    return problems
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("a", type=Path)
+    parser.add_argument("b", type=Path)
+    parser.add_argument("--show", type=int, default=20, help="differences printed at most")
+    args = parser.parse_args(argv)
+    for folder in (args.a, args.b):
+        if not folder.is_dir():
+            print(f"compare_runs: {folder} is not a folder", file=sys.stderr)
+            return 2
+    problems = compare(args.a, args.b)
+    n_records = sum(len(_records(p)) for p in args.a.rglob(RECORDS))
+    for line in problems[: args.show]:
+        print(line)
+    if problems:
+        print(f"{len(problems)} differences ({n_records} records in {args.a})")
+        return 1
+    print(f"the same: {n_records} records (all fields but {', '.join(TIMING_FIELDS)}) and every other file")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,115 @@
+"""Make the shipped T6D-Direct checkpoint from a training run, and measure what shipping costs.
+
+1. Scores the trained float32 model (``<run>/model.safetensors``) on the held-out split, next to
+   the mean-pose baseline (the training set's mean pose per class, given the ground-truth
+   detections) and, optionally, a previous model (e.g. the cpu3 run), all on the same images.
+2. Writes the weights in float16 (half the size; the package limit is 25 MB), reloads them and
+   scores them again: the fp16 / fp32 difference of every metric, per object, is printed (the
+   baseline of this comparison is the fp32 model). Refuses to ship when one moves > 0.5 points.
+3. Writes ``t6d/weights/<name>.safetensors`` and the card data ``<name>.json`` (objects, how the
+   data and the model were made, the measured table, and ``score_threshold``: the class
+   probability that keeps a detection of the right class for 90 % of the held-out objects, which
+   ``t6d bench --estimator t6d`` uses for this checkpoint unless ``--score-threshold`` is given). ``MODEL_CARD.md`` is written by hand from it.
+
+    T6D_MODELS_DIR=../shared/ycb python scripts/ship_checkpoint.py --run runs/bench5/train \\
+        --data runs/bench5/data --split test [--compare runs/cpu3/train/model.safetensors]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from sim.objects import ObjectLibrary
+from t6d.baseline import MeanPoseBaseline
+from t6d.checkpoint import load_model, save_model
+from t6d.dataset import BopPoseDataset
+from t6d.evaluate import evaluate_model, ground_truth, predict_dataset, recall_score_threshold, summarise
+from t6d.pose_table import table_to_markdown
+from t6d.shipped import SHIPPED_NAME, WEIGHTS_DIR
+
+METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d")
+# The benchmark's default threshold for the shipped model keeps a detection of the right class for
+# this fraction of held-out objects. (95 % gave 0.001 for a confident model whose last 5 % are
+# misclassified: a junk pose instead of no detection.)
+RECALL = 0.90
+
+
+def _rows(rows) -> dict:
+    return {r.name: {m: 100 * getattr(r, m) for m in METRICS} for r in rows}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--run", required=True, help="training run folder (model.safetensors, train_config.json)")
+    p.add_argument("--data", required=True, help="the BOP dataset root it was trained on")
+    p.add_argument("--split", default="test", help="held-out split")
+    p.add_argument("--compare", help="another checkpoint to score on the same images")
+    p.add_argument("--name", default=SHIPPED_NAME)
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--card", default="{}", help="JSON object merged into the card (commands, seeds, times)")
+    args = p.parse_args()
+    torch.set_num_threads(args.threads)
+    run, data = Path(args.run), Path(args.data)
+    train_config = json.loads((run / "train_config.json").read_text())
+    obj_ids = tuple(train_config["obj_ids"])
+    fp32 = load_model(run / "model.safetensors").eval()
+    test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(fp32.config.input_size))
+    models = ObjectLibrary.load(data)
+    points = {o.obj_id: o.points for o in models}
+    diameters = {o.obj_id: o.diameter for o in models}
+    thr = train_config.get("score_threshold", 0.1)
+
+    t0 = time.perf_counter()
+    res32 = evaluate_model(fp32, test, points, diameters, thr)
+    bench_thr = recall_score_threshold(ground_truth(test), predict_dataset(fp32, test, 0.0)[0], recall=RECALL)
+    print(f"score threshold keeping a detection of the right class for {RECALL:.0%} of held-out objects: {bench_thr}")
+    print(f"fp32 model, {len(test)} held-out images ({time.perf_counter() - t0:.0f} s):\n"
+          + table_to_markdown(res32.rows))
+    with tempfile.TemporaryDirectory() as tmp:
+        half_path = save_model(fp32, Path(tmp) / "half.safetensors", dtype=torch.float16)
+        size_mb = half_path.stat().st_size / 2**20
+        fp16 = load_model(half_path).eval()
+        res16 = evaluate_model(fp16, test, points, diameters, thr)
+        a, b = _rows(res32.rows), _rows(res16.rows)
+        worst = max(abs(b[k][m] - a[k][m]) for k in a for m in METRICS)
+        print(f"\nfp16 weights: {size_mb:.1f} MB; largest metric change vs fp32 (baseline): {worst:.2f} points")
+        if worst > 0.5:
+            raise SystemExit("fp16 changes a metric by more than 0.5 points: not shipped")
+        if size_mb > 25:
+            raise SystemExit(f"{size_mb:.1f} MB > 25 MB: not shipped")
+        WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
+        target = WEIGHTS_DIR / f"{args.name}.safetensors"
+        target.write_bytes(half_path.read_bytes())
+
+    train_set = BopPoseDataset(data, train_config["train_split"], obj_ids, train_config["min_visib_fract"])
+    baseline = MeanPoseBaseline.fit(ground_truth(train_set))
+    gts = ground_truth(test)
+    _, base_rows = summarise(gts, baseline.estimates(gts), points, diameters)
+    print("\nMean-pose baseline (ground-truth detections), same images:\n" + table_to_markdown(base_rows))
+    tables = {"fp32": a, "fp16": b, "baseline": _rows(base_rows)}
+    if args.compare:
+        other = load_model(args.compare).eval()
+        other_test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(other.config.input_size))
+        res_o = evaluate_model(other, other_test, points, diameters, thr)
+        print(f"\n{args.compare}, same images:\n" + table_to_markdown(res_o.rows))
+        tables["compare"] = _rows(res_o.rows)
+    card = {
+        "name": args.name, "objects": {str(i): models.by_id(i).name for i in obj_ids},
+        "input_size": list(fp32.config.input_size), "weights_dtype": "float16", "size_mb": round(size_mb, 2),
+        "held_out": {"data": str(data), "split": args.split, "images": len(test), "score_threshold": thr},
+        "score_threshold": bench_thr, "score_threshold_rule": f"keeps the right class for {RECALL:.0%} of held-out objects",
+        "seconds_per_image": res32.seconds_per_image, "tables": tables, "train_config": train_config,
+        **json.loads(args.card),
+    }
+    (WEIGHTS_DIR / f"{args.name}.json").write_text(json.dumps(card, indent=1, default=list) + "\n")
+    print(f"\nshipped {target} ({size_mb:.1f} MB) and {WEIGHTS_DIR / (args.name + '.json')}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+"""The one interface of everything that produces poses: :class:`Estimator`.
+
+``estimate(rgb, depth, K) -> list[Detection]``: poses ``T_cam_obj`` in the OpenCV camera frame
+(x right, y down, z forward), metres; ``Detection.R`` / ``.t`` give the (R, t) pair.
+
+Ground truth reaches the oracles through an explicit call, never through an import of the
+simulator: whoever renders the image (an environment, a dataset reader) calls
+``estimator.set_ground_truth(detections)`` with the frame's true poses before ``estimate``.
+Every estimator accepts it (learned ones ignore it; ``uses_ground_truth`` says which read it),
+so callers need no type tests. ``reset(seed)`` reseeds the random ones.
+
+Implementations import this module; the factory (:mod:`t6d.estimators.factory`) imports them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from sim.pose import Pose
+from t6d.detection import Detection
+
+GroundTruth = Sequence[Detection]
+
+
+def check_inputs(rgb: np.ndarray, depth: np.ndarray | None, K: np.ndarray) -> None:
+    """Raises ``ValueError`` unless ``rgb`` is (H, W, 3), ``depth`` (H, W) or None and ``K`` (3, 3):
+    the shapes every :meth:`Estimator.estimate` receives."""
+    rgb = np.asarray(rgb)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f"rgb must be an (H, W, 3) image, found shape {rgb.shape}")
+    if depth is not None and np.asarray(depth).shape != rgb.shape[:2]:
+        raise ValueError(f"depth must be (H, W) = {rgb.shape[:2]}, found {np.asarray(depth).shape}")
+    if np.asarray(K).shape != (3, 3):
+        raise ValueError(f"K must be (3, 3), found {np.asarray(K).shape}")
+
+
+class Estimator:
+    """Base class. Subclasses implement :meth:`estimate`."""
+
+    uses_ground_truth: bool = False
+    # The time the estimator reports for its last frame [s] (a replayed CSV's time column), or None.
+    reported_time: float | None = None
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reseed any randomness (called once per episode)."""
+
+    def set_ground_truth(self, ground_truth: GroundTruth) -> None:
+        """The true detections of the image about to be estimated (ignored by default)."""
+
+    def set_reference_grasp(self, obj_id: int, T_obj_grasp: Pose | None) -> None:
+        """The grasp the harness plans from ``obj_id``'s *true* pose, in that object's frame
+        (pinch frame: x = closing axis, z = approach axis, origin between the pads; None when
+        no grasp is feasible). Ignored by default: only ground-truth estimators are given it
+        (the task env calls it when ``uses_ground_truth``), and only
+        :class:`StructuredNoiseEstimator`'s grasp-axis families read it."""
+
+    def set_frame_id(self, scene_id: int, im_id: int) -> None:
+        """The BOP ids of the images about to be estimated (ignored by default; a replay of a
+        results CSV, :class:`t6d.estimators.bop_replay.BopReplayEstimator`, looks its poses up by them).
+        The benchmark calls it once per episode with scene_id = obj_id, im_id = seed."""
+
+    def estimate(self, rgb: np.ndarray, depth: np.ndarray | None, K: np.ndarray) -> list[Detection]:
+        """Detections in one image.
+
+        Args:
+            rgb: (H, W, 3) uint8 image.
+            depth: (H, W) float32 depth [m] along the optical axis, or None.
+            K: (3, 3) float64 intrinsics [px].
+        Returns:
+            One Detection per object found, most confident first.
+        """
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release resources (models, threads)."""

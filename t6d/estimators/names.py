@@ -1,0 +1,101 @@
+"""The estimator-name grammar, parsed in this one place (``t6d bench --estimator``,
+:func:`t6d.estimators.make_estimator`, the benchmark's grid):
+
+    name    := base [ "+depth" | "+depth_box" ]
+    base    := "oracle" | "noisy" | "structured" | "t6d"        (built-in)
+             | "bop:" PATH                                   (a replayed BOP19 results CSV)
+             | "remote:" URL                                 (an estimator served by ``t6d serve``)
+             | "package.module:factory" | a registered name   (a plug-in, :mod:`t6d.estimators.plugins`)
+
+and the grammar of plug-in arguments (``--estimator-arg key=value``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from t6d.estimators.plugins import ENTRY_POINT_GROUP, is_plugin_spec, registered_estimators
+
+BUILTIN_NAMES = ("oracle", "noisy", "structured", "t6d")
+SOURCE_KINDS = ("plugin", "bop", "remote")  # estimators named by a source: an import path, a CSV, an address
+REFINE_SUFFIXES = {"+depth": True, "+depth_box": False}  # suffix -> DepthRefiner(use_estimate_pose=...)
+
+
+def split_refine(name: str) -> tuple[str, str]:
+    """``"t6d+depth"`` -> ``("t6d", "depth")``; a name without a refiner suffix -> ``(name, "")``.
+    The one parser of estimator names' refiner suffixes (:data:`REFINE_SUFFIXES`)."""
+    for suffix in REFINE_SUFFIXES:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            return name[: -len(suffix)], suffix[1:]
+    return name, ""
+
+
+@dataclass(frozen=True)
+class EstimatorName:
+    """A parsed estimator name. ``kind``: one of :data:`BUILTIN_NAMES` or :data:`SOURCE_KINDS`;
+    ``source``: the plug-in spec, CSV path or server URL ("" for a built-in); ``refine``: "",
+    "depth" or "depth_box" (:data:`REFINE_SUFFIXES`)."""
+
+    kind: str
+    source: str = ""
+    refine: str = ""
+
+    @property
+    def base(self) -> str:
+        """The name without its refiner suffix (``bop:PATH``, ``pkg.mod:factory``, ``t6d``)."""
+        if self.kind == "plugin":
+            return self.source
+        if self.kind in SOURCE_KINDS:
+            return f"{self.kind}:{self.source}"
+        return self.kind
+
+    def __str__(self) -> str:
+        return self.base + (f"+{self.refine}" if self.refine else "")
+
+
+def parse_estimator_name(name: str) -> EstimatorName:
+    """``"bop:r.csv+depth"`` -> ``EstimatorName("bop", "r.csv", "depth")``. Anything not built in
+    and not ``bop:`` / ``remote:`` is a plug-in; :func:`check_known` tells whether it exists."""
+    base, refine = split_refine(str(name).strip())
+    if base in BUILTIN_NAMES:
+        return EstimatorName(base, "", refine)
+    for kind in ("bop", "remote"):
+        if base.startswith(kind + ":"):
+            return EstimatorName(kind, base[len(kind) + 1:], refine)
+    return EstimatorName("plugin", base, refine)
+
+
+def unknown_estimator_message(name: str, builtin=BUILTIN_NAMES) -> str:
+    """The one message for a name that names no estimator (``builtin``: the built-in names
+    the caller offers)."""
+    return (f"unknown estimator {name!r}; valid: {', '.join(builtin)}, a registered plug-in "
+            f"{sorted(registered_estimators())} ({ENTRY_POINT_GROUP}), 'package.module:factory', 'bop:results.csv' "
+            f"or 'remote:tcp://HOST:PORT', each optionally followed by one of {', '.join(REFINE_SUFFIXES)}")
+
+
+def check_known(parsed: EstimatorName, builtin=BUILTIN_NAMES) -> EstimatorName:
+    """``parsed``, or a ``ValueError`` (:func:`unknown_estimator_message`) when it is a plug-in
+    that is neither an import path nor a registered name, or a built-in the caller does not offer."""
+    unknown = (parsed.kind == "plugin" and not is_plugin_spec(parsed.source)
+               and parsed.source not in registered_estimators())
+    if unknown or (parsed.kind in BUILTIN_NAMES and parsed.kind not in builtin):
+        raise ValueError(unknown_estimator_message(str(parsed), builtin))
+    return parsed
+
+
+def parse_estimator_args(pairs) -> dict:
+    """``["k=v", ...]`` (``--estimator-arg``) -> keyword arguments: a value that reads as a Python
+    literal (``3``, ``0.5``, ``True``, ``None``, ``'x'``, ``[1, 2]``) becomes it, any other stays a
+    string. Raises ``ValueError`` for an item without ``=`` or with an empty key."""
+    import ast
+
+    out = {}
+    for pair in pairs:
+        key, sep, value = str(pair).partition("=")
+        if not sep or not key.strip().isidentifier():
+            raise ValueError(f"an estimator argument is key=value with key an identifier, found {pair!r}")
+        try:
+            out[key.strip()] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            out[key.strip()] = value
+    return out
