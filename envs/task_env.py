@@ -15,7 +15,8 @@ from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
 from t6d.detection import Detection, select_target_detection
-from t6d.estimators import Estimator, make_estimator
+from t6d.estimators import (Estimator, NoisyOracleEstimator, OracleEstimator, StructuredNoiseEstimator,
+                            make_estimator)
 from t6d.metrics import rotation_error_deg
 
 ATTEMPT = 0  # the only action when the env holds its own estimator
@@ -282,16 +283,12 @@ def reads_images(estimator) -> bool:
     ``StructuredNoiseEstimator`` -- these exact classes: a subclass may override ``estimate`` --
     are known not to (they check the arrays' shapes and return the ground truth they were
     given, perturbed by their own seeded generator)."""
-    from t6d import estimators as E
-
     if estimator is None:
         return True
     flag = getattr(estimator, "reads_images", None)
     if flag is not None:
         return bool(flag)
-    blind = tuple(getattr(E, name) for name in ("OracleEstimator", "NoisyOracleEstimator",
-                                                "StructuredNoiseEstimator") if hasattr(E, name))
-    return type(estimator) not in blind
+    return type(estimator) not in (OracleEstimator, NoisyOracleEstimator, StructuredNoiseEstimator)
 
 
 ACTION_KEYS = ("detected", "R_cam_obj", "t_cam_obj")
