@@ -14,8 +14,10 @@ depend on the estimator. Layout (``sim.bop``'s, split ``test``)::
     OUT/test/<obj_id:06d>/depth_exact/<seed:06d>.npy   (float32 [m], bit-identical; not BOP)
     OUT/test/<obj_id:06d>/scene_camera.json, scene_gt.json, scene_gt_info.json, mask/, mask_visib/
 
-The images are the frame the estimator sees at the start of the episode (``reset``), with the
-run's depth noise. A replay is open loop: one frame per episode; closed loop needs a live
+The images are the frame an image-reading estimator receives at the start of the episode
+(``reset``), with the run's depth noise, whatever the estimator the export's env holds: it is
+rendered by a full (not lean) env, whose RGB and depth are those of the benchmark's lean env
+for such an estimator. A replay is open loop: one frame per episode; closed loop needs a live
 estimator (a plug-in, or ``t6d serve`` and ``remote:tcp://...``).
 """
 
@@ -40,8 +42,11 @@ def export_episodes(out: str | Path, obj_ids: list[int], seeds: list[int], model
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     worker.init_worker(models_dir, "cpu", 1, robot, resolve_gripper(gripper).kind)
-    library = worker._library()
-    env = worker._env(depth_noise)
+    library = worker.library()
+    # Not the benchmark's lean env: that one renders no images for the oracle it holds. The full
+    # render is the frame an image-reading estimator receives in the episode, bit for bit
+    # (tests/test_bench_export.py), with the full silhouettes BOP's mask/ and gt_info need.
+    env = worker.task_env(depth_noise, lean=False)
     task = env.unwrapped
     targets = []
     for obj_id in obj_ids:

@@ -206,8 +206,13 @@ def write_report(records: list[dict], out: str | Path) -> dict:
     ``summary.json`` is ``{"estimators": {label: summarise(...)[label]}, "study": ...}``: with at
     least :data:`STUDY_MIN_ESTIMATORS` estimators, ``study`` holds ``benchmark.study.summary``'s
     per-object tolerances, logistic fits and rank correlation of the pose metrics with grasp
-    success (also appended to report.md, with its plots), else None."""
+    success (also appended to report.md, with its plots), else None.
+
+    The records are read in the order of their keys, not of ``records.jsonl`` (the order in which
+    parallel workers finished): the fits and bootstraps sum in that order, so a rerun of the
+    same grid gives the same summary to the last bit."""
     out = Path(out)
+    records = sorted(records, key=lambda r: r["key"])
     summary = summarise(records)
     study = None
     text = markdown_report(records, summary)

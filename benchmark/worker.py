@@ -34,7 +34,9 @@ def init_worker(models_dir: str | None = None, device: str = "cpu", torch_thread
         pass
 
 
-def _library():
+def library():
+    """The worker's object library (``models_dir`` of :func:`init_worker`, else
+    ``$T6D_MODELS_DIR`` or the stand-ins), loaded once."""
     if "library" not in _WORKER:
         from sim.objects import ObjectLibrary
 
@@ -43,11 +45,13 @@ def _library():
     return _WORKER["library"]
 
 
-def _env(depth_noise: str = "off"):
-    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label) and the worker's
-    ``lean`` setting, built once."""
+def task_env(depth_noise: str = "off", lean: bool | None = None):
+    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label), built once per
+    (depth noise, lean). ``lean``: ``envs.world.WorldConfig.lean`` (None: the worker's setting,
+    the benchmark's True). A lean env renders no images for an image-blind estimator (the
+    oracles); ``lean=False`` renders every frame in full (what ``benchmark.export`` writes)."""
     envs_by_noise = _WORKER.setdefault("envs", {})
-    lean = bool(_WORKER.get("lean", True))
+    lean = bool(_WORKER.get("lean", True)) if lean is None else bool(lean)
     key = (depth_noise, lean)
     if key not in envs_by_noise:
         import gymnasium
@@ -59,7 +63,7 @@ def _env(depth_noise: str = "off"):
 
         config = WorldConfig(robot=_WORKER.get("robot", "2f85"), gripper=_WORKER.get("gripper", "auto"),
                              depth_noise=parse_depth_noise(depth_noise), lean=lean)
-        envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v0", library=_library(), estimator="oracle",
+        envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v0", library=library(), estimator="oracle",
                                             config=config)
     return envs_by_noise[key]
 
@@ -69,7 +73,7 @@ def _estimator(spec: EstimatorSpec):
     if spec not in cache:
         from t6d.estimators import make_estimator, parse_estimator_args
 
-        kwargs: dict = {"library": _library()}
+        kwargs: dict = {"library": library()}
         if spec.kind == "noisy" and spec.family:
             kwargs.update(family=spec.family, level=spec.level)
         elif spec.kind == "noisy":
@@ -129,12 +133,12 @@ def run_episode(spec: EpisodeSpec) -> dict:
 
     if not _WORKER:
         init_worker()
-    env = _env(spec.depth_noise)
+    env = task_env(spec.depth_noise)
     task = env.unwrapped
     inner = _estimator(spec.estimator)
     inner.set_frame_id(spec.obj_id, spec.seed)
     task.estimator = timed = _TimedEstimator(inner)
-    obj = _library().by_id(spec.obj_id)
+    obj = library().by_id(spec.obj_id)
     ident = dict(label=spec.estimator.label, robot=_WORKER.get("robot", "2f85"), gripper=task.world.gripper.label,
                  obj=obj)
     start = time.perf_counter()
@@ -151,7 +155,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
 
 def available_objects(models_dir: str | None = None) -> list[int]:
     init_worker(models_dir)
-    return _library().obj_ids
+    return library().obj_ids
 
 
 def ray_episode(models_dir: str | None, device: str, robot: str, gripper: str, spec: EpisodeSpec) -> dict:

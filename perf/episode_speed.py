@@ -117,14 +117,14 @@ def main(argv=None) -> int:
 
     found = resolve_gripper(args.gripper)
     benchmark.init_worker(os.environ.get("T6D_MODELS_DIR"), gripper=found.kind)
-    library = benchmark._library()
+    library = benchmark.library()
     obj_ids = library.select(args.objects)
     specs = [EpisodeSpec(EstimatorSpec("oracle"), int(o), s, args.depth_noise) for o in obj_ids
              for s in range(args.seeds)]
 
     def use(path: str):
         benchmark._WORKER["lean"] = path == "lean"
-        return benchmark._env(args.depth_noise).unwrapped
+        return benchmark.task_env(args.depth_noise).unwrapped
 
     worlds = {path: use(path).world for path in PATHS}
     for w in worlds.values():  # room for every object: none is recomputed while timing

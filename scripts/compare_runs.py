@@ -1,6 +1,7 @@
 """Do two benchmark output folders hold the same episodes? Compares ``records.jsonl`` record by
 record (matched by ``key``) on every field but the timing fields (``benchmark.grid.TIMING_FIELDS``),
-``summary.json`` on every value not named for a time, and every other file byte for byte except
+``summary.json`` on every value not named for a time (floats to 1e-9 relative), and every other
+file byte for byte except
 ``report.md`` and the plots (which show timings); exits 1 on any difference, printing the first few.
 
     python scripts/compare_runs.py runs/before runs/after
@@ -14,6 +15,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -44,6 +46,19 @@ def _without_times(value):
     return value
 
 
+def _same_summary(a, b, path: str = "") -> list[str]:
+    """Where two summaries differ: equal, floats to 1e-9 relative (a report written before the
+    records were sorted by key summed its fits in the order workers finished: ~1e-11 apart)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return [] if math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) else [f"{path}: {a!r} vs {b!r}"]
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = [f"{path}/{k}: only in one" for k in sorted(set(a) ^ set(b))]
+        return out + [d for k in sorted(set(a) & set(b)) for d in _same_summary(a[k], b[k], f"{path}/{k}")]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        return [d for i, (u, v) in enumerate(zip(a, b)) for d in _same_summary(u, v, f"{path}[{i}]")]
+    return [] if a == b else [f"{path}: {a!r} vs {b!r}"]
+
+
 def _digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
@@ -68,8 +83,7 @@ def compare(a: Path, b: Path) -> list[str]:
                                     + "; ".join(f"{f} {ra[key].get(f)!r} vs {rb[key].get(f)!r}" for f in fields[:3]))
         elif rel.name == SUMMARY:
             sa, sb = (_without_times(json.loads((d / rel).read_text())) for d in (a, b))
-            if sa != sb:
-                problems.append(f"{rel}: the summaries differ (beyond their times)")
+            problems += [f"{rel}{d}" for d in _same_summary(sa, sb)]
         elif rel.name not in SKIPPED and rel.suffix not in (".png", ".log") and _digest(a / rel) != _digest(b / rel):
             problems.append(f"{rel}: the bytes differ")
     return problems

@@ -13,6 +13,7 @@ from benchmark.grid import BENCH_SEED_LIMIT, EstimatorSpec, build_grid
 from sim.bop import BopDataset
 from sim.depth_noise import KINECT, add_depth_noise, axial_sigma
 from cli.main import main
+from image_checks import assert_real_depth, assert_real_rgb
 
 def test_dataset_seeds_never_meet_benchmark_seeds():
     seeds = {dataset_episode_seed(s, i) for s in (0, 1, 7) for i in (0, 1, 5000)}
@@ -41,6 +42,8 @@ def test_bench_mode_scene_is_the_benchmark_episode(tmp_path, monkeypatch):
             obs, info = env.reset(seed=seed)  # no options: the env draws the target as the generator did
             assert info["target_obj_id"] == sim_info["target_obj_id"]
             image = ds.image(scene_id, 0)
+            assert_real_rgb(image.rgb())
+            assert_real_depth(image.depth())
             np.testing.assert_array_equal(image.rgb(), obs["rgb"])  # the same image, bit for bit
             frame = env.unwrapped._frame
             gt_target = [g for g in image.objects if g.obj_id == info["target_obj_id"]][0]

@@ -6,15 +6,18 @@ import cv2
 import numpy as np
 import pytest
 
+from envs.outcome import OUTCOMES
+from image_checks import assert_real_depth, assert_real_rgb
 from sim.bop import BopDataset
 from t6d.pose_table import PoseEstimate, save_bop_results
 
+
 def graspable_obj_id() -> int:
     """An object the scripted grasp lifts (the stand-in tomato soup can; else the first)."""
-    from benchmark.worker import _library, available_objects
+    from benchmark.worker import available_objects, library
 
     ids = available_objects()
-    return next((i for i in ids if "tomato_soup" in _library().by_id(i).name), ids[0])
+    return next((i for i in ids if "tomato_soup" in library().by_id(i).name), ids[0])
 
 
 
@@ -39,28 +42,37 @@ def _bench(tmp_path, estimator, obj_ids, seeds, name, extra=()):
     return [json.loads(line) for line in (out / "records.jsonl").read_text().splitlines()]
 
 
-def test_the_export_is_a_bop_split_of_the_frames_the_estimator_sees(exported):
-    from benchmark import worker as benchmark
-    from benchmark.export import episode_frame
+def test_the_export_is_a_bop_split_of_the_frames_an_image_reading_estimator_receives(exported, tmp_path):
+    """The exported rgb, depth PNG and depth_exact are, bit for bit, what a plug-in that reads
+    images receives in a live benchmark run of the same episodes (the benchmark's lean worker),
+    and they are pictures, not blank buffers (the export once took them from the lean oracle
+    env, which renders none)."""
+    import recording_estimator
 
     out, obj_ids, seeds = exported
     for name in ("camera.json", "test_targets_bop19.json", "models/models_info.json", "export_info.json"):
         assert (out / name).is_file(), name
     targets = json.loads((out / "test_targets_bop19.json").read_text())
     assert {(t["scene_id"], t["im_id"], t["obj_id"]) for t in targets} == {(o, s, o) for o in obj_ids for s in seeds}
+    recording_estimator.FRAMES.clear()
+    records = [r for r in _bench(tmp_path, "recording_estimator:make", obj_ids, seeds, "live") if r["kind"] == "plugin"]
+    assert {r["outcome"] for r in records} <= set(OUTCOMES) and len(records) == len(obj_ids) * len(seeds)
     data = BopDataset(out, "test")
-    env = benchmark._env("kinect")
     for obj_id in obj_ids:
         scene = out / "test" / f"{obj_id:06d}"
         for name in ("scene_camera.json", "scene_gt.json", "scene_gt_info.json"):
             assert (scene / name).is_file()
         for seed in seeds:
-            frame = episode_frame(env, obj_id, seed)
+            rgb, depth, K = recording_estimator.FRAMES[(obj_id, seed)][0]  # the episode's first frame
             image = data.image(obj_id, seed)
-            assert np.array_equal(image.rgb(), frame.rgb)  # bit-identical
-            assert np.array_equal(np.load(scene / "depth_exact" / f"{seed:06d}.npy"), frame.depth)
+            assert_real_rgb(image.rgb())
+            assert np.array_equal(image.rgb(), rgb)  # bit-identical
+            exact = np.load(scene / "depth_exact" / f"{seed:06d}.npy")
+            assert_real_depth(exact)
+            assert np.array_equal(exact, depth)
             png = cv2.imread(str(image.depth_path), cv2.IMREAD_ANYDEPTH)
-            assert np.array_equal(png, np.round(frame.depth.astype(np.float64) * 1e4).astype(np.uint16))
+            assert np.array_equal(png, np.round(depth.astype(np.float64) * 1e4).astype(np.uint16))
+            np.testing.assert_array_equal(image.K, K)
             assert obj_id in {o.obj_id for o in image.objects}
 
 

@@ -53,7 +53,7 @@ def test_an_episode_whose_estimator_raises_is_recorded_as_estimator_error(monkey
             raise ConnectionError("the estimator is gone")
 
     benchmark.init_worker()
-    obj_id = benchmark._library().obj_ids[0]
+    obj_id = benchmark.library().obj_ids[0]
     spec = EpisodeSpec(EstimatorSpec("oracle"), obj_id, 0)
     monkeypatch.setattr(benchmark, "_estimator", lambda s: Broken())
     record = benchmark.run_episode(spec)

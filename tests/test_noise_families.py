@@ -145,7 +145,7 @@ def test_every_record_carries_the_split():
     from benchmark import worker as benchmark
 
     benchmark.init_worker()
-    obj_id = benchmark._library().obj_ids[0]
+    obj_id = benchmark.library().obj_ids[0]
     oracle = benchmark.run_episode(EpisodeSpec(EstimatorSpec("oracle"), obj_id, 0))
     ray = benchmark.run_episode(EpisodeSpec(EstimatorSpec("noisy", family="ray", level=8.0), obj_id, 0))
     assert oracle["trans_ray_mm"] == 0.0 and oracle["pad_err_mm"] in (0.0, None)

@@ -34,12 +34,31 @@ def make():
 '''
 
 
+# Served: refuses (an estimator error in the records) any frame that is not a picture.
+PICKY = '''
+import numpy as np
+from t6d.estimators import NoisyOracleEstimator
+
+class RefusesBlankFrames(NoisyOracleEstimator):
+    name = "refuses_blank_frames"
+
+    def estimate(self, rgb, depth, K):
+        rgb, depth = np.asarray(rgb), np.asarray(depth)
+        if rgb.max() < 60 or rgb.std() < 8 or (depth > 0).mean() < 0.5:
+            raise ValueError(f"a blank frame: rgb max {rgb.max()}, depth {100 * (depth > 0).mean():.0f} % valid")
+        return super().estimate(rgb, depth, K)
+
+def make():
+    return RefusesBlankFrames()
+'''
+
+
 def graspable_obj_id() -> int:
     """An object the scripted grasp lifts (the stand-in tomato soup can; else the first)."""
-    from benchmark.worker import _library, available_objects
+    from benchmark.worker import available_objects, library
 
     ids = available_objects()
-    return next((i for i in ids if "tomato_soup" in _library().by_id(i).name), ids[0])
+    return next((i for i in ids if "tomato_soup" in library().by_id(i).name), ids[0])
 
 
 def start_server(*args, pythonpath=None):
@@ -139,12 +158,12 @@ def test_a_served_estimator_drives_the_closed_loop_as_the_local_one(servers):
     import gymnasium
 
     import envs  # noqa: F401
-    from benchmark.worker import _library, init_worker
+    from benchmark.worker import init_worker, library
     from t6d.estimators import NoisyOracleEstimator
 
     _, endpoint = servers("--estimator", "noisy", "--estimator-arg", "translation_sigma_mm=5")
     init_worker()
-    lib = _library()
+    lib = library()
     class Counting(NoisyOracleEstimator):
         calls = 0
 
@@ -163,6 +182,14 @@ def test_a_served_estimator_drives_the_closed_loop_as_the_local_one(servers):
     assert local.calls > 1  # closed loop: estimated again during the approach
     keys = ("outcome", "errors", "n_replans", "sim_time", "target_final_height")
     assert {k: infos[0][k] for k in keys} == {k: infos[1][k] for k in keys}
+
+
+def test_a_served_estimator_receives_real_frames_in_the_lean_benchmark(servers, tmp_path):
+    (tmp_path / "picky_t6d_plugin.py").write_text(PICKY)
+    _, endpoint = servers("--estimator", "picky_t6d_plugin:make", pythonpath=tmp_path)
+    records, _ = _bench(tmp_path, f"remote:{endpoint}", "b", [graspable_obj_id()], seeds=2)
+    served = [r for r in records if r["kind"] == "remote"]
+    assert len(served) == 2 and all(r["outcome"] != "estimator_error" for r in served), [r["detail"] for r in served]
 
 
 def test_a_killed_server_gives_estimator_error_records_and_a_finished_run(servers, tmp_path):
