@@ -167,3 +167,41 @@ def test_rows_of_images_outside_the_grid_are_reported(tmp_path):
     assert est.rows_outside({(1, 0)}) == [3]
     est.set_frame_id(2, 0)
     assert est.estimate(np.zeros((4, 4, 3), np.uint8), None, np.eye(3)) == [] and est.reported_time is None
+
+
+ROUND_TRIP_FIELDS = ("outcome", "success", "score", "n_feasible_grasps", "sim_time", "detail")
+ROUND_TRIP_ERRORS = ("add", "adds", "add_s", "rot_err_deg", "trans_err_mm", "trans_ray_mm", "trans_lateral_mm")
+
+
+def test_t6d_eval_of_the_export_replays_as_the_live_network(exported, tmp_path):
+    """export -> ``t6d eval --bop19-targets`` (a results CSV) -> ``t6d bench --estimator bop:CSV``
+    gives the live ``t6d`` run's poses and outcomes on the same grid: the exported frames are
+    the network's input, and eval and the estimator prepare them alike. (A tiny random network:
+    the equality, not its accuracy, is the point; the shipped checkpoint's run is in the docs.)"""
+    import torch
+
+    from cli.main import main
+    from t6d.checkpoint import save_model
+    from t6d.models import build_model
+    from tests.model_helpers import tiny_config
+
+    out, obj_ids, seeds = exported
+    torch.manual_seed(0)
+    model = build_model(tiny_config(num_classes=len(obj_ids), obj_ids=tuple(obj_ids), input_size=(120, 160)))
+    checkpoint = save_model(model.eval(), tmp_path / "tiny.safetensors")
+    threshold = "0.2"  # some queries above it and some below: the threshold must be the same on both sides
+    assert main(["eval", "--checkpoint", str(checkpoint), "--data", str(out), "--bop19-targets",
+                 "--score-threshold", threshold, "--threads", "1", "--out", str(tmp_path / "eval")]) == 0
+    csv = tmp_path / "eval" / f"t6d-direct_{out.name}-test.csv"
+    live = _bench(tmp_path, "t6d", obj_ids, seeds, "live_t6d", ["--checkpoint", str(checkpoint),
+                                                                 "--score-threshold", threshold])
+    replay = _bench(tmp_path, f"bop:{csv}", obj_ids, seeds, "replay_t6d")
+    want = {(r["obj_id"], r["seed"]): r for r in live if r["kind"] == "t6d"}
+    got = {(r["obj_id"], r["seed"]): r for r in replay if r["kind"] == "bop"}
+    assert set(got) == set(want) and len(got) == len(obj_ids) * len(seeds)
+    assert any(r["outcome"] != "no_detection" for r in want.values())  # poses were compared, not only absences
+    for key, w in want.items():
+        g = got[key]
+        assert {f: g[f] for f in ROUND_TRIP_FIELDS} == {f: w[f] for f in ROUND_TRIP_FIELDS}, key
+        for f in ROUND_TRIP_ERRORS:  # t went through [mm] in the CSV: equal to round-off
+            assert (g[f] is None) == (w[f] is None) and (g[f] is None or abs(g[f] - w[f]) <= 1e-6 * (1 + abs(w[f]))), (key, f)
