@@ -73,15 +73,20 @@ def test_a_scripted_low_level_grasp_earns_the_reward(standin_library, fast_world
     waypoints = [(t[0] - 0.1 * a_dir, -1, 25), (t[0], -1, 20), (t[0], 1, 20),
                  (t[0] + np.array([0, 0, 0.15]), 1, 40)]
     rewards = []
+    # The controller integrates its own command from the reset's observed grasp frame, by the
+    # documented action semantics (t += a[:3] * max_translation, R = exp(a[3:6] * max_rotation) R):
+    # the env's private command is not read.
+    qw, qx, qy, qz = obs["gripper_pose"][3:]
+    T = Pose(Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), obs["gripper_pose"][:3])
     for target, grip, n in waypoints:
         for _ in range(n):
-            qw, qx, qy, qz = obs["gripper_pose"][3:]  # what a policy sees: the grasp frame in the world
-            T = Pose(Rotation.from_quat([qx, qy, qz, qw]).as_matrix(), obs["gripper_pose"][:3])
             a = np.zeros(7, np.float32)
             a[:3] = np.clip((target - T.t) / u.max_translation, -1, 1)
             a[3:6] = np.clip(Rotation.from_matrix(R[0] @ T.R.T).as_rotvec() / u.max_rotation, -1, 1)
             a[6] = grip
             obs, r, terminated, truncated, info = env.step(a)
+            a64 = np.clip(a.astype(np.float64), -1.0, 1.0)
+            T = Pose(Rotation.from_rotvec(a64[3:6] * u.max_rotation).as_matrix() @ T.R, T.t + a64[:3] * u.max_translation)
             rewards.append(r)
             if terminated:
                 break
