@@ -40,8 +40,14 @@ class ObjectModels:
             raise KeyError(f"object id {obj_id} is not among the model's classes {self.obj_ids}") from None
 
     @classmethod
-    def from_library(cls, objects: Iterable) -> ObjectModels:
-        """From ``sim`` library objects (anything with obj_id, name, points, symmetric)."""
+    def from_library(cls, objects: Iterable, obj_ids: Sequence[int] | None = None) -> ObjectModels:
+        """From ``sim`` library objects (anything with obj_id, name, points, symmetric).
+
+        ``obj_ids``: the class order (label ``i`` is ``obj_ids[i]``, as the model's and the dataset's
+        labels); it must be given whenever that order is not ascending obj_id (the default)."""
         objects = sorted(objects, key=lambda o: o.obj_id)
+        if obj_ids is not None:
+            by_id = {o.obj_id: o for o in objects}
+            objects = [by_id[int(i)] for i in obj_ids]
         return cls([o.obj_id for o in objects], [o.points for o in objects],
                    [o.symmetric for o in objects], [o.name for o in objects])

@@ -251,7 +251,9 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
             raise CheckpointError(f"{config.init_model}: does not fit the model (missing {result.missing_keys[:5]})")
     if config.multi_stage:
         freeze_for_multi_stage(model)
-    criterion = build_criterion(ObjectModels.from_library(library), config.pose_loss, config.pose_cost, config.eos_coef)
+    # Class label i is obj_ids[i] for the model and the dataset: the criterion's registry in that order too.
+    criterion = build_criterion(ObjectModels.from_library(library, obj_ids), config.pose_loss, config.pose_cost,
+                                config.eos_coef)
     return _Run(config, model_config, model.to(device), criterion.to(device), train_set, val_set,
                 {o.obj_id: o.points for o in library}, {o.obj_id: o.diameter for o in library})
 

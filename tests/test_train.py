@@ -121,3 +121,22 @@ def test_two_process_ddp_equals_single_process_with_the_same_global_batch(tiny_b
     m1, m2 = load_model(tmp_path / "single" / "model.safetensors"), load_model(tmp_path / "ddp" / "model.safetensors")
     for (k, p), q in zip(m1.state_dict().items(), m2.state_dict().values()):
         assert torch.allclose(p, q, atol=1e-4), k
+
+
+def test_criterion_model_points_follow_the_class_labels_of_an_unsorted_object_list(tiny_bop_dataset):
+    """Class label i is ``obj_ids[i]`` for the dataset and the model; the criterion must pair label i with
+    that object's model points and symmetry flag too (it sorted them by obj_id, so with ``--objects 6,1,3``
+    the rotation and point-matching losses of every object were computed on another object's points)."""
+    from sim.objects import ObjectLibrary
+    from t6d.train import setup
+
+    root, _ = tiny_bop_dataset
+    obj_ids = (TINY_BOP_OBJ_IDS[2], TINY_BOP_OBJ_IDS[0], TINY_BOP_OBJ_IDS[1])  # not sorted
+    run = setup(tiny_train_config(root, obj_ids=obj_ids), torch.device("cpu"))
+    library = ObjectLibrary.load(root)
+    assert run.model_config.obj_ids == obj_ids
+    assert run.train_set.obj_ids == obj_ids
+    for label, obj_id in enumerate(obj_ids):
+        obj = library.by_id(obj_id)
+        assert torch.allclose(run.criterion.points[label].double(), torch.from_numpy(obj.points), atol=1e-6), obj_id
+        assert bool(run.criterion.symmetric[label]) == obj.symmetric
