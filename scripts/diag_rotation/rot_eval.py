@@ -12,7 +12,7 @@ import os as _os
 import sys as _sys
 
 # Import this worktree's t6d / sim (the venv's editable install points at another checkout).
-_sys.path.insert(0, _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__))))
+_sys.path.insert(0, _os.path.dirname(_os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))))  # the repository
 
 import sys
 
