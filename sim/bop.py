@@ -3,8 +3,9 @@ and evaluation. The format is the contract between them (https://github.com/thod
 ``docs/bop_datasets_format.md``).
 
 Units: BOP files hold millimetres; everything this module returns or accepts is metres.
-Conversions between them go through :func:`sim.units.m_to_mm` / :func:`sim.units.mm_to_m`. Rotations are row-major
-3x3 lists (``cam_R_m2c``), translations 3-lists in mm (``cam_t_m2c``), ``cam_K`` row-major.
+Conversions between them go through :func:`sim.units.m_to_mm` / :func:`sim.units.mm_to_m`.
+Rotations are row-major 3x3 lists (``cam_R_m2c``), translations 3-lists in mm (``cam_t_m2c``),
+``cam_K`` row-major.
 Depth PNGs are uint16; ``depth_mm = png * depth_scale``. Boxes are ``(x, y, w, h)`` [px] as
 bop_toolkit's ``misc.calc_2d_bbox`` makes them: w = x_max - x_min of the pixel indices, so the
 box covers pixel columns x .. x + w inclusive; ``(-1, -1, -1, -1)`` when empty. Convert with
