@@ -11,6 +11,7 @@ from dataclasses import asdict, dataclass, replace
 
 import math
 
+from envs.obstacles import OBSTACLE_SOURCES, ObstacleConfig
 from t6d.estimators import (REFINE_SUFFIXES, SOURCE_KINDS, EstimatorName, check_known, noise_family_unit,
                             parse_estimator_name, parse_noise_family)
 
@@ -23,8 +24,8 @@ DEFAULT_NOISE_LEVELS: tuple[tuple[float, float], ...] = (
     (5.0, 5.0), (10.0, 10.0), (20.0, 20.0),
 )
 # Record fields that are measurements of this run, not functions of the episode: wall time of the
-# attempt and of the estimator's calls [s].
-TIMING_FIELDS = ("wall_time", "estimate_time")
+# attempt, of the estimator's calls and of planning the grasp (collision scene included) [s].
+TIMING_FIELDS = ("wall_time", "estimate_time", "plan_time")
 # Benchmark episode seeds lie in [0, BENCH_SEED_LIMIT); training data uses seeds above it
 # (``benchmark.training_scenes``), so no benchmark episode is ever a training image.
 BENCH_SEED_LIMIT = 2**31
@@ -135,35 +136,99 @@ class EstimatorSpec:
         return str(EstimatorName(kind, self.source, self.refine))
 
 
+SCENES = ("single", "clutter")  # t6d bench --scene
+# t6d bench --obstacles: where an estimated clutter episode's collision scene comes from (envs.obstacles)
+DEFAULT_OBSTACLES = ObstacleConfig().source
+TASKS = ("pick", "clear")  # t6d bench --task
+
+
+def pool_label(pool) -> str:
+    """A pool of BOP ids, short: runs of consecutive ids as ``a-b`` (``1-21``, ``4,5,10,14,21``)."""
+    ids, parts = sorted({int(i) for i in pool}), []
+    i = 0
+    while i < len(ids):
+        j = i
+        while j + 1 < len(ids) and ids[j + 1] == ids[j] + 1:
+            j += 1
+        parts.append(f"{ids[i]}-{ids[j]}" if j > i + 1 else ",".join(map(str, ids[i:j + 1])))
+        i = j + 1
+    return ",".join(parts)
+
+
 @dataclass(frozen=True)
 class EpisodeSpec:
     """One grasp attempt. ``depth_noise``: the label of the depth-sensor noise on the episode's
     depth images (``sim.depth_noise``; ``"off"`` for exact depth); ``rgb_noise``: the label of
     the colour-sensor noise on its RGB images (``sim.rgb_noise``; ``"off"`` for the exact
-    render). Each is part of the key unless off."""
+    render). Each is part of the key unless off.
+
+    ``scene``: ``"single"`` (the target ``obj_id`` alone in a stable pose) or ``"clutter"`` (a
+    pile of ``clutter_objects`` (min, max) objects drawn from ``pool``, the target drawn by the
+    pile's rule, ``envs.pile``; ``obj_id`` is -1: the record names the target). ``task``:
+    ``"pick"`` (one attempt) or ``"clear"`` (attempt ``attempt`` of clearing the pile of seed
+    ``seed``; ``pile_state``, not part of the key, is the ``envs.pile.PileState`` JSON the previous
+    attempt left, "" for the first; ``max_attempts``: the sequence's limit, 0 = objects + 2)."""
 
     estimator: EstimatorSpec
     obj_id: int
     seed: int
     depth_noise: str = "off"
     rgb_noise: str = "off"
+    scene: str = "single"
+    pool: tuple[int, ...] = ()
+    clutter_objects: tuple[int, int] = (4, 8)
+    task: str = "pick"
+    attempt: int = 0
+    pile_state: str = ""
+    max_attempts: int = 0
+    obstacles: str = DEFAULT_OBSTACLES
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "pool", tuple(int(i) for i in self.pool))
+        object.__setattr__(self, "clutter_objects", tuple(int(i) for i in self.clutter_objects))
+        if self.scene not in SCENES:
+            raise ValueError(f"scene must be one of {SCENES}, found {self.scene!r}")
+        if self.task not in TASKS:
+            raise ValueError(f"task must be one of {TASKS}, found {self.task!r}")
+        if self.scene == "clutter" and not self.pool:
+            raise ValueError("a clutter episode needs a pool of objects")
+        if self.task == "clear" and self.scene != "clutter":
+            raise ValueError("clearing a table is a clutter task (scene='clutter')")
+        if self.obstacles not in OBSTACLE_SOURCES[1:]:
+            raise ValueError(f"obstacles must be one of {OBSTACLE_SOURCES[1:]}, found {self.obstacles!r}")
 
     @property
     def key(self) -> str:
-        key = f"{self.estimator.label}|{self.obj_id}|{self.seed}"
+        if self.scene == "single":
+            key = f"{self.estimator.label}|{self.obj_id}|{self.seed}"
+        else:
+            lo, hi = self.clutter_objects
+            kind = "clutter" if self.task == "pick" else "clear"
+            key = f"{self.estimator.label}|{kind}{lo}-{hi}:{pool_label(self.pool)}|{self.seed}"
+            if self.task == "clear":
+                key += f"|attempt={self.attempt}"
+            if self.obstacles != DEFAULT_OBSTACLES:
+                key += f"|obstacles={self.obstacles}"
         if self.depth_noise != "off":
             key += f"|depth={self.depth_noise}"
         if self.rgb_noise != "off":
             key += f"|rgb={self.rgb_noise}"
         return key
 
+    @property
+    def sequence_key(self) -> str:
+        """A clearing sequence's key (the key of its first attempt); a pick's own key."""
+        return replace(self, attempt=0, pile_state="").key
+
     def to_dict(self) -> dict:
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeSpec:
+        extra = {k: d[k] for k in ("scene", "pool", "clutter_objects", "task", "attempt", "pile_state", "max_attempts",
+                                   "obstacles") if k in d}
         return cls(EstimatorSpec(**d["estimator"]), int(d["obj_id"]), int(d["seed"]), d.get("depth_noise", "off"),
-                   d.get("rgb_noise", "off"))
+                   d.get("rgb_noise", "off"), **extra)
 
 
 def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracle: bool = True,
@@ -199,11 +264,21 @@ def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracl
 
 
 def build_grid(estimators: list[EstimatorSpec], obj_ids: list[int], seeds: list[int],
-               depth_noise: str = "off", rgb_noise: str = "off") -> list[EpisodeSpec]:
+               depth_noise: str = "off", rgb_noise: str = "off", scene: str = "single",
+               clutter_objects: tuple[int, int] = (4, 8), task: str = "pick") -> list[EpisodeSpec]:
     """Every (estimator, object, seed), seeds outermost, so a partial run has covered every
-    object and estimator at its first seeds; one seed is one scene for every estimator."""
+    object and estimator at its first seeds; one seed is one scene for every estimator.
+    ``scene="clutter"``: ``obj_ids`` is the pool and each seed is one pile (estimators x seeds);
+    ``task="clear"``: the first attempt of each (estimator, pile) -- the runner adds the next
+    attempts from the records (``benchmark.clear``)."""
     bad = [s for s in seeds if not 0 <= s < BENCH_SEED_LIMIT]
     if bad:
         raise ValueError(f"benchmark seeds must lie in [0, {BENCH_SEED_LIMIT}) (larger ones are training data's), "
                          f"found {bad[:3]}")
+    if scene == "clutter":
+        pool = tuple(sorted(int(i) for i in obj_ids))
+        return [EpisodeSpec(e, -1, s, depth_noise, rgb_noise, "clutter", pool, tuple(clutter_objects), task)
+                for s in seeds for e in estimators]
+    if task != "pick":
+        raise ValueError("clearing a table is a clutter task (scene='clutter')")
     return [EpisodeSpec(e, o, s, depth_noise, rgb_noise) for s in seeds for o in obj_ids for e in estimators]

@@ -41,7 +41,22 @@ class EpisodeRecord:
     Task: ``outcome`` (an ``envs.outcome.Outcome`` value), ``success``, ``detail``,
     ``admits_grasp`` (the target's resting pose admits a grasp), ``n_feasible_grasps``,
     ``sim_time`` [s] simulated.
-    Timings: ``estimate_time`` (the estimator's calls) and ``wall_time`` (the attempt) [s];
+    Scene: ``scene`` (``single`` or ``clutter``), ``task`` (``pick`` or ``clear``); in clutter
+    (None in single) ``n_objects`` (in the pile), ``target_visib_fract`` (BOP's), ``n_touching``
+    (objects in contact with the target at rest), ``scene_seed`` (the pile's seed), ``redraws``
+    (piles drawn before one had a target, ``envs.pile``), ``fell_off`` (objects dropped from the
+    pile because they fell off the table while it settled), ``n_obstacle_points`` (the collision
+    scene planned in), ``neighbour_max_push_mm`` (the largest displacement of any other object
+    during the attempt [mm]), ``neighbours_off_table``, ``touched_neighbour`` (the gripper touched
+    another object before closing), ``collision_with`` (``target`` or ``neighbour`` when the
+    outcome is ``collision``: whether the gripper hit a neighbour first).
+    Clearing (``task == "clear"``): ``attempt`` (index in the sequence), ``objects_left`` (after
+    this attempt's lifted and fallen objects are removed), ``failures`` (failed attempts in a row),
+    ``max_attempts``, ``sequence_end`` (why the sequence ended after this attempt: ``cleared``,
+    ``two_failures``, ``max_attempts``, ``no_target`` (objects left, none qualifies), or None: it
+    goes on), ``pile_state`` (the ``envs.pile.PileState`` JSON the next attempt starts from).
+    Timings: ``estimate_time`` (the estimator's calls), ``plan_time`` (collision scene and
+    planning) and ``wall_time`` (the attempt) [s];
     ``reported_time``: the time the estimator reports itself [s] (a replayed CSV's time column;
     a function of the episode, so not a timing field), None when it reports none.
     """
@@ -83,6 +98,26 @@ class EpisodeRecord:
     rot_axis_obj: list[float] | None = None
     pad_err_mm: float | None = None
     diameter: float | None = None
+    plan_time: float = 0.0
+    scene: str = "single"
+    task: str = "pick"
+    n_objects: int | None = None
+    target_visib_fract: float | None = None
+    n_touching: int | None = None
+    scene_seed: int | None = None
+    redraws: int | None = None
+    fell_off: int | None = None
+    n_obstacle_points: int | None = None
+    neighbour_max_push_mm: float | None = None
+    neighbours_off_table: int | None = None
+    touched_neighbour: bool | None = None
+    collision_with: str | None = None
+    attempt: int | None = None
+    objects_left: int | None = None
+    failures: int | None = None
+    max_attempts: int | None = None
+    sequence_end: str | None = None
+    pile_state: str | None = None
 
     @classmethod
     def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
@@ -92,8 +127,10 @@ class EpisodeRecord:
                     noise_family=family, noise_level=level,
                     depth_noise=spec.depth_noise, rgb_noise=spec.rgb_noise, trans_sigma_mm=finite_or_none(e.trans_sigma_mm),
                     rot_sigma_deg=finite_or_none(e.rot_sigma_deg), robot=robot, gripper=gripper,
-                    obj_id=int(spec.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric),
-                    diameter=float(obj.diameter))
+                    obj_id=int(obj.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric),
+                    diameter=float(obj.diameter), scene=spec.scene, task=spec.task,
+                    scene_seed=int(spec.seed) if spec.scene == "clutter" else None,
+                    attempt=int(spec.attempt) if spec.task == "clear" else None)
 
     @classmethod
     def from_info(cls, spec: EpisodeSpec, info: dict[str, Any], reward: float, *, label: str, robot: str,
@@ -118,18 +155,34 @@ class EpisodeRecord:
                    n_feasible_grasps=int(info.get("n_feasible_grasps") or 0),
                    sim_time=float(info.get("sim_time") or 0.0),
                    estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
-                   reported_time=None if reported_time is None else float(reported_time))
+                   plan_time=round(float(info.get("plan_time") or 0.0), 4),
+                   reported_time=None if reported_time is None else float(reported_time),
+                   **(cls._clutter(info) if spec.scene == "clutter" else {}))
+
+    @staticmethod
+    def _clutter(info: dict[str, Any]) -> dict[str, Any]:
+        """The clutter fields of the task env's ``info`` (``envs.world.GraspWorld.build_pile``, ``.attempt``)."""
+        def opt(key, kind):
+            v = info.get(key)
+            return None if v is None else kind(v)
+        return dict(n_objects=opt("n_objects", int), target_visib_fract=opt("target_visib_fract", float),
+                    n_touching=opt("n_touching", int), redraws=opt("redraws", int), fell_off=opt("fell_off", int),
+                    n_obstacle_points=opt("n_obstacle_points", int),
+                    neighbour_max_push_mm=_mm(info.get("neighbour_max_push")),
+                    neighbours_off_table=opt("neighbours_off_table", int),
+                    touched_neighbour=opt("touched_neighbour", bool), collision_with=info.get("collision_with"))
 
     @classmethod
     def failed(cls, spec: EpisodeSpec, error: Exception, *, label: str, robot: str, gripper: str, obj,
-               estimate_time: float, wall_time: float) -> EpisodeRecord:
+               estimate_time: float, wall_time: float, scene_info: dict[str, Any] | None = None) -> EpisodeRecord:
         """The record of an attempt whose estimator raised ``error``: outcome ``estimator_error``,
-        nothing executed, no pose."""
+        nothing executed, no pose. ``scene_info``: the reset's info (a pile's fields)."""
         return cls(**cls._identity(spec, label, robot, gripper, obj),
                    score=None, add=None, adds=None, add_s=None, rot_err_deg=None, trans_err_mm=None,
                    outcome=str(Outcome.ESTIMATOR_ERROR), success=False, detail=f"{type(error).__name__}: {error}",
                    admits_grasp=None, n_feasible_grasps=0, sim_time=0.0,
-                   estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3))
+                   estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
+                   **(cls._clutter(scene_info or {}) if spec.scene == "clutter" else {}))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON line (plain types only)."""

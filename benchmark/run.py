@@ -37,6 +37,11 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     if models_dir:  # as this process sees it: a worker's working directory may be another (Ray)
         models_dir = str(Path(models_dir).expanduser().absolute())
     initializer = partial(init_worker, models_dir, device, 1, robot, found.kind)
-    records = run_grid(specs, out, run_episode, workers=workers, backend=backend, ray_address=ray_address,
-                       progress=progress, initializer=initializer)
+    kwargs = dict(workers=workers, backend=backend, ray_address=ray_address, progress=progress, initializer=initializer)
+    clearing = [s for s in specs if s.task == "clear"]
+    records = run_grid([s for s in specs if s.task != "clear"], out, run_episode, **kwargs) if len(clearing) < len(specs) else []
+    if clearing:
+        from benchmark.clear import run_clearing
+
+        records += run_clearing(clearing, out, run_episode, **kwargs)
     return write_report(records, out) if report else {}

@@ -61,12 +61,25 @@ def round_estimators(records: list[dict], obj_ids: list[int], round_index: int) 
     return {o: specs for o in obj_ids if o in lifted}
 
 
+def clutter_round_specs(records: list[dict], pool: list[int], seeds: list[int], round_index: int,
+                        **grid_kwargs) -> list:
+    """Clutter's rounds (``--study tolerance --scene clutter``): each seed is a pile whose target
+    the pile's rule draws, so the rounds go by pile, not by object -- round 0 the oracle on every
+    pile, round 1 every family at every level on each pile the oracle's grasp lifted."""
+    if round_index == 0:
+        return build_grid([EstimatorSpec("oracle")], pool, seeds, scene="clutter", **grid_kwargs)
+    lifted = sorted({r["seed"] for r in records if r.get("kind") == "oracle" and r["success"]})
+    specs = [EstimatorSpec("noisy", family=f, level=lv) for f in STUDY_FAMILIES for lv in family_levels(f)]
+    return build_grid(specs, pool, lifted, scene="clutter", **grid_kwargs)
+
+
 def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *, depth_noise: str = "kinect",
-                        rgb_noise: str = "d435",
+                        rgb_noise: str = "d435", scene: str = "single", clutter_objects: tuple[int, int] = (4, 8),
                         extra_specs=(), progress: bool = True, **run_kwargs) -> dict:
     """Run (or resume) the study into ``out`` round by round and write its report; returns the
     summary. ``extra_specs``: more episodes (other estimators on the same objects and seeds, for
-    the rank correlation), run with round 0. ``run_kwargs`` go to
+    the rank correlation), run with round 0. ``scene="clutter"``: ``obj_ids`` is the pool, each
+    seed a pile (:func:`clutter_round_specs`). ``run_kwargs`` go to
     ``benchmark.run.run_benchmark`` (workers, backend, ray_address, robot, gripper, models_dir,
     device)."""
     from benchmark.report import write_report
@@ -75,15 +88,22 @@ def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *
 
     keys: set[str] = set()  # the study's episodes: its report covers these, not other runs in ``out``
     for k in range(n_rounds()):
-        by_object = round_estimators([r for r in read_records(out) if r["key"] in keys], obj_ids, k)
-        specs = [s for o, ests in by_object.items() for s in build_grid(ests, [o], seeds, depth_noise=depth_noise,
-                                                                           rgb_noise=rgb_noise)]
+        done = [r for r in read_records(out) if r["key"] in keys]
+        if scene == "clutter":
+            specs = clutter_round_specs(done, obj_ids, seeds, k, depth_noise=depth_noise, rgb_noise=rgb_noise,
+                                        clutter_objects=clutter_objects)
+            by_object = {"piles": sorted({s.estimator for s in specs}, key=str)}
+        else:
+            by_object = round_estimators(done, obj_ids, k)
+            specs = [s for o, ests in by_object.items() for s in build_grid(ests, [o], seeds, depth_noise=depth_noise,
+                                                                               rgb_noise=rgb_noise)]
         if k == 0:
             specs += [s for s in extra_specs if s not in specs]
         keys |= {s.key for s in specs}
         if progress:
-            print(f"study round {k + 1}/{n_rounds()}: {len(specs)} episodes "
-                  f"({sum(map(len, by_object.values()))} (object, estimator) pairs x {len(seeds)} seeds)", flush=True)
+            grid = (f"{len(by_object['piles'])} estimators on piles" if scene == "clutter" else
+                    f"{sum(map(len, by_object.values()))} (object, estimator) pairs x {len(seeds)} seeds")
+            print(f"study round {k + 1}/{n_rounds()}: {len(specs)} episodes ({grid})", flush=True)
         if specs:
             run_benchmark(specs, out, progress=progress, report=False, **run_kwargs)
     return write_report([r for r in read_records(out) if r["key"] in keys], out)

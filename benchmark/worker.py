@@ -45,26 +45,34 @@ def library():
     return _WORKER["library"]
 
 
-def task_env(depth_noise: str = "off", lean: bool | None = None, rgb_noise: str = "off"):
-    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label) and
-    ``rgb_noise`` (a ``sim.rgb_noise`` label), built once per (depth noise, RGB noise, lean). ``lean``: ``envs.world.WorldConfig.lean`` (None: the worker's setting,
-    the benchmark's True). A lean env renders no images for an image-blind estimator (the
-    oracles); ``lean=False`` renders every frame in full (what ``benchmark.export`` writes)."""
+def task_env(depth_noise: str = "off", lean: bool | None = None, rgb_noise: str = "off", scene: str = "single",
+             clutter_objects: tuple[int, int] = (4, 8), obstacles: str | None = None):
+    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label),
+    ``rgb_noise`` (a ``sim.rgb_noise`` label) and ``scene`` (``single``, or ``clutter`` with piles
+    of ``clutter_objects`` objects and the collision scene from ``obstacles``, ``envs.obstacles``),
+    built once per (depth noise, RGB noise, lean, scene). ``lean``:
+    ``envs.world.WorldConfig.lean`` (None: the worker's setting, the benchmark's True). A lean env
+    renders no images for an image-blind estimator (the oracles) but what its planner reads;
+    ``lean=False`` renders every frame in full (what ``benchmark.export`` writes)."""
     envs_by_noise = _WORKER.setdefault("envs", {})
     lean = bool(_WORKER.get("lean", True)) if lean is None else bool(lean)
-    key = (depth_noise, rgb_noise, lean)
+    key = (depth_noise, rgb_noise, lean, scene, (tuple(clutter_objects), obstacles) if scene == "clutter" else None)
     if key not in envs_by_noise:
         import gymnasium
 
         import envs  # noqa: F401  (registers the ids)
 
+        from envs.obstacles import ObstacleConfig
+        from envs.pile import ClutterConfig
         from envs.world import WorldConfig
         from sim.depth_noise import parse_depth_noise
         from sim.rgb_noise import parse_rgb_noise
 
         config = WorldConfig(robot=_WORKER.get("robot", "2f85"), gripper=_WORKER.get("gripper", "auto"),
                              depth_noise=parse_depth_noise(depth_noise), rgb_noise=parse_rgb_noise(rgb_noise),
-                             lean=lean)
+                             lean=lean, placement="clutter" if scene == "clutter" else "stable",
+                             clutter=ClutterConfig(n_objects=tuple(clutter_objects),
+                                                   obstacles=ObstacleConfig(obstacles) if obstacles else ObstacleConfig()))
         envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v0", library=library(), estimator="oracle",
                                             config=config)
     return envs_by_noise[key]
@@ -109,6 +117,14 @@ class _TimedEstimator:
         return getattr(self.inner, name)
 
     @property
+    def plans_in_truth(self) -> bool:
+        """The inner estimator's (``envs.task_env.plans_in_truth``): the oracle's clutter grasps are
+        planned in the true collision scene."""
+        from envs.task_env import plans_in_truth
+
+        return plans_in_truth(self.inner)
+
+    @property
     def reads_images(self) -> bool:
         """The inner estimator's (``envs.task_env.reads_images``): a lean env skips the images of
         an estimator that does not read them."""
@@ -129,30 +145,48 @@ class _TimedEstimator:
 def run_episode(spec: EpisodeSpec) -> dict:
     """One grasp attempt -> its record (``benchmark.record.EpisodeRecord``, as a dict). The
     estimator learns the episode's BOP ids first (``Estimator.set_frame_id``: scene_id = obj_id,
-    im_id = seed, the mapping of ``t6d bench export``); when it raises, the record's outcome is
-    ``estimator_error``."""
+    im_id = seed, the mapping of ``t6d bench export``; a clutter pile: scene_id 0); when it
+    raises, the record's outcome is ``estimator_error``. A clutter episode draws its pile from
+    ``spec.pool``; an attempt of a clearing run starts from ``spec.pile_state`` and its record
+    says how the sequence goes on (``benchmark.clear.end_of_sequence``)."""
+    from dataclasses import replace
+
     from benchmark.record import EpisodeRecord
 
     if not _WORKER:
         init_worker()
-    env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise)
+    env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, clutter_objects=spec.clutter_objects,
+                   obstacles=spec.obstacles)
     task = env.unwrapped
     inner = _estimator(spec.estimator)
-    inner.set_frame_id(spec.obj_id, spec.seed)
+    inner.set_frame_id(spec.obj_id if spec.scene == "single" else 0, spec.seed)
     task.estimator = timed = _TimedEstimator(inner)
-    obj = library().by_id(spec.obj_id)
+    if spec.scene == "single":
+        seed, options = spec.seed, {"target_obj_id": spec.obj_id}
+    else:
+        from envs.pile import PileState
+
+        seed = PileState.from_json(spec.pile_state).rng_seed if spec.pile_state else spec.seed
+        options = {"pool": list(spec.pool), **({"pile_state": spec.pile_state} if spec.pile_state else {})}
+    start = time.perf_counter()
+    _, reset_info = env.reset(seed=seed, options=options)
+    obj = library().by_id(int(reset_info["target_obj_id"]))
     ident = dict(label=spec.estimator.label, robot=_WORKER.get("robot", "2f85"), gripper=task.world.gripper.label,
                  obj=obj)
-    start = time.perf_counter()
-    env.reset(seed=spec.seed, options={"target_obj_id": spec.obj_id})
     try:
         _, reward, _, _, info = env.step(0)
     except EstimatorCallError as e:
-        return EpisodeRecord.failed(spec, e.__cause__, estimate_time=timed.seconds,
-                                    wall_time=time.perf_counter() - start, **ident).to_dict()
-    return EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
-                                   wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
-                                   **ident).to_dict()
+        record = EpisodeRecord.failed(spec, e.__cause__, estimate_time=timed.seconds,
+                                      wall_time=time.perf_counter() - start, scene_info=reset_info, **ident)
+    else:
+        record = EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
+                                         wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
+                                         **ident)
+    if spec.task == "clear":
+        from benchmark.clear import end_of_sequence
+
+        record = replace(record, **end_of_sequence(record.to_dict(), spec, task.world))
+    return record.to_dict()
 
 
 def available_objects(models_dir: str | None = None) -> list[int]:

@@ -61,6 +61,29 @@ def rgb_noise_choice(text: str) -> str:
 rgb_noise_choice.__name__ = "RGB noise"
 
 
+def int_pair(lo: int, hi: int):
+    """A ``MIN,MAX`` type of two integers with ``lo <= MIN <= MAX <= hi`` (``--clutter-objects 4,8``;
+    one integer N means N,N)."""
+
+    def parse(text: str) -> tuple[int, int]:
+        parts = [p.strip() for p in text.split(",")]
+        try:
+            values = [int(p) for p in parts]
+        except ValueError:
+            values = []
+        if len(values) == 1:
+            values *= 2
+        if len(values) != 2:
+            raise argparse.ArgumentTypeError(f"expected MIN,MAX (two integers), found {text!r}")
+        a, b = values
+        if not lo <= a <= b <= hi:
+            raise argparse.ArgumentTypeError(f"expected {lo} <= MIN <= MAX <= {hi}, found {text!r}")
+        return a, b
+
+    parse.__name__ = "MIN,MAX"
+    return parse
+
+
 def writable_folder(path: str) -> Path:
     """Create the output folder ``path`` (and its parents) and check that files can be written
     in it, before a verb does any work; an ``OSError`` naming ``path`` otherwise (which
@@ -81,4 +104,4 @@ def writable_folder(path: str) -> Path:
     return folder
 
 
-__all__ = ["finite_float", "writable_folder", "int_range", "non_negative_int", "positive_int"]
+__all__ = ["finite_float", "writable_folder", "int_pair", "int_range", "non_negative_int", "positive_int"]

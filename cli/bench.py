@@ -22,7 +22,7 @@ import sys
 import time
 
 from benchmark.grid import BENCH_SEED_LIMIT
-from cli.args import finite_float, int_range, positive_int, rgb_noise_choice, writable_folder
+from cli.args import finite_float, int_pair, int_range, positive_int, rgb_noise_choice, writable_folder
 from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES
 
 
@@ -34,6 +34,24 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--estimator bop:CSV -- open loop, one frame per episode (closed loop needs a plug-in "
                              "or t6d serve)")
     parser.add_argument("--out", default="runs/bench", help="output folder (a rerun resumes it)")
+    parser.add_argument("--scene", choices=["single", "clutter"], default="single",
+                        help="single (default): the target alone on the table in a stable pose, one episode per "
+                             "(estimator, object, seed); clutter: a pile of --clutter-objects objects drawn from "
+                             "--objects (the pool) and settled, the target drawn among those at least 30 %% visible "
+                             "that admit a collision-free grasp (envs.pile), the grasp planned among the neighbours "
+                             "(envs.obstacles); one episode per (estimator, seed)")
+    parser.add_argument("--clutter-objects", type=int_pair(1, 10), default=(4, 8), metavar="MIN,MAX",
+                        help="clutter: objects per pile (default 4,8; capped by the pool's size)")
+    parser.add_argument("--task", choices=["pick", "clear"], default="pick",
+                        help="pick (default): one attempt per episode; clear (clutter): pick the pile's objects one "
+                             "after another until the table is empty, two attempts in a row fail or --max-attempts "
+                             "are made -- one record per attempt (benchmark.clear)")
+    parser.add_argument("--obstacles", choices=["depth", "poses", "depth+poses"], default=None,
+                        help="clutter: what an estimated episode's grasp is planned around (envs.obstacles): the "
+                             "depth image's points not explained by the estimated poses, the estimated poses of the "
+                             "other objects, or both (default depth+poses); the oracle plans in the true scene")
+    parser.add_argument("--max-attempts", type=positive_int, default=None,
+                        help="clear: attempts per pile (default: its objects + 2)")
     parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")
     parser.add_argument("--seeds", type=positive_int, default=None,
                         help="seeds 0 .. N-1 per (estimator, object) (default 2; with --study tolerance the preset's "
@@ -148,6 +166,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.list_estimators:
         return _list_estimators()
+    problem = _scene_problem(args)
+    if problem:
+        print(f"t6d bench: {problem}", file=sys.stderr)
+        return 2
     writable_folder(args.out)
     estimator_names = args.estimator if args.estimator is not None else ("oracle" if args.study else "oracle,noisy")
     names = [k.strip() for k in estimator_names.split(",") if k.strip()]
@@ -196,7 +218,13 @@ def run(args: argparse.Namespace) -> int:
             return 2
         seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
         _warn_rows_outside(parsed, obj_ids, seeds)
-        specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise)
+        specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
+                           scene=args.scene, clutter_objects=args.clutter_objects, task=args.task)
+        if args.max_attempts or args.obstacles:
+            from dataclasses import replace
+
+            specs = [replace(s, **({"max_attempts": args.max_attempts} if args.max_attempts else {}),
+                             **({"obstacles": args.obstacles} if args.obstacles else {})) for s in specs]
         from envs.robots.gripper import resolve_gripper
 
         if args.action == "export":
@@ -216,17 +244,26 @@ def run(args: argparse.Namespace) -> int:
         if args.study:
             from benchmark.tolerance_study import planned_episodes, run_tolerance_study
 
-            print(f"tolerance study: at most {planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} "
-                  f"objects x {len(seeds)} seeds; no families for an object the oracle never lifts)"
+            sizes = (f"{planned_episodes(1, len(seeds))} episodes ({len(seeds)} piles of a pool of {len(obj_ids)}; no "
+                     "families on a pile the oracle's grasp did not lift)" if args.scene == "clutter" else
+                     f"{planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} objects x {len(seeds)} "
+                     "seeds; no families for an object the oracle never lifts)")
+            print(f"tolerance study: at most {sizes}"
                   + (f", and {sum(s.estimator.kind != 'oracle' for s in specs)} of --estimator {args.estimator}"
                      if args.estimator else "")
                   + f" ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers")
             summary = run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise,
-                                          rgb_noise=args.rgb_noise,
+                                          rgb_noise=args.rgb_noise, scene=args.scene,
+                                          clutter_objects=args.clutter_objects,
                                           extra_specs=specs if args.estimator else [], **run_kwargs)
         else:
-            print(f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} "
-                  f"seeds ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
+            if args.scene == "single":
+                grid = f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds"
+            else:
+                grid = (f"{len(specs)} {'piles to clear' if args.task == 'clear' else 'episodes'}: {len(estimators)} "
+                        f"estimators x {len(seeds)} piles of {args.clutter_objects[0]}-{args.clutter_objects[1]} "
+                        f"objects from a pool of {len(obj_ids)}")
+            print(f"{grid} ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
                   f"{args.backend} backend")
             summary = run_benchmark(specs, args.out, **run_kwargs)
     except (KeyError, SimError, T6DError, EnvsError) as e:
@@ -235,6 +272,21 @@ def run(args: argparse.Namespace) -> int:
     print(terminal_table(summary))
     print(f"{time.perf_counter() - start:.0f} s; report: {args.out}/report.md")
     return 0
+
+
+def _scene_problem(args: argparse.Namespace) -> str | None:
+    """What is wrong with the scene options together (one line), or None."""
+    if args.task == "clear" and args.scene != "clutter":
+        return "--task clear clears a pile: add --scene clutter"
+    if args.max_attempts is not None and args.task != "clear":
+        return "--max-attempts is for --task clear"
+    if args.scene == "clutter" and args.action == "export":
+        return "export writes single-object episodes (scene_id = obj_id, im_id = seed); use --scene single"
+    if args.scene == "clutter" and args.study and args.task != "pick":
+        return "--study tolerance runs on picks (--task pick)"
+    if args.scene != "clutter" and (args.clutter_objects != (4, 8) or args.obstacles):
+        return "--clutter-objects and --obstacles are for --scene clutter"
+    return None
 
 
 def _panda_found() -> bool:

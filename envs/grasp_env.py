@@ -157,10 +157,14 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        target, scene_rng = choose_target(self.np_random, self.target_obj_ids, options)
         self._close_camera()
-        self.world.build(scene_rng, target)
         w = self.world
+        if w.clutter:  # a pile of target_obj_ids, its target drawn by the pile's target rule (envs.pile)
+            w.build_pile(np.random.default_rng(int(self.np_random.integers(2**63 - 1))), self.target_obj_ids)
+            target = w.scene.objects[w.target_k].obj_id
+        else:
+            target, scene_rng = choose_target(self.np_random, self.target_obj_ids, options)
+            w.build(scene_rng, target)
         if self.camera_size is not None:
             from envs.rl_camera import SmallCamera
 
@@ -171,7 +175,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         self._T_cmd = start
         self._done = False
         self._rest_com_z = float(w.scene.data.xipos[w.scene.body_ids[w.target_k]][2])
-        return self._obs(), {"target_obj_id": int(target), "target_name": w.scene.objects[0].name,
+        return self._obs(), {"target_obj_id": int(target), "target_name": w.scene.objects[w.target_k].name,
                              **w.placement_info}
 
     def step(self, action):

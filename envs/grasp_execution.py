@@ -89,6 +89,13 @@ class GraspTrace:
     sim_time: float = 0.0
     n_replans: int = 0
     T_world_grasp_final: Pose | None = None  # the grasp executed (after any re-planning)
+    # Among neighbours (every other object): the largest displacement of any of them from its
+    # place at the start of the attempt [m], sampled every control step; whether the gripper
+    # touched one before closing; how many ended off the table (they were on it at the start).
+    neighbour_max_push: float = 0.0
+    touched_neighbour: bool = False
+    neighbours_off_table: int = 0
+    held_instead: tuple[int, ...] = ()  # wrong_object: the instances lifted or held instead of the target
 
 
 def _min_jerk(s: float) -> float:
@@ -145,6 +152,11 @@ class GraspExecutor:
         self.nsub = max(1, int(round(config.control_dt / model.opt.timestep)))
         self._pad_mask = np.zeros(model.nbody, dtype=bool)
         self._pad_mask[list(handles.pad_bodies)] = True
+        self._neighbours: list[int] = []  # body ids of the objects other than the target (set by run)
+        self._neighbour_rest = np.zeros((0, 3))
+        self._neighbour_max_push = 0.0
+        self._watch_touch = False  # before closing: note a gripper contact with a neighbour
+        self._touched_neighbour = False
 
     # -- low level -----------------------------------------------------------------------
     def _target(self, T_from: Pose, T_to: Pose, i: int, n: int) -> Pose:
@@ -164,6 +176,11 @@ class GraspExecutor:
         mujoco.mj_step(self.m, self.d, nstep=self.nsub)
         if instability_warned(self.d):
             return False
+        if self._neighbours:
+            push = np.linalg.norm(self.d.xpos[self._neighbours] - self._neighbour_rest, axis=1).max()
+            self._neighbour_max_push = max(self._neighbour_max_push, float(push))
+            if self._watch_touch and not self._touched_neighbour:
+                self._touched_neighbour = bool(self._any_gripper_touch() - {self._target_k})
         if self.on_control_step is not None:
             self.on_control_step()
         return self.physics_ok()
@@ -235,10 +252,16 @@ class GraspExecutor:
         # grasp has been lifted even if its model origin swung down.
         heights0 = np.array([d.xipos[b][2] for b in self.body_ids])
         trace = GraspTrace(outcome=Outcome.UNSTABLE, target_rest_z=float(heights0[target]))
+        self._target_k = target
+        self._neighbours = [b for k, b in enumerate(self.body_ids) if k != target]
+        self._neighbour_rest = d.xpos[self._neighbours].copy()
+        on_table = self._on_table()
+        self._watch_touch = True
 
         def unstable(phase: str) -> GraspTrace:
             trace.outcome, trace.detail = Outcome.UNSTABLE, f"physics diverged during {phase}"
             trace.sim_time = float(d.time) - t0 if np.isfinite(d.time) else float("nan")
+            self._neighbour_trace(trace, on_table)
             return trace
 
         a = T_world_grasp.R[:, 2]
@@ -269,10 +292,14 @@ class GraspExecutor:
         now = self._obj_pose(target)
         trace.target_push = float(np.linalg.norm(now.t - rest.t))
         trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, rest.R)))
+        self._watch_touch = False
         if trace.target_push > cfg.push_tolerance or trace.target_tilt > cfg.topple_angle:
             trace.outcome = Outcome.COLLISION
             trace.detail = f"target pushed {float(m_to_mm(trace.target_push)):.0f} mm, tilted {np.rad2deg(trace.target_tilt):.0f} deg"
+            if self._touched_neighbour:
+                trace.detail += " (the gripper hit a neighbour first)"
             trace.sim_time = float(d.time) - t0
+            self._neighbour_trace(trace, on_table)
             return trace
 
         # Close: ramp, then wait for the fingers to stop.
@@ -327,6 +354,8 @@ class GraspExecutor:
             trace.outcome = Outcome.SUCCESS
         elif (closed_on_other and not trace.closed_on_target) or any(
                 lifted[k] for k in range(len(lifted)) if k != target):
+            trace.held_instead = tuple(sorted((touched_end - {target})
+                                              | {k for k in range(len(lifted)) if lifted[k] and k != target}))
             trace.outcome, trace.detail = Outcome.WRONG_OBJECT, f"held {sorted(touched_end - {target})}"
         elif ever_held_target:
             trace.outcome = Outcome.SLIPPED
@@ -334,4 +363,26 @@ class GraspExecutor:
         else:
             trace.outcome = Outcome.MISSED
             trace.detail = f"closed to {float(m_to_mm(trace.opening_after_close)):.0f} mm on nothing"
+        self._neighbour_trace(trace, on_table)
         return trace
+
+    def _on_table(self) -> np.ndarray:
+        """(n_neighbours,) bool: which neighbours' centres of mass are over the table, above its top
+        (the geom ``table_top`` of ``sim.scene``)."""
+        if not self._neighbours:
+            return np.zeros(0, dtype=bool)
+        import mujoco
+
+        g = mujoco.mj_name2id(self.m, mujoco.mjtObj.mjOBJ_GEOM, "table_top")
+        if g < 0:
+            return np.ones(len(self._neighbours), dtype=bool)
+        hx, hy, hz = self.m.geom_size[g]
+        top = self.d.geom_xpos[g][2] + hz
+        p = self.d.xipos[self._neighbours]
+        return (np.abs(p[:, 0]) <= hx) & (np.abs(p[:, 1]) <= hy) & (p[:, 2] > top - 0.02)
+
+    def _neighbour_trace(self, trace: GraspTrace, on_table_before: np.ndarray) -> None:
+        """Fill the trace's neighbour fields at the end of an attempt."""
+        trace.neighbour_max_push = self._neighbour_max_push
+        trace.touched_neighbour = self._touched_neighbour
+        trace.neighbours_off_table = int((on_table_before & ~self._on_table()).sum())

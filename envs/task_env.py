@@ -11,6 +11,7 @@ from gymnasium import spaces
 
 from envs.errors import ActionError, EnvConfigError
 from envs.outcome import SUCCESS_INFO_KEY, Outcome
+from envs.pile import PileState
 from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
@@ -209,21 +210,42 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
     # -- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """A new scene. Single (``placement="stable"``): the target is ``options["target_obj_id"]``
+        or drawn from ``target_obj_ids``. Clutter (``placement="clutter"``): a pile drawn from the
+        pool (``options["pool"]``, default ``target_obj_ids``), its target drawn by the pile's target
+        rule (``envs.pile``); ``options["pile_state"]`` (an ``envs.pile.PileState`` or its JSON)
+        rebuilds the pile a clearing run left instead."""
         super().reset(seed=seed)
-        target, scene_rng = choose_target(self.np_random, self.target_obj_ids, options)
-        est_seed = int(self.np_random.integers(2**63 - 1))
-        self.world.build(scene_rng, target)
+        options = dict(options or {})
+        w = self.world
+        if w.clutter:
+            if options.get("target_obj_id") is not None:
+                raise EnvConfigError("in clutter the target is drawn by the pile's target rule (envs.pile); give the "
+                                     "pool (options['pool']), not a target")
+            state = options.get("pile_state")
+            if isinstance(state, str):
+                state = PileState.from_json(state)
+            scene_rng = np.random.default_rng(int(self.np_random.integers(2**63 - 1)))
+            est_seed = int(self.np_random.integers(2**63 - 1))
+            w.build_pile(scene_rng, options.get("pool") or self.target_obj_ids, state)
+            target = w.scene.objects[w.target_k].obj_id
+        else:
+            target, scene_rng = choose_target(self.np_random, self.target_obj_ids, options)
+            est_seed = int(self.np_random.integers(2**63 - 1))
+            w.build(scene_rng, target)
         if self.estimator is not None:
             self.estimator.reset(est_seed)
-        if self.world.config.lean:
-            self._frame = self.world.render(full_masks=False, images=reads_images(self.estimator))
+        if w.config.lean:
+            # in clutter an estimated episode's collision scene reads the depth image
+            images = reads_images(self.estimator) or (w.clutter and not plans_in_truth(self.estimator)
+                                                      and "depth" in w.config.clutter.obstacles.source)
+            self._frame = w.render(full_masks=False, images=images)
         else:
-            self._frame = self.world.render()
+            self._frame = w.render()
         self._frames = []
         self._grab()
         self._done = False
-        info = {"target_obj_id": int(target), "target_name": self.world.scene.objects[0].name,
-                **self.world.placement_info}
+        info = {"target_obj_id": int(target), "target_name": w.scene.objects[w.target_k].name, **w.placement_info}
         return self._observe(self._frame), info
 
     def step(self, action):
@@ -248,7 +270,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
                 self._grab()
 
         info = w.attempt(dets, on_control_step=on_step if self.render_mode == "rgb_array_list" else None,
-                         replan=replan, replan_every=self.closed_loop_every or None)
+                         replan=replan, replan_every=self.closed_loop_every or None, frame=frame,
+                         truth_scene=plans_in_truth(self.estimator))
         reward = 1.0 if info["outcome"] == Outcome.SUCCESS else 0.0
         info["reward_success"] = reward
         info[SUCCESS_INFO_KEY] = bool(reward)
@@ -289,6 +312,19 @@ def reads_images(estimator) -> bool:
     if flag is not None:
         return bool(flag)
     return type(estimator) not in (OracleEstimator, NoisyOracleEstimator, StructuredNoiseEstimator)
+
+
+def plans_in_truth(estimator) -> bool:
+    """Whether a clutter grasp driven by ``estimator`` is planned in the true collision scene: only
+    for the oracle itself (``OracleEstimator``, this exact class, or a forwarding wrapper that
+    says so with a ``plans_in_truth`` attribute). Every other estimator's grasp is planned among
+    the obstacles seen in the depth image and its own detections (``envs.obstacles``)."""
+    if estimator is None:
+        return False
+    flag = getattr(estimator, "plans_in_truth", None)
+    if flag is not None:
+        return bool(flag)
+    return type(estimator) is OracleEstimator
 
 
 ACTION_KEYS = ("detected", "R_cam_obj", "t_cam_obj")

@@ -23,6 +23,8 @@ from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES, GripperHandles, 
 from envs.grasp_execution import GraspExecConfig, GraspExecutor, GraspTrace
 from envs.outcome import Outcome
 from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
+from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
+from envs.pile import ClutterConfig, PileState, flat, touching
 from envs.placement import PlacementConfig, admissible_stable_poses, sample_placement
 from envs.robot_scene import VIEWER_CAMERA, build_grasp_scene
 from sim.bop import bbox_xywh_to_xyxy
@@ -45,10 +47,13 @@ log = logging.getLogger(__name__)
 class WorldConfig:
     """Scene, placement, planning and execution settings (lengths [m], times [s]).
 
-    placement: ``"stable"`` (the benchmark default: the target in one of its stable resting
-        poses that admit a 2F-85 grasp, distractors dropped around it) or ``"clutter"`` (all
-        objects dropped in random poses and settled).
-    n_distractors: inclusive range of the number of other objects.
+    placement: ``"stable"`` (the benchmark's ``single`` scene, the default: the target in one
+        of its stable resting poses that admit a 2F-85 grasp, distractors dropped around it) or
+        ``"clutter"`` (a pile, :mod:`envs.pile`: ``clutter.n_objects`` objects of the pool dropped
+        and settled, the target drawn by the pile's target rule, the grasp planned among the
+        neighbours, :mod:`envs.obstacles`; :meth:`GraspWorld.build_pile`).
+    n_distractors: inclusive range of the number of other objects (``stable`` only).
+    clutter: piles and planning among neighbours (``envs.pile.ClutterConfig``; ``clutter`` only).
     park_height: gripper start height above the table (out of the camera's view).
     robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
         with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
@@ -93,6 +98,7 @@ class WorldConfig:
     rgb_noise: RgbNoiseConfig | None = None
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
     lean: bool = False  # skip what no outcome depends on (see above)
+    clutter: ClutterConfig = field(default_factory=ClutterConfig)
 
     def __post_init__(self) -> None:
         if self.gripper not in GRIPPER_CHOICES:
@@ -194,9 +200,13 @@ class GraspWorld:
 
     # -- scene --------------------------------------------------------------------------
     def build(self, rng: np.random.Generator, target_obj_id: int, distractor_pool=None) -> Scene:
-        """A settled scene with the target (and distractors), the camera aimed at the target."""
+        """A settled scene with the target (and distractors), the camera aimed at the target
+        (``placement="stable"``; a clutter pile is :meth:`build_pile`)."""
         self.close_scene()
         cfg = self.config
+        if cfg.placement == "clutter":
+            raise EnvConfigError("a clutter world builds piles (GraspWorld.build_pile): its target is drawn by the "
+                                 "pile's target rule, not given")
         top = cfg.scene.table_top_z
         pool = [i for i in (distractor_pool or self.library.obj_ids) if i != target_obj_id]
         lo, hi = cfg.n_distractors
@@ -205,17 +215,23 @@ class GraspWorld:
         obj_ids = [target_obj_id] + others
         objects = [self.library.by_id(i) for i in obj_ids]
         prep = self.prep(target_obj_id)
-        if cfg.placement == "stable":
-            T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
-            poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
-            self.placement_info = {"stable_pose_index": pose_index, "placement_admits_grasp": prep.admits_grasp,
-                                   "stable_pose_probability": prep.poses[pose_index].probability}
-        else:
-            poses = drop_poses(objects, rng, cfg.scene)
-            self.placement_info = {"stable_pose_index": -1, "placement_admits_grasp": prep.admits_grasp,
-                                   "stable_pose_probability": None}
+        T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
+        poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
+        self.placement_info = {"stable_pose_index": pose_index, "placement_admits_grasp": prep.admits_grasp,
+                               "stable_pose_probability": prep.poses[pose_index].probability}
         park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], top + cfg.park_height])
-        base = Pose(np.eye(3), [cfg.panda_base[0], cfg.panda_base[1], top])
+        scene = self._compile(rng, obj_ids, poses, park)
+        res = scene.settle()
+        self.placement_info["settled"] = bool(res.settled) if res is not None else False
+        self.scene, self.target_k = scene, 0
+        self.aim_camera(rng)
+        self._finish_build(rng)
+        return scene
+
+    def _compile(self, rng: np.random.Generator, obj_ids, poses, park: Pose) -> Scene:
+        """The compiled scene with the robot, at its start posture (the look drawn from ``rng``)."""
+        cfg = self.config
+        base = Pose(np.eye(3), [cfg.panda_base[0], cfg.panda_base[1], cfg.scene.table_top_z])
         scene = build_grasp_scene(self.library, rng, cfg.scene, obj_ids, poses, park,
                                   menagerie_path=cfg.menagerie_path, force_limit=cfg.force_limit,
                                   robot=cfg.robot, T_world_robot_base=base, gripper=self.gripper)
@@ -227,11 +243,14 @@ class GraspWorld:
         else:
             self.handles = GripperHandles.from_model(scene.model, scene.data)
             self.handles.teleport(scene.model, scene.data, park)
-        res = scene.settle()
-        self.placement_info["settled"] = bool(res.settled) if res is not None else False
-        self.scene, self.target_k = scene, 0
-        self.aim_camera(rng)
-        self.T_world_target_rest = scene.T_world_obj(0)
+        return scene
+
+    def _make_renderer(self) -> None:
+        """The scene camera's renderer for the current scene (``config.lean``: one OpenGL
+        context kept across scenes)."""
+        cfg, scene = self.config, self.scene
+        if self.renderer is not None:
+            self.renderer.close()
         check_not_forked_after_rendering()
         if cfg.lean and self._gl_renderer is None:
             import mujoco
@@ -247,11 +266,184 @@ class GraspWorld:
                 log.warning("mujoco %s: its Renderer cannot be rebound to another model; a new OpenGL context per "
                             "scene", mujoco.__version__)
         self.renderer = SceneRenderer(scene, shadows=cfg.shadows, renderer=self._gl_renderer or None)
+
+    def _finish_build(self, rng: np.random.Generator) -> None:
+        """The target's resting pose, the renderer and the sensors' generators, after the scene
+        and its camera are final."""
+        self.T_world_target_rest = self.scene.T_world_obj(self.target_k)
+        self._rest_heights = np.array([self.scene.data.xipos[b][2] for b in self.scene.body_ids])
+        self._make_renderer()
         # Drawn after everything above, so the scene does not depend on the noise setting; the
         # colour sensor's generator is a child (rng.spawn does not advance rng).
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
-        self._rgb_sensor = None if cfg.rgb_noise is None else RgbSensor(cfg.rgb_noise, rng.spawn(1)[0])
+        self._rgb_sensor = None if self.config.rgb_noise is None else RgbSensor(self.config.rgb_noise, rng.spawn(1)[0])
+
+    # -- clutter piles ------------------------------------------------------------------
+    @property
+    def clutter(self) -> bool:
+        """Whether this world builds clutter piles (``config.placement == "clutter"``)."""
+        return self.config.placement == "clutter"
+
+    def _pile_park(self) -> Pose:
+        top = self.config.scene.table_top_z
+        return Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, top + self.config.park_height])
+
+    def _settle_pile(self, rng_look_seed: int, obj_ids: list[int], poses: list[Pose]) -> bool:
+        """Compile the pile (the look from ``rng_look_seed``), settle it, and drop the objects that
+        fell off the table (the rest rebuilt where they lay and settled again). Sets
+        ``self.scene``; returns whether it settled."""
+        while True:
+            scene = self._compile(np.random.default_rng(rng_look_seed), obj_ids, poses, self._pile_park())
+            res = scene.settle()
+            self.scene = scene
+            geoms = np.flatnonzero(scene.geom_instance >= 0)  # the pile keeps the rolling friction it settled with
+            scene.model.geom_friction[geoms, 2] = np.maximum(scene.model.geom_friction[geoms, 2],
+                                                             self.config.clutter.rolling_friction)
+            fell = set(res.fell_off) if res is not None else set()
+            if not fell:
+                return bool(res.settled) if res is not None else False
+            keep = [k for k, o in enumerate(scene.objects) if o.obj_id not in fell]
+            obj_ids = [scene.objects[k].obj_id for k in keep]
+            poses = [scene.T_world_obj(k) for k in keep]
+            self._fell_off += len(fell)
+            if not obj_ids:
+                return bool(res.settled)
+
+    def build_pile(self, rng: np.random.Generator, pool, state: PileState | None = None) -> Scene:
+        """A settled clutter pile from the objects of ``pool`` (BOP ids), the camera aimed at it
+        and the target drawn by the target rule (:mod:`envs.pile`), redrawn until one qualifies
+        (``placement_info["redraws"]``); or, with ``state``, the pile a clearing run left
+        (its objects where they lay, its camera and look; its next target).
+
+        ``placement_info`` gains: ``scene`` ("clutter"), ``n_objects``, ``target_visib_fract``,
+        ``n_touching`` (objects in contact with the target), ``redraws``, ``fell_off`` (objects
+        dropped from the scene because they fell off the table), ``settled``."""
+        self.close_scene()
+        cc = self.config.clutter
+        pool = sorted({int(i) for i in pool})
+        unknown = [i for i in pool if i not in self.library]
+        if unknown or not pool:
+            raise EnvConfigError(f"clutter pool {unknown or pool} not in the library; available: {self.library.obj_ids}")
+        self._fell_off = 0
+        if state is not None:
+            settled = self._settle_pile(state.look_seed, list(state.obj_ids),
+                                        [state.pose(i) for i in range(len(state.obj_ids))])
+            self.scene.set_camera(state.camera)
+            self._look_seed, redraws = state.look_seed, 0
+            ids = [o.obj_id for o in self.scene.objects]
+            if state.target not in ids:
+                raise EnvConfigError(f"pile state: target {state.target} is not among the objects left {ids}")
+            self._make_renderer()
+            visib = self._visibility()
+            k = ids.index(state.target)
+        else:
+            self._look_seed = int(rng.integers(2**63 - 1))
+            scene_cfg = dataclasses.replace(self.config.scene, drop_half_extent=cc.half_extent)
+            lo, hi = cc.n_objects
+            for redraws in range(cc.max_redraws + 1):
+                n = min(int(rng.integers(lo, hi + 1)), len(pool))
+                ids = [int(i) for i in rng.choice(pool, size=n, replace=False)]
+                poses = drop_poses([self.library.by_id(i) for i in ids], rng, scene_cfg, pile=True)
+                settled = self._settle_pile(self._look_seed, ids, poses)
+                if not self.scene.objects:
+                    continue
+                self.scene.set_camera(sample_viewpoint(rng, self.scene.clutter_centre(), self.config.viewpoint))
+                self._make_renderer()
+                visib = self._visibility()
+                eligible = self.eligible_targets(visib)
+                if eligible:
+                    k = eligible[int(rng.integers(len(eligible)))]
+                    break
+            else:
+                raise EnvConfigError(
+                    f"no object of the pool {pool} qualified as a target (>= {cc.min_visib_fract:.0%} visible and "
+                    f"a collision-free grasp in its true pose) in {cc.max_redraws + 1} piles")
+        self.target_k = k
+        scene = self.scene
+        target = scene.objects[k]
+        prep = self.prep(target.obj_id)
+        self.placement_info = {
+            "scene": "clutter", "stable_pose_index": -1, "placement_admits_grasp": prep.grasps is not None,
+            "stable_pose_probability": None, "settled": settled, "n_objects": len(scene.objects),
+            "target_visib_fract": float(visib.get(k, 0.0)),
+            "n_touching": len(touching(scene.data, scene.model, scene.geom_instance, k)),
+            "redraws": int(redraws), "fell_off": int(self._fell_off)}
+        self._finish_build(rng)
         return scene
+
+    def _visibility(self) -> dict[int, float]:
+        """Instance -> BOP ``visib_fract`` in the scene camera (``sim.render``)."""
+        frame = self.renderer.render(images=False)
+        by_id = {o.obj_id: k for k, o in enumerate(self.scene.objects)}
+        return {by_id[g.obj_id]: float(g.visib_fract) for g in frame.objects if g.obj_id in by_id}
+
+    def true_obstacles(self, k: int) -> np.ndarray:
+        """The truth's collision scene around instance ``k``: every other object's model points at
+        its current true pose [m] (the oracle's)."""
+        scene = self.scene
+        return truth_obstacles([(o, scene.T_world_obj(j)) for j, o in enumerate(scene.objects) if j != k],
+                               self.config.clutter.obstacles)
+
+    def eligible_targets(self, visib: dict[int, float]) -> list[int]:
+        """The target rule (:mod:`envs.pile`): instances at least ``min_visib_fract`` visible that
+        admit ``min_grasps`` collision-free grasps in their true pose within the centre-of-mass
+        moment bound."""
+        cc, scene = self.config.clutter, self.scene
+        out = []
+        for k, obj in enumerate(scene.objects):
+            if visib.get(k, 0.0) < cc.min_visib_fract:
+                continue
+            T = scene.T_world_obj(k)
+            idx, _, t, _ = self.plan(T, k=k, obstacles=self.true_obstacles(k))
+            if len(idx) == 0:
+                continue
+            prep = self.prep(obj.obj_id)
+            com = T.R @ prep.com + T.t
+            moment = obj.mass * np.linalg.norm(t[:, :2] - com[:2], axis=1)  # [kg m]
+            if int((moment <= self.config.placement_config.max_com_moment).sum()) >= cc.min_grasps:
+                out.append(k)
+        return out
+
+    def kept_after_attempt(self) -> list[int]:
+        """The instances still on the table after an attempt: every object lifted (its centre of
+        mass ``success_height`` above where it rested) or off the table is taken away."""
+        scene, cfg = self.scene, self.config
+        hx, hy = cfg.scene.table_half_size
+        top = cfg.scene.table_top_z
+        keep = []
+        for k in range(len(scene.objects)):
+            p = scene.data.xipos[scene.body_ids[k]]
+            lifted = p[2] - self._rest_heights[k] >= cfg.execution.success_height
+            off = p[2] < top - 0.02 or abs(p[0]) > hx or abs(p[1]) > hy
+            if np.all(np.isfinite(p)) and not (lifted or off):
+                keep.append(k)
+        return keep
+
+    def pile_state_after(self, seed, failures: int) -> PileState:
+        """The pile after an attempt, as the next pick of a clearing run starts from it: the
+        objects of :meth:`kept_after_attempt` rebuilt where they lay and settled, the next target
+        drawn by the target rule from ``numpy.random.default_rng(seed)`` (-1 when none qualifies
+        or none is left). Replaces the scene."""
+        scene = self.scene
+        keep = self.kept_after_attempt()
+        ids = [scene.objects[k].obj_id for k in keep]
+        poses = [scene.T_world_obj(k) for k in keep]
+        camera = scene.T_world_cam
+        rng = np.random.default_rng(seed)
+        target = -1
+        if ids:
+            self.close_scene()
+            self._fell_off = 0
+            self._settle_pile(self._look_seed, ids, poses)
+            self.scene.set_camera(camera)
+            self._make_renderer()
+            eligible = self.eligible_targets(self._visibility())
+            ids = [o.obj_id for o in self.scene.objects]
+            poses = [self.scene.T_world_obj(k) for k in range(len(ids))]
+            if eligible:
+                target = ids[eligible[int(rng.integers(len(eligible)))]]
+        return PileState(tuple(ids), tuple(flat(T) for T in poses), flat(camera), self._look_seed, target,
+                         int(rng.integers(2**63 - 1)), failures)
 
     def aim_camera(self, rng: np.random.Generator) -> None:
         """Put the scene camera at a viewpoint drawn from ``config.viewpoint``, aimed at the
@@ -342,15 +534,24 @@ class GraspWorld:
         return self._viewer.render().copy()
 
     # -- one attempt --------------------------------------------------------------------
-    def plan(self, T_world_obj_est: Pose):
-        """Feasible grasps for the estimated pose, best first (the Panda: the first
-        ``reachable_kept`` reachable ones -- grasp and the start of the approach -- among the
-        ``max_reach_checks`` best)."""
-        prep = self.prep(self.scene.objects[self.target_k].obj_id)
+    def plan(self, T_world_obj_est: Pose, k: int | None = None, obstacles: np.ndarray | None = None):
+        """Feasible grasps of instance ``k`` (default: the target) for the estimated pose, best
+        first: ``envs.grasp_sets.rank_grasps`` (in clutter with ``config.clutter.rank``: any
+        approach from above the table plane), then, given ``obstacles`` ((N, 3) world points [m],
+        ``envs.obstacles``), only the grasps whose gripper clears them at the grasp and along the
+        approach; the Panda: the first ``reachable_kept`` reachable ones -- grasp and the start of
+        the approach -- among the ``max_reach_checks`` best. Returns (indices into the grasp set,
+        R_world_grasp, t_world_grasp [m], score)."""
+        k = self.target_k if k is None else k
+        prep = self.prep(self.scene.objects[k].obj_id)
         if prep.grasps is None:
             return np.zeros(0, int), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
-        idx, R, t, score = rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.config.scene.table_top_z,
-                                       self.config.rank)
+        rank = self.config.clutter.rank if self.clutter else self.config.rank
+        idx, R, t, score = rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.config.scene.table_top_z, rank)
+        if obstacles is not None and len(obstacles) and len(idx):
+            free = ~gripper_collides(obstacles, R, t, prep.grasps.width[idx], self.config.execution.approach_start,
+                                     self.config.clutter.obstacles.margin)
+            idx, R, t, score = idx[free], R[free], t[free], score[free]
         if self.config.robot == "panda":
             back = self.config.execution.approach_start
             keep = []
@@ -377,7 +578,7 @@ class GraspWorld:
         pose error at the pads (``t6d.metrics.PoseErrors.pad_err``)."""
         if self._reference_grasp is _UNSET:
             T_world_obj = self.T_world_target_rest
-            idx, R, t, _ = self.plan(T_world_obj)
+            idx, R, t, _ = self.plan(T_world_obj, obstacles=self.true_obstacles(self.target_k) if self.clutter else None)
             if len(idx) == 0:
                 self._reference_grasp = None
             else:
@@ -386,10 +587,19 @@ class GraspWorld:
         return self._reference_grasp
 
     def attempt(self, detections: list[Detection], on_control_step=None, replan=None,
-                replan_every: int | None = None) -> dict[str, Any]:
+                replan_every: int | None = None, frame=None, truth_scene: bool = False) -> dict[str, Any]:
         """Pick the target's estimate (``t6d.detection.target_estimate``), plan from it, execute,
         classify; the info dict. An estimate that is not a usable pose
-        (``t6d.detection.pose_problem``) ends as ``invalid_estimate`` with its errors as misses."""
+        (``t6d.detection.pose_problem``) ends as ``invalid_estimate`` with its errors as misses.
+
+        In clutter the grasp is planned among the neighbours (:mod:`envs.obstacles`): with
+        ``truth_scene`` (the oracle) in the true collision scene, else in the one made from
+        ``frame``'s depth image and the detections alone (``config.clutter.obstacles``). A pile
+        that did not settle ends as ``unstable``, nothing executed. ``info["plan_time"]`` is the
+        wall time of making the collision scene and planning [s] (a timing, not a function of
+        the episode)."""
+        import time
+
         from t6d import metrics
 
         scene, k = self.scene, self.target_k
@@ -402,7 +612,11 @@ class GraspWorld:
         est = target_estimate(detections, obj.obj_id)
         errs = metrics.PoseErrors.miss(float("nan")).as_info()  # misses: None in the info, inf in the AUCs
         miss = dict(errors=errs, n_feasible_grasps=0, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
-                    target_final_height=0.0)
+                    target_final_height=0.0, plan_time=0.0)
+        if self.clutter and not self.placement_info.get("settled", True):
+            info.update(outcome=Outcome.UNSTABLE.value, **miss,
+                        detail=f"the pile did not settle in {self.config.scene.max_settle_time:g} s; nothing executed")
+            return non_finite_to_none(info)
         if est.detection is None:
             info.update(outcome=Outcome.NO_DETECTION.value, detail="the estimator returned no pose for the target",
                         **miss)
@@ -417,11 +631,25 @@ class GraspWorld:
         ref = self.reference_grasp()
         info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points,
                                                     None if ref is None else ref.pad_points).as_info()
-        idx, R, t, _ = self.plan(T_world_cam @ T_est)
+        start = time.perf_counter()
+        obstacles = None
+        if self.clutter:
+            if truth_scene:
+                obstacles = self.true_obstacles(k)
+            else:
+                obstacles = observed_obstacles(None if frame is None else frame.depth, scene.intrinsics.K, T_world_cam,
+                                               detections, est.detection, self.library, self.config.scene.table_top_z,
+                                               self.config.clutter.obstacles)
+            info["n_obstacle_points"] = int(len(obstacles))
+        self._obstacles = obstacles
+        idx, R, t, _ = self.plan(T_world_cam @ T_est, obstacles=obstacles)
+        info["plan_time"] = time.perf_counter() - start
         info["n_feasible_grasps"] = int(len(idx))
         if len(idx) == 0:
-            info.update(outcome=Outcome.MISSED.value, detail="no feasible grasp for the estimated pose (nothing closed)",
-                        grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0, target_final_height=0.0)
+            info.update(outcome=Outcome.MISSED.value, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
+                        target_final_height=0.0,
+                        detail="no feasible grasp for the estimated pose (nothing closed)" if not self.clutter else
+                        "no collision-free grasp for the estimated pose among the neighbours (nothing closed)")
             return non_finite_to_none(info)
         prep = self.prep(obj.obj_id)
         info["grasp_width"] = float(prep.grasps.width[idx[0]])
@@ -437,6 +665,14 @@ class GraspWorld:
                     target_final_height=trace.target_final_height, target_push=trace.target_push,
                     closed_on_target=trace.closed_on_target, n_replans=trace.n_replans,
                     T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None)
+        if self.clutter:
+            info.update(neighbour_max_push=trace.neighbour_max_push, neighbours_off_table=trace.neighbours_off_table,
+                        touched_neighbour=trace.touched_neighbour,
+                        collision_with=(("neighbour" if trace.touched_neighbour else "target")
+                                        if trace.outcome == Outcome.COLLISION else None))
+            if trace.outcome == Outcome.WRONG_OBJECT:
+                held = [scene.objects[j].name for j in trace.held_instead]
+                info["detail"] = f"lifted or held {', '.join(held) or 'another object'} instead of {obj.name}"
         return non_finite_to_none(info)
 
 

@@ -143,7 +143,7 @@ class Scene:
     def T_world_obj(self, k: int) -> Pose:
         """Pose of instance ``k`` (its model frame) in the world."""
         b = self.body_ids[k]
-        return Pose(self.data.xmat[b].reshape(3, 3), self.data.xpos[b])
+        return Pose(self.data.xmat[b].reshape(3, 3).copy(), self.data.xpos[b].copy())  # not views of the live state
 
     @property
     def T_world_cam(self) -> Pose:
@@ -443,12 +443,16 @@ def random_rotation(rng: np.random.Generator) -> np.ndarray:
     ])
 
 
-def drop_poses(objects: Sequence[ObjectModel], rng: np.random.Generator, config: SceneConfig) -> list[Pose]:
+def drop_poses(objects: Sequence[ObjectModel], rng: np.random.Generator, config: SceneConfig,
+               pile: bool = False) -> list[Pose]:
     """Random ``T_world_obj`` above the table whose bounding spheres do not overlap.
 
-    Each object takes a uniformly random orientation; its bounding sphere is placed at the
-    lowest free height over a random (x, y) in the drop area (tried 30 times), else stacked
-    above everything placed so far -- so no two objects ever start in contact.
+    Each object takes a uniformly random orientation and a uniformly random (x, y) in the drop
+    area. Spread (the default): its bounding sphere is placed on the table at an (x, y) where it
+    overlaps no sphere placed so far (tried 30 times), else stacked above everything placed so
+    far. ``pile``: at its (x, y), at the lowest height where its sphere clears every sphere placed
+    so far -- the objects fall onto one another and settle into a heap, as when they are poured
+    out of a box (VGN's "pile" scenes). Either way no two objects start in contact.
     """
     placed: list[tuple[np.ndarray, float]] = []  # (sphere centre [m], radius [m])
     poses = []
@@ -458,11 +462,21 @@ def drop_poses(objects: Sequence[ObjectModel], rng: np.random.Generator, config:
         c_obj, r = obj.bounding_sphere
         z0 = config.table_top_z + r + gap
         centre = None
-        for _ in range(30):
-            cand = np.array([*rng.uniform(-h, h, 2), z0])
-            if all(np.linalg.norm(cand - c) > r + rc + gap for c, rc in placed):
-                centre = cand
-                break
+        if pile:
+            xy = rng.uniform(-h, h, 2)
+            z = z0
+            for c, rc in placed:  # the lowest z where the spheres are apart over this (x, y)
+                reach = r + rc + gap
+                dxy = float(np.linalg.norm(xy - c[:2]))
+                if dxy < reach:
+                    z = max(z, c[2] + np.sqrt(reach ** 2 - dxy ** 2) + 1e-6)
+            centre = np.array([*xy, z])
+        else:
+            for _ in range(30):
+                cand = np.array([*rng.uniform(-h, h, 2), z0])
+                if all(np.linalg.norm(cand - c) > r + rc + gap for c, rc in placed):
+                    centre = cand
+                    break
         if centre is None:
             top = max(c[2] + rc for c, rc in placed)
             centre = np.array([*rng.uniform(-h, h, 2), top + r + gap])

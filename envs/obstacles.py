@@ -1,0 +1,171 @@
+"""The collision scene a grasp is planned in, among the target's neighbours: obstacle points in
+the world frame [m], and the one test of the 2F-85's swept volume against them.
+
+Where the points come from (``ObstacleConfig.source``):
+
+- ``truth``: every other object's model points at its true pose (the oracle's scene: the
+  truth, hidden parts included).
+- ``depth``: the depth image back-projected to the world, minus the table (points less than
+  ``table_band`` above its known plane) and minus the points an estimated pose explains (within
+  ``explain_radius`` of an estimated object's model points; the target's and the others').
+  Sees what is visible, known objects or not; blind behind them.
+- ``poses``: the model points of every *other* object the estimator detected, at its
+  estimated pose (SceneReplica builds its collision scene this way). Sees hidden parts of
+  detected objects; blind to anything undetected.
+- ``depth+poses``: both.
+
+Nothing here reads a scene: an estimated episode's collision scene is a function of the
+image, the intrinsics, the camera pose and the detections only
+(:func:`observed_obstacles`; ``tests/test_clutter.py`` checks that moving a neighbour after
+the image leaves it unchanged).
+
+The gripper (:func:`gripper_collides`) is the boxes of ``envs.robots.geometry.GRIPPER_BOXES``
+(open fingers, links, palm), each from the back of the gripper (``GRIPPER_BACK_Z``) to its
+front, swept along the approach axis from ``approach_start`` behind the grasp; plus, at the
+grasp itself, the slot between the fingers up to the closed fingertips -- a neighbour there is
+squeezed with the target. Grasp frame: x = closing axis, z = approach axis, origin between the
+pads (``envs.grasp_sets``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from envs.errors import EnvConfigError
+from envs.robots.geometry import GRIPPER_BOXES, tip_z
+from sim.pose import Pose
+from t6d.detection import Detection
+from t6d.icp import backproject
+
+OBSTACLE_SOURCES = ("truth", "depth", "poses", "depth+poses")
+GRIPPER_BACK_Z = -0.16  # [m] the back of the 2F-85 (its base mount) in the grasp frame
+FINGER_HALF_Y = GRIPPER_BOXES[0][1]  # the fingers' half width across the closing axis [m]
+FINGER_OUTER_X = GRIPPER_BOXES[0][0][1]  # the fingers' outer face, open [m]
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    """How an estimated episode's collision scene is made and tested (lengths [m]).
+
+    source: see the module docstring (``truth`` is the oracle's; the world picks it for the
+        oracle whatever this says).
+    margin: clearance every gripper box keeps from every obstacle point.
+    explain_radius: a depth point this close to an estimated object's model points belongs
+        to that object.
+    table_band: depth points less than this above the table top are the table.
+    stride: every ``stride``-th depth pixel in u and v.
+    voxel: obstacle points are thinned to one per cube of this edge.
+    crop: obstacle points farther than this from the target's estimated centre cannot touch a
+        gripper grasping it (the swept gripper reaches at most ~0.43 m from its pinch point).
+    """
+
+    source: Literal["depth", "poses", "depth+poses"] = "depth+poses"
+    margin: float = 0.004
+    explain_radius: float = 0.012
+    table_band: float = 0.006
+    stride: int = 2
+    voxel: float = 0.004
+    crop: float = 0.6
+
+    def __post_init__(self) -> None:
+        if self.source not in OBSTACLE_SOURCES[1:]:
+            raise EnvConfigError(f"obstacle source must be one of {OBSTACLE_SOURCES[1:]}, found {self.source!r}")
+
+
+def _voxel_thin(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One point per occupied cube of edge ``voxel`` (the first in input order)."""
+    if len(points) == 0 or voxel <= 0:
+        return points
+    keys = np.floor(points / voxel).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return points[np.sort(first)]
+
+
+def model_points_at(detections_or_poses, library) -> np.ndarray:
+    """(N, 3) model points of objects ``(obj_id, T_world_obj)`` in the world [m]."""
+    parts = [T.transform_points(library.by_id(obj_id).points) for obj_id, T in detections_or_poses]
+    return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+
+def truth_obstacles(objects_and_poses, config: ObstacleConfig = ObstacleConfig()) -> np.ndarray:
+    """The oracle's collision scene: ``(ObjectModel, T_world_obj)`` of every object but the
+    target at its true pose -> their model points in the world [m], thinned."""
+    parts = [T.transform_points(obj.points) for obj, T in objects_and_poses]
+    return _voxel_thin(np.concatenate(parts), config.voxel) if parts else np.zeros((0, 3))
+
+
+def observed_obstacles(depth: np.ndarray | None, K: np.ndarray, T_world_cam: Pose, detections: list[Detection],
+                       target: Detection | None, library, table_top_z: float,
+                       config: ObstacleConfig = ObstacleConfig()) -> np.ndarray:
+    """An estimated episode's collision scene from what the robot has: (N, 3) world points [m].
+
+    Args:
+        depth: (H, W) depth image [m] (0 = no reading), as the estimator saw it (None: no depth).
+        K: (3, 3) intrinsics [px]; T_world_cam: the camera's pose (OpenCV axes).
+        detections: everything the estimator returned (poses ``T_cam_obj``).
+        target: the detection the grasp is planned from (``t6d.detection.target_estimate``);
+            it is never an obstacle.
+        library: the object library (model points of detected objects).
+        table_top_z: the table plane's height [m] (known to the robot, as its own base is).
+    """
+    others = [d for d in detections if d is not target]
+    known = [(d.obj_id, T_world_cam @ d.T_cam_obj) for d in ([target] if target is not None else []) + others]
+    parts = []
+    if "depth" in config.source and depth is not None:
+        cam = backproject(depth, K, (0, 0, depth.shape[1], depth.shape[0]), stride=config.stride)
+        pts = T_world_cam.transform_points(cam) if len(cam) else cam
+        pts = pts[pts[:, 2] > table_top_z + config.table_band]
+        if target is not None and len(pts):
+            centre = known[0][1].t
+            pts = pts[np.linalg.norm(pts - centre, axis=1) < config.crop]
+        pts = _voxel_thin(pts, config.voxel)
+        if known and len(pts):
+            from scipy.spatial import cKDTree
+
+            dist, _ = cKDTree(model_points_at(known, library)).query(pts, distance_upper_bound=config.explain_radius)
+            pts = pts[~np.isfinite(dist)]
+        parts.append(pts)
+    if "poses" in config.source:
+        parts.append(_voxel_thin(model_points_at(known[1:] if target is not None else known, library), config.voxel))
+    parts = [p for p in parts if len(p)]
+    return np.concatenate(parts) if parts else np.zeros((0, 3))
+
+
+def gripper_collides(points: np.ndarray, R: np.ndarray, t: np.ndarray, width: np.ndarray,
+                     approach_start: float, margin: float = 0.004, chunk: int = 64) -> np.ndarray:
+    """(N,) bool: whether grasp ``i`` (``R[i]``, ``t[i]``: ``T_world_grasp`` [m]; jaws closing to
+    ``width[i]`` [m]) puts the gripper into an obstacle point, at the grasp or on its straight
+    approach from ``approach_start`` [m] behind it (module docstring)."""
+    n = len(t)
+    out = np.zeros(n, dtype=bool)
+    if n == 0 or len(points) == 0:
+        return out
+    # (|x| range, |y| max, z range) in the grasp frame, grown by the margin
+    swept = [((x0 - margin if x0 > 0 else -1.0, x1 + margin), y + margin,
+              (GRIPPER_BACK_Z - approach_start - margin, z1 + margin)) for (x0, x1), y, (_, z1) in GRIPPER_BOXES]
+    y_max = max(y for _, y, _ in swept)
+    x_max = max(x1 for (_, x1), _, _ in swept)
+    pts = np.asarray(points, dtype=np.float32)
+    for s in range(0, n, chunk):
+        Rc = np.asarray(R[s:s + chunk], dtype=np.float32)
+        tc = np.asarray(t[s:s + chunk], dtype=np.float32)
+        c = len(Rc)
+        # the points in each grasp frame, R^T (p - t) = p R - t R, as one matrix product  [P, c, 3]
+        local = (pts @ Rc.transpose(1, 0, 2).reshape(3, 3 * c)).reshape(len(pts), c, 3)
+        local -= np.einsum("cj,cji->ci", tc, Rc)[None]
+        ax, ay, z = np.abs(local[..., 0]), np.abs(local[..., 1]), local[..., 2]
+        near = (ay <= y_max) & (ax <= x_max)  # prunes most pairs before the box tests
+        front = (tip_z(np.asarray(width[s:s + chunk])) + margin).astype(np.float32)[None]
+        hit = np.zeros(ax.shape, dtype=bool)
+        for (x0, x1), y, (z0, z1) in swept:
+            hit |= near & (ax >= x0) & (ax <= x1) & (ay <= y) & (z >= z0) & (z <= z1)
+        # the slot between the fingers at the grasp, up to the fingertips once closed
+        hit |= near & (ax <= FINGER_OUTER_X + margin) & (ay <= FINGER_HALF_Y + margin) & (z >= GRIPPER_BACK_Z) & (z <= front)
+        out[s:s + c] = hit.any(axis=0)
+    return out
+
+
+__all__ = ["OBSTACLE_SOURCES", "ObstacleConfig", "gripper_collides", "observed_obstacles", "truth_obstacles"]

@@ -1,0 +1,309 @@
+"""Clutter (issue #19): piles, the target rule, planning among neighbours, outcomes among them,
+clearing a table, and the command line's answers to bad scene options. Stand-in objects and the
+built-in gripper: fast and the same on every machine."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from envs.obstacles import GRIPPER_BACK_Z, gripper_collides, observed_obstacles
+from envs.pile import ClutterConfig, PileState
+from envs.world import GraspWorld
+from sim.pose import Pose
+from sim.scene import SceneConfig
+
+SUGAR, SOUP, GELATIN, WOOD, PUDDING, CRACKER = 3, 4, 8, 16, 7, 2
+DOWN = np.diag([1.0, -1.0, -1.0])  # a grasp frame approaching straight down, closing along world x
+
+
+@pytest.fixture
+def world(standin_library, fast_world):
+    w = GraspWorld(standin_library, dataclasses.replace(fast_world, placement="clutter", gripper="builtin",
+                                                        lean=True))
+    yield w
+    w.close()
+
+
+def _pile(world, obj_ids, poses, camera=None):
+    """A crafted pile: ``obj_ids`` at ``poses``, settled, the camera looking down on it."""
+    from sim.camera import look_at
+
+    world.close_scene()
+    world._fell_off = 0
+    world._look_seed = 0
+    world._settle_pile(0, list(obj_ids), list(poses))
+    top = world.config.scene.table_top_z
+    world.scene.set_camera(camera or look_at(np.array([0.0, -0.5, top + 0.8]), np.array([0.0, 0.0, top])))
+    world._make_renderer()
+    return world._visibility()
+
+
+def _upright(obj, x, y, top=0.4):
+    """An upright stand-in (its primitive's z axis up) standing on the table at (x, y)."""
+    half_height = obj.primitive[-1] / 2
+    return Pose(np.eye(3), [x, y, top + half_height + 0.001])
+
+
+# -- the gripper's swept volume -------------------------------------------------------------
+def _naive_collides(points, R, t, width, approach_start, margin):
+    """The same test, one grasp and one point at a time (the reference)."""
+    from envs.robots.geometry import GRIPPER_BOXES, tip_z
+    from envs.obstacles import FINGER_HALF_Y, FINGER_OUTER_X
+
+    out = []
+    for Ri, ti, wi in zip(R, t, width):
+        hit = False
+        for p in points:
+            x, y, z = Ri.T @ (p - ti)
+            for (x0, x1), yy, (_, z1) in GRIPPER_BOXES:
+                lo = x0 - margin if x0 > 0 else -1.0
+                if lo <= abs(x) <= x1 + margin and abs(y) <= yy + margin and \
+                        GRIPPER_BACK_Z - approach_start - margin <= z <= z1 + margin:
+                    hit = True
+            if abs(x) <= FINGER_OUTER_X + margin and abs(y) <= FINGER_HALF_Y + margin and \
+                    GRIPPER_BACK_Z <= z <= tip_z(wi) + margin:
+                hit = True
+        out.append(hit)
+    return np.array(out)
+
+
+def test_swept_gripper_test_matches_the_reference_on_random_grasps():
+    rng = np.random.default_rng(0)
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.random(40, random_state=1).as_matrix()
+    t = rng.uniform(-0.1, 0.1, (40, 3))
+    width = rng.uniform(0.01, 0.07, 40)
+    points = rng.uniform(-0.4, 0.4, (40, 3))
+    fast = gripper_collides(points, R, t, width, 0.2, 0.004, chunk=7)
+    assert fast.any() and not fast.all()
+    assert np.array_equal(fast, _naive_collides(points, R, t, width, 0.2, 0.004))
+
+
+def test_a_neighbour_beside_a_finger_or_on_the_approach_blocks_the_grasp():
+    R, t, w = DOWN[None], np.array([[0.0, 0.0, 0.45]]), np.array([0.03])
+    finger = np.array([[0.055, 0.0, 0.45]])  # where the open finger comes down (x 43-75 mm)
+    above = np.array([[0.0, 0.0, 0.70]])  # on the approach, 25 cm above the grasp
+    aside = np.array([[0.0, 0.10, 0.45]])  # 10 cm off across the closing axis
+    assert gripper_collides(finger, R, t, w, 0.2)[0]
+    assert gripper_collides(above, R, t, w, 0.2)[0]
+    assert not gripper_collides(aside, R, t, w, 0.2)[0]
+    assert not gripper_collides(above, R, t, w, 0.0)[0]  # no approach to sweep: only at the grasp
+
+
+def test_the_planner_refuses_a_grasp_through_a_neighbour_and_takes_it_when_the_neighbour_moves(world):
+    lib = world.library
+    soup, wood = lib.by_id(SOUP), lib.by_id(WOOD)
+    # the wood block (20 cm tall) right beside the soup can: the grasps whose fingers pass it are refused
+    _pile(world, [SOUP, WOOD], [_upright(soup, 0.0, 0.0), _upright(wood, 0.085, 0.0)])
+    T = world.scene.T_world_obj(0)
+    free_all, _, _, _ = world.plan(T, k=0)
+    near, R, t, _ = world.plan(T, k=0, obstacles=world.true_obstacles(0))
+    assert 0 < len(near) < len(free_all)
+    # each kept grasp really clears the block; a refused one does not
+    refused = np.setdiff1d(free_all, near)
+    Rr, tr = world.prep(SOUP).grasps.transformed(T)
+    pts = world.true_obstacles(0)
+    assert not gripper_collides(pts, R, t, world.prep(SOUP).grasps.width[near], 0.2).any()
+    assert gripper_collides(pts, Rr[refused], tr[refused], world.prep(SOUP).grasps.width[refused], 0.2).all()
+    # the same grasps are taken once the block stands 30 cm away
+    _pile(world, [SOUP, WOOD], [_upright(soup, 0.0, 0.0), _upright(wood, 0.4, 0.3)])
+    far, _, _, _ = world.plan(world.scene.T_world_obj(0), k=0, obstacles=world.true_obstacles(0))
+    assert len(far) == len(free_all)
+
+
+def test_the_target_rule_wants_visibility_and_a_collision_free_grasp(world):
+    from sim.camera import look_at
+
+    lib = world.library
+    soup, sugar, gelatin = lib.by_id(SOUP), lib.by_id(SUGAR), lib.by_id(GELATIN)
+    top = world.config.scene.table_top_z
+    # the can hidden from a low camera behind the sugar box; the gelatin box in the open
+    camera = look_at(np.array([0.0, -0.6, top + 0.09]), np.array([0.0, 0.0, top + 0.05]))
+    from envs.placement import yaw
+
+    sugar_across = _upright(sugar, 0.0, -0.05)
+    sugar_across = Pose(yaw(np.pi / 2), sugar_across.t)  # its 89 mm side faces the camera
+    poses = [_upright(soup, 0.0, 0.05), sugar_across, _upright(gelatin, 0.08, -0.2)]
+    visib = _pile(world, [SOUP, SUGAR, GELATIN], poses, camera)
+    k_soup = [o.obj_id for o in world.scene.objects].index(SOUP)
+    assert visib[k_soup] < world.config.clutter.min_visib_fract
+    eligible = [world.scene.objects[k].obj_id for k in world.eligible_targets(visib)]
+    assert SOUP not in eligible and GELATIN in eligible
+    # seen from above, the can is visible and admits a grasp: it qualifies
+    visib = _pile(world, [SOUP, SUGAR, GELATIN], poses,
+                  look_at(np.array([0.0, -0.05, top + 0.9]), np.array([0.0, 0.0, top])))
+    assert SOUP in [world.scene.objects[k].obj_id for k in world.eligible_targets(visib)]
+    # a pool with no graspable object (the master chef can is wider than the stroke): a clear error
+    from envs.errors import EnvConfigError
+
+    with pytest.raises(EnvConfigError, match="qualified as a target"):
+        GraspWorld(world.library, dataclasses.replace(world.config, clutter=ClutterConfig(n_objects=(1, 1),
+                                                                                         max_redraws=1))).build_pile(
+            np.random.default_rng(0), [1])
+
+
+def test_piles_are_seeded_and_report_their_target(world):
+    a = world.build_pile(np.random.default_rng(3), world.library.obj_ids)
+    ids, info = [o.obj_id for o in a.objects], dict(world.placement_info)
+    assert 4 <= info["n_objects"] == len(ids) <= 8 and len(set(ids)) == len(ids)
+    assert info["target_visib_fract"] >= 0.3 and info["scene"] == "clutter"
+    assert world.target_k in world.eligible_targets(world._visibility())
+    poses = [world.scene.T_world_obj(k).t for k in range(len(ids))]
+    b = world.build_pile(np.random.default_rng(3), world.library.obj_ids)
+    assert [o.obj_id for o in b.objects] == ids and world.placement_info == info
+    assert all(np.array_equal(world.scene.T_world_obj(k).t, p) for k, p in enumerate(poses))
+
+
+def test_the_collision_scene_of_an_estimated_episode_reads_no_ground_truth(world):
+    """The obstacles come from the image and the detections: moving a neighbour in the simulation
+    after the image was taken changes nothing, and the world plans in exactly those points."""
+    import mujoco
+
+    from t6d.detection import target_estimate
+
+    world.build_pile(np.random.default_rng(5), world.library.obj_ids)
+    frame = world.render()
+    dets = world.ground_truth(frame)
+    target = target_estimate(dets, world.scene.objects[world.target_k].obj_id).detection
+    args = (frame.depth, frame.K, frame.T_world_cam, dets, target, world.library, world.config.scene.table_top_z,
+            world.config.clutter.obstacles)
+    before = observed_obstacles(*args)
+    seen = {}
+    plan = world.plan
+
+    def spy(T, k=None, obstacles=None):
+        seen["obstacles"] = obstacles
+        return plan(T, k=k, obstacles=obstacles)
+
+    world.plan = spy
+    world.true_obstacles = lambda k: pytest.fail("an estimated episode read the true collision scene")
+    other = next(k for k in range(len(world.scene.objects)) if k != world.target_k)
+    adr = world.scene.model.jnt_qposadr[world.scene.model.body_jntadr[world.scene.body_ids[other]]]
+    world.scene.data.qpos[adr:adr + 3] = [2.0, 2.0, 0.1]  # the neighbour is gone from the table
+    mujoco.mj_forward(world.scene.model, world.scene.data)
+    world._reference_grasp = None  # scoring's reference grasp (ground truth by design) is not the question here
+    world.attempt(dets, frame=frame, truth_scene=False)
+    assert np.array_equal(seen["obstacles"], before) and len(before) > 100
+    assert np.array_equal(observed_obstacles(*args), before)
+
+
+def test_wrong_object_when_the_gripper_lifts_a_neighbour(world):
+    """An estimate of the target placed on a neighbour (planned without obstacles): the gripper
+    lifts the neighbour, and the outcome says so."""
+    from t6d.detection import Detection
+
+    lib = world.library
+    sugar = lib.by_id(SUGAR)
+    top = world.config.scene.table_top_z
+    _pile(world, [PUDDING, SUGAR], [Pose(np.eye(3), [0.0, 0.15, top + 0.045]), _upright(sugar, 0.0, -0.1)])
+    world.target_k = 0
+    world._finish_build(np.random.default_rng(0))
+    world.placement_info = {"settled": True}
+    world.config = dataclasses.replace(world.config, clutter=dataclasses.replace(
+        world.config.clutter, obstacles=dataclasses.replace(world.config.clutter.obstacles, source="poses")))
+    # the pudding box's "estimate": the sugar box's true pose with the pudding's label
+    T_cam_sugar = world.scene.T_world_cam.inverse() @ world.scene.T_world_obj(1)
+    info = world.attempt([Detection(PUDDING, 1.0, T_cam_sugar)], truth_scene=False)
+    assert info["outcome"] == "wrong_object", info["detail"]
+    assert sugar.name in info["detail"] and info["neighbour_max_push"] > 0.1
+
+
+def test_a_pile_that_never_settles_is_unstable_and_the_episode_ends(standin_library, fast_world):
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+
+    cfg = dataclasses.replace(fast_world, placement="clutter", gripper="builtin", lean=True,
+                              scene=SceneConfig(max_settle_time=0.01))
+    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, estimator="oracle", config=cfg)
+    _, info = env.reset(seed=0)
+    assert info["settled"] is False
+    _, reward, terminated, _, info = env.step(0)
+    assert terminated and reward == 0 and info["outcome"] == "unstable" and "did not settle" in info["detail"]
+    env.close()
+
+
+# -- the command line -----------------------------------------------------------------------
+def _bench(tmp_path, *args, out="out"):
+    cmd = [sys.executable, "-m", "cli.main", "bench", "--out", str(tmp_path / out), "--gripper", "builtin",
+           "--no-progress", "--workers", "1", *args]
+    env = {k: v for k, v in __import__("os").environ.items() if k != "T6D_MODELS_DIR"}
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--scene", "pile"], "invalid choice: 'pile'"),
+    (["--task", "sweep", "--scene", "clutter"], "invalid choice: 'sweep'"),
+    (["--scene", "clutter", "--clutter-objects", "0,3"], "1 <= MIN <= MAX <= 10"),
+    (["--scene", "clutter", "--clutter-objects", "6,4"], "1 <= MIN <= MAX <= 10"),
+    (["--scene", "clutter", "--clutter-objects", "4,11"], "1 <= MIN <= MAX <= 10"),
+    (["--scene", "clutter", "--clutter-objects", "four"], "MIN,MAX"),
+    (["--task", "clear"], "--task clear clears a pile: add --scene clutter"),
+    (["--scene", "clutter", "--max-attempts", "3"], "--max-attempts is for --task clear"),
+])
+def test_bad_scene_options_answer_in_one_line(tmp_path, args, message):
+    res = _bench(tmp_path, *args)
+    assert res.returncode == 2 and message in res.stderr
+    assert len(res.stderr.strip().splitlines()) <= 3 and "Traceback" not in res.stderr
+
+
+def test_a_pool_without_a_graspable_object_answers_in_one_line(tmp_path):
+    res = _bench(tmp_path, "--scene", "clutter", "--objects", "1", "--estimator", "oracle", "--seeds", "1",
+                 "--clutter-objects", "1,1")
+    assert res.returncode == 2 and "qualified as a target" in res.stderr and "Traceback" not in res.stderr
+
+
+@pytest.mark.slow
+def test_clearing_runs_per_attempt_resumes_and_stops_after_two_failures(tmp_path):
+    """Oracle: attempts until the sequence ends, one record each, the pile shrinking; a resumed
+    run (its last records lost) gives the same records. A hopeless estimator (poses 40 cm off):
+    the sequence ends after two failures."""
+    from benchmark.grid import TIMING_FIELDS
+
+    args = ["--scene", "clutter", "--task", "clear", "--seeds", "1", "--clutter-objects", "4,4", "--objects",
+            "3,4,7,8,9,21", "--max-attempts", "3"]
+    res = _bench(tmp_path, *args, "--estimator", "oracle")
+    assert res.returncode == 0, res.stderr
+    path = tmp_path / "out" / "records.jsonl"
+    records = [json.loads(line) for line in path.read_text().splitlines()]
+    assert [r["attempt"] for r in records] == list(range(len(records))) and 1 <= len(records) <= 3
+    assert records[-1]["sequence_end"] and all(r["sequence_end"] is None for r in records[:-1])
+    assert [r["objects_left"] for r in records] == sorted((r["objects_left"] for r in records), reverse=True)
+    for r in records[:-1]:
+        assert PileState.from_json(r["pile_state"]).target >= 0
+    if len(records) > 1:  # resume after losing the last attempt's record: the same record again
+        path.write_text("".join(json.dumps(r) + "\n" for r in records[:-1]))
+        res = _bench(tmp_path, *args, "--estimator", "oracle")
+        again = [json.loads(line) for line in path.read_text().splitlines()]
+        strip = lambda r: {k: v for k, v in r.items() if k not in TIMING_FIELDS}  # noqa: E731
+        assert strip(again[-1]) == strip(records[-1])
+    res = _bench(tmp_path, *args, "--estimator", "noisy", "--noise", "400,0", out="hopeless")
+    assert res.returncode == 0, res.stderr
+    hopeless = [json.loads(line) for line in (tmp_path / "hopeless" / "records.jsonl").read_text().splitlines()]
+    assert [r["success"] for r in hopeless] == [False, False] and hopeless[-1]["sequence_end"] == "two_failures"
+
+
+def test_single_scene_records_are_unchanged(monkeypatch):
+    """A few single-object records pinned before clutter existed (outcome and pose errors)."""
+    from benchmark.grid import EpisodeSpec, EstimatorSpec
+    from benchmark.worker import init_worker, run_episode
+
+    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
+    init_worker(None, "cpu", 1, "2f85", "builtin")
+    pinned = [
+        (EpisodeSpec(EstimatorSpec("oracle"), 6, 0, "kinect", "d435"), "success", 1.7349865187167666e-17, 2270),
+        (EpisodeSpec(EstimatorSpec("noisy", 10.0, 10.0), 2, 1, "kinect", "d435"), "slipped", 0.023273817462289504, 604),
+        (EpisodeSpec(EstimatorSpec("noisy", family="ray", level=20.0), 3, 2, "kinect", "d435"), "success",
+         0.01999999999999999, 1194),
+    ]
+    for spec, outcome, add, n_feasible in pinned:
+        r = run_episode(spec)
+        assert (r["outcome"], r["n_feasible_grasps"], r["scene"]) == (outcome, n_feasible, "single"), spec.key
+        assert r["add"] == pytest.approx(add, rel=1e-9, abs=1e-15), spec.key
