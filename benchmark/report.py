@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
+                                     scenes_summary)
 from benchmark.stats import group_by, success_in_bins, wilson_interval, wilson_yerr
 from benchmark.study.markdown import study_markdown
 from benchmark.study.plots import study_plots
@@ -88,11 +90,26 @@ def _object_table(objects, summary: dict, cell, total) -> list[str]:
     return lines
 
 
+def _scene_sentence(records: list[dict]) -> str:
+    """What the records' scenes were, in one sentence."""
+    parts = []
+    for kind in scene_kinds(records):
+        rs = [r for r in records if scene_of(r) == kind]
+        if kind == "single":
+            parts.append(f"single (the target alone on the table, {len(rs)} attempts)")
+        else:
+            sizes = [r.get("n_objects") or 0 for r in rs if r.get("attempt") in (None, 0)]
+            what = "clearing a table" if kind == "clear" else "clutter (one pick per pile)"
+            parts.append(f"{what}: {len({r['seed'] for r in rs})} piles of {min(sizes, default=0)}-"
+                         f"{max(sizes, default=0)} objects, {len(rs)} attempts")
+    return "Scenes: " + "; ".join(parts) + "."
+
+
 def markdown_report(records: list[dict], summary: dict) -> str:
     objects = sorted({(r["obj_id"], r["object"]) for r in records})
     lines = ["# Pose-to-task benchmark", "",
              f"{len(records)} grasp attempts: {len(summary)} estimators x {len(objects)} objects x "
-             f"{len({r['seed'] for r in records})} seeds.", "",
+             f"{len({r['seed'] for r in records})} seeds.", "", _scene_sentence(records), "",
              f"Robot: {_joined(r.get('robot', '2f85') for r in records)}; "
              f"gripper: {_joined(record_gripper(r) for r in records)}; "
              f"depth noise: {_joined(r.get('depth_noise', 'off') for r in records)}; "
@@ -109,6 +126,7 @@ def markdown_report(records: list[dict], summary: dict) -> str:
         lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in OUTCOMES) + " |")
     lines += ["", "## Time per estimate", "", "| Estimator | median [ms] |", "|---|---:|"]
     lines += [f"| {label} | {1000 * s['median_estimate_time']:.1f} |" for label, s in summary.items()]
+    lines += [""] + scenes_markdown(records)
     lines += ["", "## Plots", "", "- `pose_to_task.png`: grasp success vs. ADD(-S) error (binned, 95 % Wilson intervals),",
               "  overall and per object.", "- `accuracy_threshold.png`: ADD and ADD-S accuracy-threshold curves with their AUC.",
               "- `outcomes.png`: outcome breakdown per estimator.", ""]
@@ -213,16 +231,21 @@ def write_report(records: list[dict], out: str | Path) -> dict:
     parallel workers finished): the fits and bootstraps sum in that order, so a rerun of the
     same grid gives the same summary to the last bit."""
     out = Path(out)
-    records = sorted(records, key=lambda r: r["key"])
+    records = labelled_by_scene(sorted(records, key=lambda r: r["key"]))
     summary = summarise(records)
     study = None
     text = markdown_report(records, summary)
-    if len(summary) >= STUDY_MIN_ESTIMATORS:
-        study = study_summary(records)
+    # the study compares estimators on the same scenes: one scene kind at a time (picks, not clearing runs)
+    kinds = [k for k in scene_kinds(records) if k != "clear"]
+    study_records = [r for r in records if scene_of(r) == (kinds[0] if kinds else "")]
+    if len(kinds) == 1 and len({r["estimator"] for r in study_records}) >= STUDY_MIN_ESTIMATORS:
+        study = study_summary(study_records)
         text += "\n" + "\n".join(study_markdown(study)) + "\n"
     plot_all(records, summary, out)
+    plot_visibility(records, out)
     if study is not None:
-        study_plots(study, records, out)
-    (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study}, indent=2, allow_nan=False))
+        study_plots(study, study_records, out)
+    (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study,
+                                                  "scenes": scenes_summary(records)}, indent=2, allow_nan=False))
     (out / "report.md").write_text(text)
     return summary

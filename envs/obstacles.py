@@ -6,9 +6,10 @@ Where the points come from (``ObstacleConfig.source``):
 - ``truth``: every other object's model points at its true pose (the oracle's scene: the
   truth, hidden parts included).
 - ``depth``: the depth image back-projected to the world, minus the table (points less than
-  ``table_band`` above its known plane) and minus the points an estimated pose explains (within
-  ``explain_radius`` of an estimated object's model points; the target's and the others').
-  Sees what is visible, known objects or not; blind behind them.
+  ``table_band`` above its known plane) and minus the target's own points (within
+  ``explain_radius`` of its model points at its estimated pose). Sees what is visible, known
+  objects or not; blind behind them; a target pose off by more than the radius leaves part of
+  the target standing in its own way.
 - ``poses``: the model points of every *other* object the estimator detected, at its
   estimated pose (SceneReplica builds its collision scene this way). Sees hidden parts of
   detected objects; blind to anything undetected.
@@ -53,8 +54,8 @@ class ObstacleConfig:
     source: see the module docstring (``truth`` is the oracle's; the world picks it for the
         oracle whatever this says).
     margin: clearance every gripper box keeps from every obstacle point.
-    explain_radius: a depth point this close to an estimated object's model points belongs
-        to that object.
+    explain_radius: a depth point this close to the target's model points at its estimated
+        pose is the target's (not an obstacle).
     table_band: depth points less than this above the table top are the table.
     stride: every ``stride``-th depth pixel in u and v.
     voxel: obstacle points are thinned to one per cube of this edge.
@@ -64,7 +65,7 @@ class ObstacleConfig:
 
     source: Literal["depth", "poses", "depth+poses"] = "depth+poses"
     margin: float = 0.004
-    explain_radius: float = 0.012
+    explain_radius: float = 0.02
     table_band: float = 0.006
     stride: int = 2
     voxel: float = 0.004
@@ -122,10 +123,10 @@ def observed_obstacles(depth: np.ndarray | None, K: np.ndarray, T_world_cam: Pos
             centre = known[0][1].t
             pts = pts[np.linalg.norm(pts - centre, axis=1) < config.crop]
         pts = _voxel_thin(pts, config.voxel)
-        if known and len(pts):
+        if target is not None and len(pts):
             from scipy.spatial import cKDTree
 
-            dist, _ = cKDTree(model_points_at(known, library)).query(pts, distance_upper_bound=config.explain_radius)
+            dist, _ = cKDTree(model_points_at(known[:1], library)).query(pts, distance_upper_bound=config.explain_radius)
             pts = pts[~np.isfinite(dist)]
         parts.append(pts)
     if "poses" in config.source:

@@ -307,3 +307,72 @@ def test_single_scene_records_are_unchanged(monkeypatch):
         r = run_episode(spec)
         assert (r["outcome"], r["n_feasible_grasps"], r["scene"]) == (outcome, n_feasible, "single"), spec.key
         assert r["add"] == pytest.approx(add, rel=1e-9, abs=1e-15), spec.key
+
+
+# -- grid, records, report (pure) -----------------------------------------------------------
+def test_clutter_keys_name_the_pool_and_single_keys_stay_as_they_were():
+    from benchmark.grid import EpisodeSpec, EstimatorSpec, build_grid
+
+    oracle = EstimatorSpec("oracle")
+    assert EpisodeSpec(oracle, 5, 3, "kinect", "d435").key == "oracle|5|3|depth=kinect|rgb=d435"
+    grid = build_grid([oracle, EstimatorSpec("noisy", 10.0, 10.0)], list(range(1, 22)), [0, 1], "kinect", "d435",
+                      scene="clutter")
+    assert [s.key for s in grid[:2]] == ["oracle|clutter4-8:1-21|0|depth=kinect|rgb=d435",
+                                         "noise t10mm r10deg|clutter4-8:1-21|0|depth=kinect|rgb=d435"]
+    clear = build_grid([oracle], [4, 5, 10, 14, 21], [7], scene="clutter", clutter_objects=(6, 6), task="clear")[0]
+    nxt = dataclasses.replace(clear, attempt=2, pile_state="{}", obstacles="poses")
+    assert nxt.key == "oracle|clear6-6:4,5,10,14,21|7|attempt=2|obstacles=poses" and nxt.sequence_key == \
+        "oracle|clear6-6:4,5,10,14,21|7|attempt=0|obstacles=poses"
+    assert EpisodeSpec.from_dict(json.loads(json.dumps(nxt.to_dict()))) == nxt
+    with pytest.raises(ValueError, match="clutter task"):
+        build_grid([oracle], [4], [0], task="clear")
+
+
+def _record(label, scene, seed, success, **kw):
+    r = dict(key=f"{label}|{scene}|{seed}|{kw.get('attempt')}", estimator=label, kind="oracle" if label == "oracle"
+             else "noisy", obj_id=4, object="005_tomato_soup_can", seed=seed, symmetric=False, add=0.001, adds=0.001,
+             add_s=0.001, rot_err_deg=0.0, trans_err_mm=1.0, outcome="success" if success else "missed",
+             success=success, wall_time=1.0, scene="single" if scene == "single" else "clutter",
+             task="clear" if scene == "clear" else "pick")
+    if scene != "single":
+        r.update(n_objects=6, target_visib_fract=0.95 if success else 0.4, n_touching=1, neighbour_max_push_mm=3.0,
+                 neighbours_off_table=1 if success else 0, redraws=0, collision_with=None, plan_time=0.1)
+    r.update(kw)
+    return r
+
+
+def test_the_report_puts_single_and_clutter_side_by_side_and_sums_up_clearing(tmp_path):
+    from benchmark.report import write_report
+    from benchmark.scenes_report import clearing_summary
+
+    records = [_record("oracle", "single", s, True) for s in range(4)]
+    records += [_record("oracle", "clutter", s, s < 3) for s in range(4)]
+    # two clearing runs of piles of 6: one picks 3 then fails twice, the other clears 2 and ends out of targets
+    run0 = [(True, 5, None), (True, 4, None), (True, 3, None), (False, 3, None), (False, 3, "two_failures")]
+    run1 = [(True, 5, None), (True, 4, "no_target")]
+    for seed, run in ((0, run0), (1, run1)):
+        records += [_record("oracle", "clear", seed, ok, attempt=i, objects_left=left, sequence_end=end)
+                    for i, (ok, left, end) in enumerate(run)]
+    summary = write_report(records, tmp_path)
+    assert {"oracle", "oracle [clutter]", "oracle [clear]"} <= set(summary)
+    text = (tmp_path / "report.md").read_text()
+    assert "## Single and clutter side by side" in text and "| oracle | 100.0 (4) | 75.0 (4) | -25.0 |" in text
+    assert "## Clearing the table" in text and (tmp_path / "visibility.png").is_file()
+    scenes = json.loads((tmp_path / "summary.json").read_text())["scenes"]
+    assert scenes["kinds"] == ["single", "clutter", "clear"]
+    assert scenes["neighbours"]["oracle [clutter]"]["successes_with_neighbour_off_table"] == 3
+    clear = clearing_summary([{**r, "estimator": "oracle"} for r in records if r["task"] == "clear"])["oracle"]
+    assert clear["piles"] == 2 and clear["percent_cleared"] == pytest.approx(100 * (3 / 6 + 2 / 6) / 2)
+    assert clear["success_per_attempt"][3]["success_rate"] == 0.0 and clear["ends"] == {"two_failures": 1,
+                                                                                       "no_target": 1}
+
+
+def test_the_tolerance_study_runs_on_piles_in_two_rounds():
+    from benchmark.tolerance_study import STUDY_FAMILIES, clutter_round_specs, family_levels
+
+    first = clutter_round_specs([], [4, 5, 10], [0, 1, 2], 0, depth_noise="kinect", rgb_noise="d435")
+    assert [(s.estimator.kind, s.seed, s.scene) for s in first] == [("oracle", i, "clutter") for i in range(3)]
+    done = [{"kind": "oracle", "success": s != 1, "seed": s} for s in range(3)]
+    second = clutter_round_specs(done, [4, 5, 10], [0, 1, 2], 1)
+    assert sorted({s.seed for s in second}) == [0, 2]
+    assert len(second) == 2 * sum(len(family_levels(f)) for f in STUDY_FAMILIES)

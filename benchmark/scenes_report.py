@@ -1,0 +1,225 @@
+"""The report's clutter parts: which scene and task a record comes from, single and clutter side
+by side, success against the target's visibility, what happened to the neighbours, and the
+table-clearing runs (percent cleared, success per attempt).
+
+Records are ``benchmark.record.EpisodeRecord`` dicts; records written before clutter existed
+have no ``scene`` and are single-object picks.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+
+from benchmark.stats import group_by, success_in_bins, wilson_interval
+
+# success against the target's BOP visib_fract: the target rule keeps >= 0.3
+VISIB_EDGES = np.array([0.3, 0.5, 0.7, 0.9, 1.01])
+
+
+def scene_of(r: dict) -> str:
+    """``single``, ``clutter`` (one pick from a pile) or ``clear`` (an attempt of clearing one)."""
+    if r.get("scene", "single") == "single":
+        return "single"
+    return "clear" if r.get("task") == "clear" else "clutter"
+
+
+def scene_kinds(records: list[dict]) -> list[str]:
+    return [s for s in ("single", "clutter", "clear") if any(scene_of(r) == s for r in records)]
+
+
+def labelled_by_scene(records: list[dict]) -> list[dict]:
+    """The records with the scene in the estimator label (``oracle [clutter]``; the label run
+    under in ``base_estimator``) when they come from more than one scene kind, so every table of
+    the report shows them side by side."""
+    if len(scene_kinds(records)) < 2:
+        return records
+    return [r if scene_of(r) == "single" else {**r, "estimator": f"{r['estimator']} [{scene_of(r)}]",
+                                                 "base_estimator": r["estimator"]} for r in records]
+
+
+def _rate(rs: list[dict]) -> dict:
+    k, n = sum(bool(r["success"]) for r in rs), len(rs)
+    return {"episodes": n, "success_rate": k / n if n else None, "success_ci95": wilson_interval(k, n)}
+
+
+def scene_comparison(records: list[dict]) -> dict:
+    """Per estimator (its own label): success in each scene kind and the gap clutter - single
+    [percentage points], when both were run."""
+    out = {}
+    for (label,), rs in group_by([{"label": r.get("base_estimator", r["estimator"]), **r} for r in records],
+                                 "label").items():
+        by_scene = {s: _rate([r for r in rs if scene_of(r) == s]) for s in ("single", "clutter")
+                    if any(scene_of(r) == s for r in rs)}
+        if "single" in by_scene and "clutter" in by_scene:
+            by_scene["gap_points"] = 100 * (by_scene["clutter"]["success_rate"] - by_scene["single"]["success_rate"])
+        out[label] = by_scene
+    return out
+
+
+def neighbour_summary(records: list[dict]) -> dict:
+    """Per estimator, over its clutter attempts: wrong_object, collisions by what was hit first,
+    successes that pushed a neighbour off the table, the neighbours' largest displacement
+    (median [mm]), and the piles' make-up (objects, objects touching the target, redraws)."""
+    out = {}
+    for (label,), rs in group_by([r for r in records if scene_of(r) != "single"], "estimator").items():
+        pushes = [r["neighbour_max_push_mm"] for r in rs if r.get("neighbour_max_push_mm") is not None]
+        out[label] = {
+            "attempts": len(rs),
+            "wrong_object": sum(r["outcome"] == "wrong_object" for r in rs),
+            "collision_with": dict(Counter(r.get("collision_with") for r in rs if r["outcome"] == "collision")),
+            "successes_with_neighbour_off_table": sum(bool(r["success"]) and (r.get("neighbours_off_table") or 0) > 0
+                                                      for r in rs),
+            "median_neighbour_push_mm": float(np.median(pushes)) if pushes else None,
+            "mean_objects": float(np.mean([r.get("n_objects") or 0 for r in rs])),
+            "touching_target": dict(sorted(Counter(int(r.get("n_touching") or 0) for r in rs).items())),
+            "redraws": int(sum(r.get("redraws") or 0 for r in rs if r.get("attempt") in (None, 0))),
+            "median_plan_time": float(np.median([r.get("plan_time", 0.0) for r in rs])),
+        }
+    return out
+
+
+def success_by_visibility(records: list[dict], edges=VISIB_EDGES) -> dict:
+    """Per estimator: success in bins of the target's ``visib_fract`` with 95 % Wilson intervals."""
+    out = {}
+    for (label,), rs in group_by([r for r in records if r.get("target_visib_fract") is not None],
+                                 "estimator").items():
+        bins = success_in_bins([r["target_visib_fract"] for r in rs], [bool(r["success"]) for r in rs], edges)
+        out[label] = [{k: v for k, v in b.items() if k != "mask"} for b in bins]
+    return out
+
+
+def clearing_summary(records: list[dict]) -> dict:
+    """Per estimator, over its clearing runs (one per pile seed): piles, percent cleared (objects
+    lifted off the table over the pile's objects, every pile weighted alike; a wrong object lifted
+    counts, as in VGN's measure), percent of targets picked (successes over the pile's objects),
+    attempts per pile, success per attempt index (with its 95 % interval), and why the runs ended."""
+    out = {}
+    for (label,), rs in group_by([r for r in records if scene_of(r) == "clear"], "estimator").items():
+        runs = group_by(rs, "seed")
+        cleared, picked, attempts, ends = [], [], [], Counter()
+        for _, run in runs.items():
+            run = sorted(run, key=lambda r: r["attempt"])
+            first, last = run[0], run[-1]
+            n0 = int(first.get("n_objects") or 0)
+            left = last.get("objects_left")
+            if n0 and left is not None:
+                cleared.append((n0 - int(left)) / n0)
+            picked.append(sum(bool(r["success"]) for r in run) / max(n0, 1))
+            attempts.append(len(run))
+            ends[last.get("sequence_end") or "running"] += 1
+        per_attempt = {int(i): _rate(a) for (i,), a in sorted(group_by(rs, "attempt").items())}
+        out[label] = {"piles": len(runs), "percent_cleared": 100 * float(np.mean(cleared)) if cleared else None,
+                      "percent_picked": 100 * float(np.mean(picked)) if picked else None,
+                      "mean_attempts": float(np.mean(attempts)) if attempts else None,
+                      "success_per_attempt": per_attempt, "ends": dict(ends)}
+    return out
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+def scenes_markdown(records: list[dict]) -> list[str]:
+    """The report's clutter sections (none for a folder of single-object picks only)."""
+    kinds = scene_kinds(records)
+    if kinds == ["single"]:
+        return []
+    lines = []
+    comparison = scene_comparison(records)
+    if "single" in kinds and "clutter" in kinds:
+        lines += ["## Single and clutter side by side", "",
+                  "| Estimator | single [%] | clutter [%] | gap [points] |", "|---|---:|---:|---:|"]
+        for label, c in comparison.items():
+            s, k = c.get("single"), c.get("clutter")
+            cell = lambda x: f"{_pct(x['success_rate'])} ({x['episodes']})" if x else "-"  # noqa: E731
+            gap = f"{c['gap_points']:+.1f}" if "gap_points" in c else "-"
+            lines.append(f"| {label} | {cell(s)} | {cell(k)} | {gap} |")
+        lines += ["", "(episodes in parentheses)", ""]
+    neighbours = neighbour_summary(records)
+    if neighbours:
+        lines += ["## Among neighbours (clutter)", "",
+                  "| Estimator | attempts | wrong object | collisions: target / neighbour first | successes that pushed "
+                  "a neighbour off the table | median neighbour push [mm] | objects per pile | median plan [ms] |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|"]
+        for label, n in neighbours.items():
+            cw = n["collision_with"]
+            push = "-" if n["median_neighbour_push_mm"] is None else f"{n['median_neighbour_push_mm']:.0f}"
+            lines.append(f"| {label} | {n['attempts']} | {n['wrong_object']} | {cw.get('target', 0)} / "
+                         f"{cw.get('neighbour', 0)} | {n['successes_with_neighbour_off_table']} | {push} | "
+                         f"{n['mean_objects']:.1f} | {1000 * n['median_plan_time']:.0f} |")
+        touching = Counter()
+        for r in records:
+            if scene_of(r) != "single" and r.get("n_touching") is not None:
+                touching[int(r["n_touching"])] += 1
+        lines += ["", "Objects touching the target at rest (attempts): "
+                  + ", ".join(f"{k}: {v}" for k, v in sorted(touching.items())) + ".", ""]
+        visib = success_by_visibility(records)
+        edges = [f"{lo:.1f}-{min(hi, 1.0):.1f}" for lo, hi in zip(VISIB_EDGES[:-1], VISIB_EDGES[1:])]
+        lines += ["## Success against the target's visibility (BOP visib_fract) [%]", "",
+                  "| Estimator | " + " | ".join(edges) + " |", "|---|" + "---:|" * len(edges)]
+        for label, bins in visib.items():
+            by_lo = {round(b["lo"], 3): b for b in bins}
+            cells = [f"{_pct(by_lo[round(lo, 3)]['rate'])} ({by_lo[round(lo, 3)]['n']})" if round(lo, 3) in by_lo
+                     else "-" for lo in VISIB_EDGES[:-1]]
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines += ["", "`visibility.png`: the same with 95 % Wilson intervals.", ""]
+    clearing = clearing_summary(records)
+    if clearing:
+        n_max = max(max(c["success_per_attempt"], default=0) for c in clearing.values()) + 1
+        lines += ["## Clearing the table", "",
+                  "| Estimator | piles | cleared [%] | targets picked [%] | attempts per pile | "
+                  + " | ".join(f"attempt {i + 1} [%]" for i in range(n_max)) + " | ends |",
+                  "|---|---:|---:|---:|---:|" + "---:|" * n_max + "---|"]
+        for label, c in clearing.items():
+            per = [f"{_pct(c['success_per_attempt'][i]['success_rate'])} ({c['success_per_attempt'][i]['episodes']})"
+                   if i in c["success_per_attempt"] else "-" for i in range(n_max)]
+            fmt = lambda x: "-" if x is None else f"{x:.1f}"  # noqa: E731
+            ends = ", ".join(f"{k} {v}" for k, v in sorted(c["ends"].items()))
+            lines.append(f"| {label} | {c['piles']} | {fmt(c['percent_cleared'])} | {fmt(c['percent_picked'])} | "
+                         f"{fmt(c['mean_attempts'])} | " + " | ".join(per) + f" | {ends} |")
+        lines += ["", "(cleared: objects taken off the table by any lift, over the pile's objects; picked: targets "
+                      "lifted; attempts in parentheses)", ""]
+    return lines
+
+
+def scenes_summary(records: list[dict]) -> dict | None:
+    """``summary.json``'s ``scenes`` entry (None for single-object picks only)."""
+    kinds = scene_kinds(records)
+    if kinds == ["single"]:
+        return None
+    return {"kinds": kinds, "comparison": scene_comparison(records), "neighbours": neighbour_summary(records),
+            "success_by_visibility": success_by_visibility(records), "clearing": clearing_summary(records)}
+
+
+def plot_visibility(records: list[dict], out) -> list:
+    """``visibility.png``: success against the target's visib_fract per estimator (clutter)."""
+    visib = success_by_visibility(records)
+    if not visib:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from benchmark.stats import wilson_yerr
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    width = 0.8 / len(visib)
+    for i, (label, bins) in enumerate(visib.items()):
+        x = np.array([np.searchsorted(VISIB_EDGES, b["lo"], side="right") - 1 for b in bins]) + (i - (len(visib) - 1) / 2) * width
+        rate = [b["rate"] for b in bins]
+        ax.bar(x, rate, width, yerr=wilson_yerr(rate, [b["ci95"] for b in bins]), capsize=2, label=label)
+    ax.set_xticks(range(len(VISIB_EDGES) - 1),
+                  [f"{lo:.1f}-{min(hi, 1.0):.1f}" for lo, hi in zip(VISIB_EDGES[:-1], VISIB_EDGES[1:])])
+    ax.set_xlabel("target visib_fract (BOP)")
+    ax.set_ylabel("grasp success rate")
+    ax.set_ylim(0, 1.05)
+    ax.set_title("Clutter: success vs. the target's visibility (95 % Wilson intervals)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "visibility.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
