@@ -91,6 +91,16 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     scene settles (velocity criterion of ``sim.scene``); the camera looks at the target from
     0.75-1.1 m, 30-75 deg elevation; the gripper is parked 0.8 m above the table.
 
+    With ``config=WorldConfig(placement="clutter")`` the scene is a pile instead
+    (``envs.pile``): 4-8 objects of ``target_obj_ids`` (the pool; ``options["pool"]`` overrides
+    it) dropped and settled, the camera aimed at the pile, the target drawn among the objects at
+    least 30 % visible that admit a collision-free grasp (``options["target_obj_id"]`` is refused;
+    ``options["pile_state"]`` rebuilds a pile a clearing run left). The grasp is planned among the
+    neighbours (``envs.obstacles``: for the oracle in the true scene, for any other estimator
+    from the depth image and its detections); the reset's info and the step's carry the pile's
+    fields (``n_objects``, ``target_visib_fract``, ``n_touching``, ``redraws``) and the step's the
+    neighbours' (``neighbour_max_push`` [m], ``neighbours_off_table``, ``collision_with``).
+
     ## Episode End
     Terminates after the single step. ``info["outcome"]`` is one of ``success``, ``missed``,
     ``wrong_object``, ``slipped``, ``collision``, ``no_detection``, ``invalid_estimate`` (the
@@ -122,6 +132,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
       raises); a malformed action raises ``ValueError``; ``make_vec`` uses forkserver workers.
     - v0, issue #18: success is ``info["is_success"]``, as in ``t6d/YCBGrasp-v0`` (was
       ``info["success"]``); nothing else changed.
+    - v0, issue #19: ``placement="clutter"`` builds piles with a target rule and plans among the
+      neighbours (it dropped the target and its distractors anywhere and planned against the
+      table only); single-object episodes are unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 25}
@@ -202,7 +215,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         dR = np.deg2rad(rotation_error_deg(T_new.R, T_old.R))
         if np.linalg.norm(T_new.t - T_old.t) <= self.replan_threshold and dR <= self.replan_threshold_rad:
             return None
-        idx, R, t, _ = w.plan(T_new)
+        idx, R, t, _ = w.plan(T_new, obstacles=w.collision_scene(frame, dets, plans_in_truth(self.estimator)))
         if len(idx) == 0:
             return None
         self._T_world_obj_used = T_new

@@ -586,6 +586,20 @@ class GraspWorld:
                 self._reference_grasp = ReferenceGrasp(T_world_obj.inverse() @ Pose(R[0], t[0]), width)
         return self._reference_grasp
 
+    def collision_scene(self, frame, detections: list[Detection], truth: bool) -> np.ndarray | None:
+        """The obstacles a grasp of the target is planned among (``envs.obstacles``; None outside
+        clutter): with ``truth`` (the oracle) every other object's true model points, else the
+        points made from ``frame`` (its depth image, camera pose and intrinsics) and the
+        ``detections`` alone (``config.clutter.obstacles``)."""
+        if not self.clutter:
+            return None
+        if truth:
+            return self.true_obstacles(self.target_k)
+        est = target_estimate(detections, self.scene.objects[self.target_k].obj_id)
+        return observed_obstacles(None if frame is None else frame.depth, self.scene.intrinsics.K,
+                                  self.scene.T_world_cam, detections, est.detection if est.usable else None,
+                                  self.library, self.config.scene.table_top_z, self.config.clutter.obstacles)
+
     def attempt(self, detections: list[Detection], on_control_step=None, replan=None,
                 replan_every: int | None = None, frame=None, truth_scene: bool = False) -> dict[str, Any]:
         """Pick the target's estimate (``t6d.detection.target_estimate``), plan from it, execute,
@@ -632,16 +646,9 @@ class GraspWorld:
         info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points,
                                                     None if ref is None else ref.pad_points).as_info()
         start = time.perf_counter()
-        obstacles = None
-        if self.clutter:
-            if truth_scene:
-                obstacles = self.true_obstacles(k)
-            else:
-                obstacles = observed_obstacles(None if frame is None else frame.depth, scene.intrinsics.K, T_world_cam,
-                                               detections, est.detection, self.library, self.config.scene.table_top_z,
-                                               self.config.clutter.obstacles)
+        obstacles = self.collision_scene(frame, detections, truth_scene)
+        if obstacles is not None:
             info["n_obstacle_points"] = int(len(obstacles))
-        self._obstacles = obstacles
         idx, R, t, _ = self.plan(T_world_cam @ T_est, obstacles=obstacles)
         info["plan_time"] = time.perf_counter() - start
         info["n_feasible_grasps"] = int(len(idx))

@@ -376,3 +376,19 @@ def test_the_tolerance_study_runs_on_piles_in_two_rounds():
     second = clutter_round_specs(done, [4, 5, 10], [0, 1, 2], 1)
     assert sorted({s.seed for s in second}) == [0, 2]
     assert len(second) == 2 * sum(len(family_levels(f)) for f in STUDY_FAMILIES)
+
+
+def test_clearing_ends_on_a_pile_left_with_nothing_graspable(world):
+    """After a pick, a pile holding only the master chef can (wider than the stroke) has no target:
+    the sequence ends there (``no_target``), with the can counted as left."""
+    from benchmark.clear import end_of_sequence
+    from benchmark.grid import EpisodeSpec, EstimatorSpec
+
+    chef = world.library.by_id(1)
+    _pile(world, [1], [_upright(chef, 0.0, 0.0)])
+    world.target_k = 0
+    world._finish_build(np.random.default_rng(0))
+    spec = EpisodeSpec(EstimatorSpec("oracle"), -1, 0, scene="clutter", pool=(1, 4), task="clear")
+    end = end_of_sequence({"success": True, "outcome": "success", "n_objects": 2}, spec, world)
+    assert end["sequence_end"] == "no_target" and end["objects_left"] == 1 and end["pile_state"] is None
+    assert end["failures"] == 0 and end["max_attempts"] == 4
