@@ -127,7 +127,8 @@ class EpisodeRecord:
                     noise_family=family, noise_level=level,
                     depth_noise=spec.depth_noise, rgb_noise=spec.rgb_noise, trans_sigma_mm=finite_or_none(e.trans_sigma_mm),
                     rot_sigma_deg=finite_or_none(e.rot_sigma_deg), robot=robot, gripper=gripper,
-                    obj_id=int(obj.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric),
+                    obj_id=int(spec.obj_id if spec.scene == "single" else obj.obj_id), object=obj.name,
+                    seed=int(spec.seed), symmetric=bool(obj.symmetric),
                     diameter=float(obj.diameter), scene=spec.scene, task=spec.task,
                     scene_seed=int(spec.seed) if spec.scene == "clutter" else None,
                     attempt=int(spec.attempt) if spec.task == "clear" else None)
@@ -135,7 +136,7 @@ class EpisodeRecord:
     @classmethod
     def from_info(cls, spec: EpisodeSpec, info: dict[str, Any], reward: float, *, label: str, robot: str,
                   gripper: str, obj, estimate_time: float, wall_time: float,
-                  reported_time: float | None = None) -> EpisodeRecord:
+                  reported_time: float | None = None, plan_time: float = 0.0) -> EpisodeRecord:
         """The record of an attempt from the task env's ``info`` and ``reward``; ``obj`` is the
         target's ``sim.object_model.ObjectModel``."""
         errors = info.get("errors") or {}
@@ -155,7 +156,7 @@ class EpisodeRecord:
                    n_feasible_grasps=int(info.get("n_feasible_grasps") or 0),
                    sim_time=float(info.get("sim_time") or 0.0),
                    estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
-                   plan_time=round(float(info.get("plan_time") or 0.0), 4),
+                   plan_time=round(float(plan_time), 4),
                    reported_time=None if reported_time is None else float(reported_time),
                    **(cls._clutter(info) if spec.scene == "clutter" else {}))
 

@@ -181,7 +181,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
     else:
         record = EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
                                          wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
-                                         **ident)
+                                         plan_time=task.world.plan_time, **ident)
     if spec.task == "clear":
         from benchmark.clear import end_of_sequence
 

@@ -48,8 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "are made -- one record per attempt (benchmark.clear)")
     parser.add_argument("--obstacles", choices=["depth", "poses", "depth+poses"], default=None,
                         help="clutter: what an estimated episode's grasp is planned around (envs.obstacles): the "
-                             "depth image's points not explained by the estimated poses, the estimated poses of the "
-                             "other objects, or both (default depth+poses); the oracle plans in the true scene")
+                             "depth image's points but the target's (at its estimated pose), the estimated poses of "
+                             "the other objects (the default, SceneReplica's way; measured in envs.obstacles), or "
+                             "both; the oracle plans in the true scene")
     parser.add_argument("--max-attempts", type=positive_int, default=None,
                         help="clear: attempts per pile (default: its objects + 2)")
     parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")

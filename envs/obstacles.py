@@ -15,6 +15,12 @@ Where the points come from (``ObstacleConfig.source``):
   detected objects; blind to anything undetected.
 - ``depth+poses``: both.
 
+The default is ``poses``, by measurement: the noisy oracle (10 mm, 10 deg) on the same 12 piles
+of 4-8 YCB-Video objects lifted 5 targets planning among the estimated poses, 4 among the depth
+points and 4 among both, and planned in 0.36 s against 0.72 s and 0.84 s per episode (the depth
+points are many more). Undetected neighbours are the price: ``depth`` or ``depth+poses`` for an
+estimator that misses objects (``t6d bench --obstacles``).
+
 Nothing here reads a scene: an estimated episode's collision scene is a function of the
 image, the intrinsics, the camera pose and the detections only
 (:func:`observed_obstacles`; ``tests/test_clutter.py`` checks that moving a neighbour after
@@ -63,7 +69,7 @@ class ObstacleConfig:
         gripper grasping it (the swept gripper reaches at most ~0.43 m from its pinch point).
     """
 
-    source: Literal["depth", "poses", "depth+poses"] = "depth+poses"
+    source: Literal["depth", "poses", "depth+poses"] = "poses"
     margin: float = 0.004
     explain_radius: float = 0.02
     table_band: float = 0.006

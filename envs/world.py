@@ -173,6 +173,7 @@ class GraspWorld:
         self._reference_grasp = _UNSET
         self._rgb_sensor: RgbSensor | None = None
         self.placement_info: dict[str, Any] = {}
+        self.plan_time = 0.0  # [s] wall time of the last attempt's collision scene and planning
 
     # -- objects ------------------------------------------------------------------------
     def prep(self, obj_id: int) -> ObjectPrep:
@@ -609,9 +610,9 @@ class GraspWorld:
         In clutter the grasp is planned among the neighbours (:mod:`envs.obstacles`): with
         ``truth_scene`` (the oracle) in the true collision scene, else in the one made from
         ``frame``'s depth image and the detections alone (``config.clutter.obstacles``). A pile
-        that did not settle ends as ``unstable``, nothing executed. ``info["plan_time"]`` is the
-        wall time of making the collision scene and planning [s] (a timing, not a function of
-        the episode)."""
+        that did not settle ends as ``unstable``, nothing executed. ``self.plan_time`` is then the
+        wall time of making the collision scene and planning [s] (kept out of ``info``, which is a
+        function of the episode)."""
         import time
 
         from t6d import metrics
@@ -626,7 +627,8 @@ class GraspWorld:
         est = target_estimate(detections, obj.obj_id)
         errs = metrics.PoseErrors.miss(float("nan")).as_info()  # misses: None in the info, inf in the AUCs
         miss = dict(errors=errs, n_feasible_grasps=0, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
-                    target_final_height=0.0, plan_time=0.0)
+                    target_final_height=0.0)
+        self.plan_time = 0.0
         if self.clutter and not self.placement_info.get("settled", True):
             info.update(outcome=Outcome.UNSTABLE.value, **miss,
                         detail=f"the pile did not settle in {self.config.scene.max_settle_time:g} s; nothing executed")
@@ -650,7 +652,7 @@ class GraspWorld:
         if obstacles is not None:
             info["n_obstacle_points"] = int(len(obstacles))
         idx, R, t, _ = self.plan(T_world_cam @ T_est, obstacles=obstacles)
-        info["plan_time"] = time.perf_counter() - start
+        self.plan_time = time.perf_counter() - start
         info["n_feasible_grasps"] = int(len(idx))
         if len(idx) == 0:
             info.update(outcome=Outcome.MISSED.value, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,

@@ -168,6 +168,8 @@ def test_the_collision_scene_of_an_estimated_episode_reads_no_ground_truth(world
 
     from t6d.detection import target_estimate
 
+    world.config = dataclasses.replace(world.config, clutter=dataclasses.replace(
+        world.config.clutter, obstacles=dataclasses.replace(world.config.clutter.obstacles, source="depth+poses")))
     world.build_pile(np.random.default_rng(5), world.library.obj_ids)
     frame = world.render()
     dets = world.ground_truth(frame)
