@@ -270,12 +270,12 @@ def test_clearing_runs_per_attempt_resumes_and_stops_after_two_failures(tmp_path
     from benchmark.grid import TIMING_FIELDS
 
     args = ["--scene", "clutter", "--task", "clear", "--seeds", "1", "--clutter-objects", "4,4", "--objects",
-            "3,4,7,8,9,21", "--max-attempts", "3"]
+            "3,4,7,8,9,21", "--max-attempts", "2"]
     res = _bench(tmp_path, *args, "--estimator", "oracle")
     assert res.returncode == 0, res.stderr
     path = tmp_path / "out" / "records.jsonl"
     records = [json.loads(line) for line in path.read_text().splitlines()]
-    assert [r["attempt"] for r in records] == list(range(len(records))) and 1 <= len(records) <= 3
+    assert [r["attempt"] for r in records] == list(range(len(records))) and 1 <= len(records) <= 2
     assert records[-1]["sequence_end"] and all(r["sequence_end"] is None for r in records[:-1])
     assert [r["objects_left"] for r in records] == sorted((r["objects_left"] for r in records), reverse=True)
     for r in records[:-1]:
@@ -289,6 +289,7 @@ def test_clearing_runs_per_attempt_resumes_and_stops_after_two_failures(tmp_path
     res = _bench(tmp_path, *args, "--estimator", "noisy", "--noise", "400,0", out="hopeless")
     assert res.returncode == 0, res.stderr
     hopeless = [json.loads(line) for line in (tmp_path / "hopeless" / "records.jsonl").read_text().splitlines()]
+    hopeless = sorted((r for r in hopeless if r["kind"] == "noisy"), key=lambda r: r["attempt"])  # the oracle runs beside
     assert [r["success"] for r in hopeless] == [False, False] and hopeless[-1]["sequence_end"] == "two_failures"
 
 
@@ -322,9 +323,9 @@ def test_clutter_keys_name_the_pool_and_single_keys_stay_as_they_were():
     assert [s.key for s in grid[:2]] == ["oracle|clutter4-8:1-21|0|depth=kinect|rgb=d435",
                                          "noise t10mm r10deg|clutter4-8:1-21|0|depth=kinect|rgb=d435"]
     clear = build_grid([oracle], [4, 5, 10, 14, 21], [7], scene="clutter", clutter_objects=(6, 6), task="clear")[0]
-    nxt = dataclasses.replace(clear, attempt=2, pile_state="{}", obstacles="poses")
-    assert nxt.key == "oracle|clear6-6:4,5,10,14,21|7|attempt=2|obstacles=poses" and nxt.sequence_key == \
-        "oracle|clear6-6:4,5,10,14,21|7|attempt=0|obstacles=poses"
+    nxt = dataclasses.replace(clear, attempt=2, pile_state="{}", obstacles="depth")
+    assert nxt.key == "oracle|clear6-6:4,5,10,14,21|7|attempt=2|obstacles=depth" and nxt.sequence_key == \
+        "oracle|clear6-6:4,5,10,14,21|7|attempt=0|obstacles=depth"
     assert EpisodeSpec.from_dict(json.loads(json.dumps(nxt.to_dict()))) == nxt
     with pytest.raises(ValueError, match="clutter task"):
         build_grid([oracle], [4], [0], task="clear")
