@@ -42,14 +42,14 @@ def end_of_sequence(record: dict, spec: EpisodeSpec, world) -> dict:
     failures = 0 if record["success"] else previous + 1
     max_attempts = spec.max_attempts or int(record.get("n_objects") or 0) + 2
     out = dict(failures=failures, max_attempts=max_attempts, pile_state=None)
-    if record["outcome"] == "unstable":
-        return dict(out, objects_left=len(world.kept_after_attempt()), sequence_end="unstable")
-    if failures >= 2 or spec.attempt + 1 >= max_attempts:
-        return dict(out, objects_left=len(world.kept_after_attempt()),
-                    sequence_end="two_failures" if failures >= 2 else "max_attempts")
+    if record["outcome"] == "unstable" or failures >= 2 or spec.attempt + 1 >= max_attempts:
+        left = sorted(world.scene.objects[k].obj_id for k in world.kept_after_attempt())
+        end = "unstable" if record["outcome"] == "unstable" else "two_failures" if failures >= 2 else "max_attempts"
+        return dict(out, objects_left=len(left), left_obj_ids=left, sequence_end=end)
     state = world.pile_state_after(attempt_seed(spec), failures)
     end = "cleared" if not state.obj_ids else "no_target" if state.target < 0 else None
-    return dict(out, objects_left=len(state.obj_ids), sequence_end=end, pile_state=None if end else state.to_json())
+    return dict(out, objects_left=len(state.obj_ids), left_obj_ids=sorted(state.obj_ids), sequence_end=end,
+                pile_state=None if end else state.to_json())
 
 
 def next_attempt(spec: EpisodeSpec, record: dict) -> EpisodeSpec | None:

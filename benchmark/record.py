@@ -51,7 +51,8 @@ class EpisodeRecord:
     another object before closing), ``collision_with`` (``target`` or ``neighbour`` when the
     outcome is ``collision``: whether the gripper hit a neighbour first).
     Clearing (``task == "clear"``): ``attempt`` (index in the sequence), ``objects_left`` (after
-    this attempt's lifted and fallen objects are removed), ``failures`` (failed attempts in a row),
+    this attempt's lifted and fallen objects are removed) and their ids ``left_obj_ids``,
+    ``failures`` (failed attempts in a row),
     ``max_attempts``, ``sequence_end`` (why the sequence ended after this attempt: ``cleared``,
     ``two_failures``, ``max_attempts``, ``no_target`` (objects left, none qualifies), or None: it
     goes on), ``pile_state`` (the ``envs.pile.PileState`` JSON the next attempt starts from).
@@ -114,6 +115,7 @@ class EpisodeRecord:
     collision_with: str | None = None
     attempt: int | None = None
     objects_left: int | None = None
+    left_obj_ids: list[int] | None = None
     failures: int | None = None
     max_attempts: int | None = None
     sequence_end: str | None = None
