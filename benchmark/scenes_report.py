@@ -98,7 +98,7 @@ def clearing_summary(records: list[dict]) -> dict:
     out = {}
     for (label,), rs in group_by([r for r in records if scene_of(r) == "clear"], "estimator").items():
         runs = group_by(rs, "seed")
-        cleared, picked, attempts, ends, left = [], [], [], Counter(), Counter()
+        cleared, picked, attempts, ends, left_at_end = [], [], [], Counter(), Counter()
         for _, run in runs.items():
             run = sorted(run, key=lambda r: r["attempt"])
             first, last = run[0], run[-1]
@@ -109,13 +109,13 @@ def clearing_summary(records: list[dict]) -> dict:
             picked.append(sum(bool(r["success"]) for r in run) / max(n0, 1))
             attempts.append(len(run))
             ends[last.get("sequence_end") or "running"] += 1
-            left.update(int(i) for i in (last.get("left_obj_ids") or []) if last.get("sequence_end"))
+            left_at_end.update(int(i) for i in (last.get("left_obj_ids") or []) if last.get("sequence_end"))
         per_attempt = {int(i): _rate(a) for (i,), a in sorted(group_by(rs, "attempt").items())}
         out[label] = {"piles": len(runs), "percent_cleared": 100 * float(np.mean(cleared)) if cleared else None,
                       "percent_picked": 100 * float(np.mean(picked)) if picked else None,
                       "mean_attempts": float(np.mean(attempts)) if attempts else None,
                       "success_per_attempt": per_attempt, "ends": dict(ends),
-                      "left_at_end": {str(k): v for k, v in sorted(left.items())}}
+                      "left_at_end": {str(k): v for k, v in sorted(left_at_end.items())}}
     return out
 
 
