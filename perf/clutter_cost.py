@@ -19,6 +19,12 @@ pairs pruned before the box tests), ``kdtree`` (``scipy.spatial.cKDTree`` on the
 tests only on the points within the gripper's bounding radius of each grasp), and ``fcl``
 (``python-fcl``'s ``BVHModel`` of each neighbour's collision mesh against the gripper's swept
 boxes, when python-fcl is installed). Agreement with ``blas`` is printed for each.
+
+Measured (21 YCB-Video objects, Menagerie's 2F-85, oracle, 12 + 12 episodes, 2 shared cores with
+a benchmark running beside): single 2.32 s, clutter 6.04 s per episode (2.60x); clutter planning a
+median 0.217 s, 3.0 % of its episode. Candidates on 4 piles (1,881 ranked grasps): blas 31.4 ms
+per target, einsum 9.50x, kdtree 3.06x, fcl 4.04x (agreeing on 1,779 of 1,881: it tests the
+meshes, not their surface points). On the stand-ins' primitive meshes fcl was 0.50x.
 """
 
 from __future__ import annotations
