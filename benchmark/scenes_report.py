@@ -54,8 +54,26 @@ def scene_comparison(records: list[dict]) -> dict:
                     if any(scene_of(r) == s for r in rs)}
         if "single" in by_scene and "clutter" in by_scene:
             by_scene["gap_points"] = 100 * (by_scene["clutter"]["success_rate"] - by_scene["single"]["success_rate"])
+            matched = _matched_single(rs)
+            if matched is not None:
+                by_scene["single_matched"] = matched
+                by_scene["gap_matched_points"] = 100 * (matched["clutter_rate"] - matched["success_rate"])
         out[label] = by_scene
     return out
+
+
+def _matched_single(rs: list[dict]) -> dict | None:
+    """Single-object success re-weighted to the clutter targets' objects: a pile's target is drawn
+    among the objects that can be grasped there, so the two scenes' raw rates also differ by which
+    objects they lift. Over the clutter targets whose object has single records: the single rate
+    of each target's object, averaged (``success_rate``), beside those targets' clutter rate."""
+    single = group_by([r for r in rs if scene_of(r) == "single"], "obj_id")
+    targets = [r for r in rs if scene_of(r) == "clutter" and (r["obj_id"],) in single]
+    if not targets:
+        return None
+    rate = {o: sum(bool(r["success"]) for r in g) / len(g) for (o,), g in single.items()}
+    return {"targets": len(targets), "success_rate": float(np.mean([rate[r["obj_id"]] for r in targets])),
+            "clutter_rate": sum(bool(r["success"]) for r in targets) / len(targets)}
 
 
 def neighbour_summary(records: list[dict]) -> dict:
@@ -132,13 +150,20 @@ def scenes_markdown(records: list[dict]) -> list[str]:
     comparison = scene_comparison(records)
     if "single" in kinds and "clutter" in kinds:
         lines += ["## Single and clutter side by side", "",
-                  "| Estimator | single [%] | clutter [%] | gap [points] |", "|---|---:|---:|---:|"]
+                  "| Estimator | single [%] | clutter [%] | gap [points] | single, the clutter targets' objects [%] | "
+                  "gap on them [points] |", "|---|---:|---:|---:|---:|---:|"]
         for label, c in comparison.items():
             s, k = c.get("single"), c.get("clutter")
             cell = lambda x: f"{_pct(x['success_rate'])} ({x['episodes']})" if x else "-"  # noqa: E731
             gap = f"{c['gap_points']:+.1f}" if "gap_points" in c else "-"
-            lines.append(f"| {label} | {cell(s)} | {cell(k)} | {gap} |")
-        lines += ["", "(episodes in parentheses)", ""]
+            m = c.get("single_matched")
+            matched = f"{_pct(m['success_rate'])} ({m['targets']})" if m else "-"
+            gap_m = f"{c['gap_matched_points']:+.1f}" if "gap_matched_points" in c else "-"
+            lines.append(f"| {label} | {cell(s)} | {cell(k)} | {gap} | {matched} | {gap_m} |")
+        lines += ["", "(episodes in parentheses. A pile's target is drawn among the objects graspable there, so the "
+                      "raw rates also differ by which objects are lifted: the last two columns weight each single "
+                      "object's rate by how often it was a clutter target, and compare with those targets' clutter "
+                      "rate)", ""]
     neighbours = neighbour_summary(records)
     if neighbours:
         lines += ["## Among neighbours (clutter)", "",

@@ -359,7 +359,7 @@ def test_the_report_puts_single_and_clutter_side_by_side_and_sums_up_clearing(tm
     summary = write_report(records, tmp_path)
     assert {"oracle", "oracle [clutter]", "oracle [clear]"} <= set(summary)
     text = (tmp_path / "report.md").read_text()
-    assert "## Single and clutter side by side" in text and "| oracle | 100.0 (4) | 75.0 (4) | -25.0 |" in text
+    assert "## Single and clutter side by side" in text and "| oracle | 100.0 (4) | 75.0 (4) | -25.0 | 100.0 (4) | -25.0 |" in text
     assert "## Clearing the table" in text and (tmp_path / "visibility.png").is_file()
     scenes = json.loads((tmp_path / "summary.json").read_text())["scenes"]
     assert scenes["kinds"] == ["single", "clutter", "clear"]
