@@ -262,8 +262,8 @@ def run(args: argparse.Namespace) -> int:
                 grid = f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds"
             else:
                 grid = (f"{len(specs)} {'piles to clear' if args.task == 'clear' else 'episodes'}: {len(estimators)} "
-                        f"estimators x {len(seeds)} piles of {args.clutter_objects[0]}-{args.clutter_objects[1]} "
-                        f"objects from a pool of {len(obj_ids)}")
+                        f"estimators x {len(seeds)} piles of {min(args.clutter_objects[0], len(obj_ids))}-"
+                        f"{min(args.clutter_objects[1], len(obj_ids))} objects from a pool of {len(obj_ids)}")
             print(f"{grid} ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
                   f"{args.backend} backend")
             summary = run_benchmark(specs, args.out, **run_kwargs)
