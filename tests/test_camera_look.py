@@ -223,7 +223,9 @@ def test_bench_records_name_the_rgb_noise_and_the_oracle_does_not_care(tmp_path)
     assert clean["oracle"]["rgb_noise"] == "off" and "rgb=" not in clean["oracle"]["key"]
     assert noisy["plugin"]["rgb_noise"] == "d435"
     assert not np.array_equal(noisy_rgb, clean_rgb)  # the noise reached the plug-in's image
-    skip = {"key", "rgb_noise", "wall_time", "estimate_time"}
+    from benchmark.grid import TIMING_FIELDS
+
+    skip = {"key", "rgb_noise", *TIMING_FIELDS}
     for kind in ("oracle", "plugin"):  # the plug-in answers with the truth: nothing else moves
         assert {k: v for k, v in noisy[kind].items() if k not in skip} == \
                {k: v for k, v in clean[kind].items() if k not in skip}
