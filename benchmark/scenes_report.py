@@ -12,7 +12,8 @@ from collections import Counter
 
 import numpy as np
 
-from benchmark.stats import group_by, success_in_bins, wilson_interval
+from benchmark.stats import group_by, success_in_bins
+from benchmark.study.records import success_rate
 
 # success against the target's BOP visib_fract: the target rule keeps >= 0.3
 VISIB_EDGES = np.array([0.3, 0.5, 0.7, 0.9, 1.01])
@@ -39,18 +40,13 @@ def labelled_by_scene(records: list[dict]) -> list[dict]:
                                                  "base_estimator": r["estimator"]} for r in records]
 
 
-def _rate(rs: list[dict]) -> dict:
-    k, n = sum(bool(r["success"]) for r in rs), len(rs)
-    return {"episodes": n, "success_rate": k / n if n else None, "success_ci95": wilson_interval(k, n)}
-
-
 def scene_comparison(records: list[dict]) -> dict:
     """Per estimator (its own label): success in each scene kind and the gap clutter - single
     [percentage points], when both were run."""
     out = {}
     for (label,), rs in group_by([{"label": r.get("base_estimator", r["estimator"]), **r} for r in records],
                                  "label").items():
-        by_scene = {s: _rate([r for r in rs if scene_of(r) == s]) for s in ("single", "clutter")
+        by_scene = {s: success_rate([r for r in rs if scene_of(r) == s]) for s in ("single", "clutter")
                     if any(scene_of(r) == s for r in rs)}
         if "single" in by_scene and "clutter" in by_scene:
             by_scene["gap_points"] = 100 * (by_scene["clutter"]["success_rate"] - by_scene["single"]["success_rate"])
@@ -128,7 +124,7 @@ def clearing_summary(records: list[dict]) -> dict:
             attempts.append(len(run))
             ends[last.get("sequence_end") or "running"] += 1
             left_at_end.update(int(i) for i in (last.get("left_obj_ids") or []) if last.get("sequence_end"))
-        per_attempt = {int(i): _rate(a) for (i,), a in sorted(group_by(rs, "attempt").items())}
+        per_attempt = {int(i): success_rate(a) for (i,), a in sorted(group_by(rs, "attempt").items())}
         out[label] = {"piles": len(runs), "percent_cleared": 100 * float(np.mean(cleared)) if cleared else None,
                       "percent_picked": 100 * float(np.mean(picked)) if picked else None,
                       "mean_attempts": float(np.mean(attempts)) if attempts else None,

@@ -22,6 +22,7 @@ import numpy as np
 from envs.outcome import Outcome
 from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, GripperHandles
 from sim.pose import Pose
+from sim.scene import over_table
 from sim.units import m_to_mm
 from t6d.metrics import rotation_error_deg
 
@@ -377,9 +378,7 @@ class GraspExecutor:
         if g < 0:
             return np.ones(len(self._neighbours), dtype=bool)
         hx, hy, hz = self.m.geom_size[g]
-        top = self.d.geom_xpos[g][2] + hz
-        p = self.d.xipos[self._neighbours]
-        return (np.abs(p[:, 0]) <= hx) & (np.abs(p[:, 1]) <= hy) & (p[:, 2] > top - 0.02)
+        return over_table(self.d.xipos[self._neighbours], (hx, hy), self.d.geom_xpos[g][2] + hz)
 
     def _neighbour_trace(self, trace: GraspTrace, on_table_before: np.ndarray) -> None:
         """Fill the trace's neighbour fields at the end of an attempt."""

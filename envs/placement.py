@@ -36,6 +36,16 @@ class PlacementConfig:
     max_com_moment: float = 0.05
 
 
+def grasps_within_moment(obj, T_world_obj: Pose, com_obj: np.ndarray, t_world_grasp: np.ndarray,
+                         max_com_moment: float) -> int:
+    """How many grasps (positions ``t_world_grasp`` (K, 3) [m]) hold the object at ``T_world_obj``
+    within the moment bound: mass x horizontal distance to the centre of mass <= ``max_com_moment``
+    [kg m]."""
+    c = T_world_obj.R @ com_obj + T_world_obj.t
+    moment = obj.mass * np.linalg.norm(t_world_grasp[:, :2] - c[:2], axis=1)  # [kg m]
+    return int((moment <= max_com_moment).sum())
+
+
 def admissible_stable_poses(obj, grasp_set: GraspSet, com: np.ndarray,
                             config: PlacementConfig = PlacementConfig(),
                             rank_config: RankConfig = RankConfig(),
@@ -46,9 +56,7 @@ def admissible_stable_poses(obj, grasp_set: GraspSet, com: np.ndarray,
     for sp in poses if poses is not None else stable_poses(obj, config.min_probability):
         T = Pose(sp.T_plane_obj.R, sp.T_plane_obj.t + np.array([0.0, 0.0, 0.0]))
         idx, _, t, _ = rank_grasps(grasp_set, T, com, 0.0, rank_config)
-        c = T.R @ com + T.t
-        moment = obj.mass * np.linalg.norm(t[:, :2] - c[:2], axis=1)  # [kg m]
-        if int((moment <= config.max_com_moment).sum()) >= config.min_grasps:
+        if grasps_within_moment(obj, T, com, t, config.max_com_moment) >= config.min_grasps:
             out.append(sp)
     return out
 

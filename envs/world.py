@@ -25,7 +25,7 @@ from envs.outcome import Outcome
 from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
 from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
 from envs.pile import ClutterConfig, PileState, flat, touching
-from envs.placement import PlacementConfig, admissible_stable_poses, sample_placement
+from envs.placement import PlacementConfig, admissible_stable_poses, grasps_within_moment, sample_placement
 from envs.robot_scene import VIEWER_CAMERA, build_grasp_scene
 from sim.bop import bbox_xywh_to_xyxy
 from sim.camera import ViewpointConfig, sample_viewpoint
@@ -35,7 +35,7 @@ from sim.objects import ObjectLibrary
 from sim.pose import Pose
 from sim.render import SceneRenderer
 from sim.jsonsafe import non_finite_to_none
-from sim.scene import Scene, SceneConfig, drop_poses
+from sim.scene import Scene, SceneConfig, drop_poses, over_table
 from sim.stable_poses import StablePose, center_of_mass, stable_poses
 from t6d.detection import Detection, target_estimate
 
@@ -273,7 +273,8 @@ class GraspWorld:
         and its camera are final."""
         self.T_world_target_rest = self.scene.T_world_obj(self.target_k)
         self._rest_heights = np.array([self.scene.data.xipos[b][2] for b in self.scene.body_ids])
-        self._make_renderer()
+        if self.renderer is None or self.renderer.scene is not self.scene:  # build_pile made it for the target rule
+            self._make_renderer()
         # Drawn after everything above, so the scene does not depend on the noise setting; the
         # colour sensor's generator is a child (rng.spawn does not advance rng).
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
@@ -398,10 +399,8 @@ class GraspWorld:
             idx, _, t, _ = self.plan(T, k=k, obstacles=self.true_obstacles(k))
             if len(idx) == 0:
                 continue
-            prep = self.prep(obj.obj_id)
-            com = T.R @ prep.com + T.t
-            moment = obj.mass * np.linalg.norm(t[:, :2] - com[:2], axis=1)  # [kg m]
-            if int((moment <= self.config.placement_config.max_com_moment).sum()) >= cc.min_grasps:
+            n = grasps_within_moment(obj, T, self.prep(obj.obj_id).com, t, self.config.placement_config.max_com_moment)
+            if n >= cc.min_grasps:
                 out.append(k)
         return out
 
@@ -409,16 +408,10 @@ class GraspWorld:
         """The instances still on the table after an attempt: every object lifted (its centre of
         mass ``success_height`` above where it rested) or off the table is taken away."""
         scene, cfg = self.scene, self.config
-        hx, hy = cfg.scene.table_half_size
-        top = cfg.scene.table_top_z
-        keep = []
-        for k in range(len(scene.objects)):
-            p = scene.data.xipos[scene.body_ids[k]]
-            lifted = p[2] - self._rest_heights[k] >= cfg.execution.success_height
-            off = p[2] < top - 0.02 or abs(p[0]) > hx or abs(p[1]) > hy
-            if np.all(np.isfinite(p)) and not (lifted or off):
-                keep.append(k)
-        return keep
+        p = scene.data.xipos[list(scene.body_ids)]
+        lifted = p[:, 2] - self._rest_heights >= cfg.execution.success_height
+        on = over_table(p, cfg.scene.table_half_size, cfg.scene.table_top_z)
+        return [int(k) for k in np.flatnonzero(np.isfinite(p).all(axis=1) & on & ~lifted)]
 
     def pile_state_after(self, seed, failures: int) -> PileState:
         """The pile after an attempt, as the next pick of a clearing run starts from it: the

@@ -194,15 +194,23 @@ class Scene:
             if still_for >= cfg.settle_hold:
                 break
         m.geom_friction[obj_geoms, 2] = rolling
-        hx, hy = cfg.table_half_size
-        fell = tuple(o.obj_id for o, b in zip(self.objects, self.body_ids)
-                     if d.xpos[b][2] < cfg.table_top_z - 0.02 or abs(d.xpos[b][0]) > hx or abs(d.xpos[b][1]) > hy)
+        on = over_table(d.xpos[list(self.body_ids)], cfg.table_half_size, cfg.table_top_z)
+        fell = tuple(o.obj_id for o, ok in zip(self.objects, on) if not ok)
         result = SettleResult(settled=still_for >= cfg.settle_hold, time=float(d.time),
                               unsettled=tuple(self.objects[k].obj_id for k in moving), fell_off=fell)
         if moving or fell:
             log.warning("settling: %s", result)
         self.settle_result = result
         return result
+
+
+def over_table(points: np.ndarray, table_half_size: tuple[float, float], table_top_z: float) -> np.ndarray:
+    """(N,) bool: which points [m] (body positions) are over the table top -- centred on the z
+    axis, half sizes ``table_half_size`` -- and not more than 2 cm below its top (an object below
+    that has fallen to the floor)."""
+    p = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    hx, hy = table_half_size
+    return (p[:, 2] >= table_top_z - 0.02) & (np.abs(p[:, 0]) <= hx) & (np.abs(p[:, 1]) <= hy)
 
 
 def choose_objects(library: ObjectLibrary, rng: np.random.Generator, n_objects: tuple[int, int]) -> list[int]:
