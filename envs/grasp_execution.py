@@ -71,7 +71,6 @@ class GraspExecConfig:
     max_speed: float = 50.0  # [m/s or rad/s] any qvel above this = physics diverged
     sag_gain: float = 0.04  # (per control step; 0.1 oscillated) integral gain of the load-sag compensation during lift and hold
     max_sag_offset: float = 0.1
-    replan_every: int = 10  # control steps between closed-loop re-estimates (0.2 s)
 
 
 @dataclass
@@ -88,7 +87,6 @@ class GraspTrace:
     opening_after_close: float = float("nan")  # [m]
     phase_end_time: dict = field(default_factory=dict)
     sim_time: float = 0.0
-    n_replans: int = 0
     T_world_grasp_final: Pose | None = None  # the grasp executed (after any re-planning)
     # Among neighbours (every other object): the largest displacement of any of them from its
     # place at the start of the attempt [m], sampled every control step; whether the gripper
@@ -158,6 +156,10 @@ class GraspExecutor:
         self._neighbour_max_push = 0.0
         self._watch_touch = False  # before closing: note a gripper contact with a neighbour
         self._touched_neighbour = False
+        self._motion = None  # envs.motion.MotionDriver of the running attempt
+        # A moving target: its position and the belt's travel when the gripper first touched it
+        # (the push is measured from there, less what the belt carried it since).
+        self._touch_ref: tuple[np.ndarray, np.ndarray] | None = None
 
     # -- low level -----------------------------------------------------------------------
     def _target(self, T_from: Pose, T_to: Pose, i: int, n: int) -> Pose:
@@ -177,6 +179,10 @@ class GraspExecutor:
         mujoco.mj_step(self.m, self.d, nstep=self.nsub)
         if instability_warned(self.d):
             return False
+        if self._motion is not None:
+            self._motion.tick()
+            if self._touch_ref is None and self._watch_touch and self._target_k in self._any_gripper_touch():
+                self._touch_ref = (self.d.xpos[self.body_ids[self._target_k]].copy(), self._motion.carried())
         if self._neighbours:
             push = np.linalg.norm(self.d.xpos[self._neighbours] - self._neighbour_rest, axis=1).max()
             self._neighbour_max_push = max(self._neighbour_max_push, float(push))
@@ -238,22 +244,29 @@ class GraspExecutor:
         return Pose(self.d.xmat[b].reshape(3, 3).copy(), self.d.xpos[b].copy())
 
     # -- one attempt ---------------------------------------------------------------------
-    def run(self, target: int, T_world_grasp: Pose,
-            replan: Callable[[], Pose | None] | None = None) -> GraspTrace:
+    def run(self, target: int, T_world_grasp: Pose, loop=None, start_delay: float = 0.0,
+            motion=None) -> GraspTrace:
         """Execute one grasp of instance ``target`` at ``T_world_grasp`` (computed from the
         estimate); ground truth (object poses) is read only to classify the outcome.
 
-        ``replan`` (closed loop): called every ``replan_every`` control steps of the approach;
-        it returns a new grasp pose (from a fresh render and estimate) or None to keep going;
-        a new grasp restarts the straight approach from the current pose."""
+        ``loop`` (an ``envs.closed_loop.ClosedLoop``): during move, pregrasp, approach and close
+        the hand follows the loop's goal (each phase's path drawn towards it, every control
+        step) while the loop takes its frames; None: the open loop's fixed paths.
+        ``start_delay`` [s]: the hand waits this long at its start before it moves (the first
+        estimate's latency). ``motion`` (an ``envs.motion.MotionDriver``): started now (the
+        first image), ticked every control step."""
         cfg, d, h = self.cfg, self.d, self.h
         t0 = float(d.time)
+        self._motion = motion
+        if motion is not None:
+            motion.start()
         rest = self._obj_pose(target)
         # Heights are those of the centres of mass (``xipos``): an object hanging rotated in the
         # grasp has been lifted even if its model origin swung down.
         heights0 = np.array([d.xipos[b][2] for b in self.body_ids])
         trace = GraspTrace(outcome=Outcome.UNSTABLE, target_rest_z=float(heights0[target]))
         self._target_k = target
+        self._touch_ref = None
         self._neighbours = [b for k, b in enumerate(self.body_ids) if k != target]
         self._neighbour_rest = d.xpos[self._neighbours].copy()
         on_table = self._on_table()
@@ -265,33 +278,43 @@ class GraspExecutor:
             self._neighbour_trace(trace, on_table)
             return trace
 
-        a = T_world_grasp.R[:, 2]
-        back = lambda dist: Pose(T_world_grasp.R, T_world_grasp.t - dist * a)  # noqa: E731
         T_now = h.T_world_grasp(d)
         d.ctrl[h.actuator] = CTRL_OPEN
-        if not self._move(T_now, back(cfg.approach_start), cfg.move_time, CTRL_OPEN):
-            return unstable("move")
-        if not self._move(back(cfg.approach_start), back(cfg.pregrasp_distance), cfg.pregrasp_time):
-            return unstable("pregrasp")
-        trace.phase_end_time["pregrasp"] = float(d.time) - t0
-        T_from, n = back(cfg.pregrasp_distance), int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
-        i = 0
-        while i < n:
-            i += 1
-            self.h.set_target(d, self._target(T_from, T_world_grasp, i, n))
+        for _ in range(int(round(start_delay / cfg.control_dt))):
+            if loop is not None:
+                loop.tick(float(d.time) - t0)
+            h.set_target(d, T_now)
             if not self._step():
-                return unstable("approach")
-            if replan is not None and i % cfg.replan_every == 0 and i < n:
-                new = replan()
-                if new is not None:
-                    trace.n_replans += 1
-                    T_from, T_world_grasp = h.T_world_grasp(d), new
-                    dist = float(np.linalg.norm(new.t - T_from.t))
-                    n, i = max(1, int(round(dist / cfg.approach_speed / cfg.control_dt))), 0
+                return unstable("wait")
+        n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
+        if loop is None:
+            a = T_world_grasp.R[:, 2]
+            back = lambda dist: Pose(T_world_grasp.R, T_world_grasp.t - dist * a)  # noqa: E731
+            if not self._move(T_now, back(cfg.approach_start), cfg.move_time, CTRL_OPEN):
+                return unstable("move")
+            if not self._move(back(cfg.approach_start), back(cfg.pregrasp_distance), cfg.pregrasp_time):
+                return unstable("pregrasp")
+            trace.phase_end_time["pregrasp"] = float(d.time) - t0
+            T_from = back(cfg.pregrasp_distance)
+            for i in range(1, n_approach + 1):
+                self.h.set_target(d, self._target(T_from, T_world_grasp, i, n_approach))
+                if not self._step():
+                    return unstable("approach")
+        else:
+            failed = self._reach_following(loop, T_now, n_approach, t0, trace)
+            if failed:
+                return unstable(failed)
+            T_world_grasp = loop.goal(float(d.time) - t0, cfg.control_dt)
         trace.T_world_grasp_final = T_world_grasp
         trace.phase_end_time["approach"] = float(d.time) - t0
         now = self._obj_pose(target)
-        trace.target_push = float(np.linalg.norm(now.t - rest.t))
+        if motion is None:
+            trace.target_push = float(np.linalg.norm(now.t - rest.t))
+        elif self._touch_ref is None:
+            trace.target_push = 0.0  # it moved, but the gripper has not touched it
+        else:
+            p_ref, carried_ref = self._touch_ref
+            trace.target_push = float(np.linalg.norm((now.t - p_ref) - (motion.carried() - carried_ref)))
         trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, rest.R)))
         self._watch_touch = False
         if trace.target_push > cfg.push_tolerance or trace.target_tilt > cfg.topple_angle:
@@ -307,11 +330,13 @@ class GraspExecutor:
         n_ramp = max(1, int(round(cfg.close_ramp / cfg.control_dt)))
         for i in range(1, n_ramp + 1):
             d.ctrl[h.actuator] = CTRL_OPEN + (CTRL_CLOSED - CTRL_OPEN) * i / n_ramp
+            self._follow(loop, t0)
             if not self._step():
                 return unstable("close")
         waited = 0.0
         prev = h.opening(d)
         while waited < cfg.close_max - cfg.close_ramp:
+            self._follow(loop, t0)
             if not self._step():
                 return unstable("close")
             waited += cfg.control_dt
@@ -366,6 +391,41 @@ class GraspExecutor:
             trace.detail = f"closed to {float(m_to_mm(trace.opening_after_close)):.0f} mm on nothing"
         self._neighbour_trace(trace, on_table)
         return trace
+
+    def _reach_following(self, loop, T_start: Pose, n_approach: int, t0: float, trace: GraspTrace) -> str:
+        """The closed loop's move, pregrasp and approach: each control step, the loop's clock
+        ticks and the phase's path (the open loop's min-jerk interpolation) is drawn between
+        poses placed relative to the loop's current goal. Returns the phase where physics
+        diverged, "" when none did."""
+        cfg, d = self.cfg, self.d
+
+        def back(g: Pose, dist: float) -> Pose:
+            return Pose(g.R, g.t - dist * g.R[:, 2])
+
+        phases = (("move", int(round(cfg.move_time / cfg.control_dt)), lambda g: T_start,
+                   lambda g: back(g, cfg.approach_start)),
+                  ("pregrasp", int(round(cfg.pregrasp_time / cfg.control_dt)), lambda g: back(g, cfg.approach_start),
+                   lambda g: back(g, cfg.pregrasp_distance)),
+                  ("approach", n_approach, lambda g: back(g, cfg.pregrasp_distance), lambda g: g))
+        for name, n, start, end in phases:
+            n = max(1, n)
+            for i in range(1, n + 1):
+                loop.tick(float(d.time) - t0)
+                g = loop.goal(float(d.time) - t0, cfg.control_dt)
+                self.h.set_target(d, _interp(start(g), end(g), _min_jerk(i / n)))
+                if name == "move":
+                    d.ctrl[self.h.actuator] = CTRL_OPEN
+                if not self._step():
+                    return name
+            if name == "pregrasp":
+                trace.phase_end_time["pregrasp"] = float(d.time) - t0
+        return ""
+
+    def _follow(self, loop, t0: float) -> None:
+        """Closing in a closed loop: the hand keeps following the loop's goal."""
+        if loop is not None:
+            loop.tick(float(self.d.time) - t0)
+            self.h.set_target(self.d, loop.goal(float(self.d.time) - t0, self.cfg.control_dt))
 
     def _on_table(self) -> np.ndarray:
         """(n_neighbours,) bool: which neighbours' centres of mass are over the table, above its top

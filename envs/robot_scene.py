@@ -52,11 +52,13 @@ def build_grasp_scene(library: ObjectLibrary, rng: np.random.Generator, config: 
                       obj_ids: Sequence[int], poses: Sequence[Pose], T_world_gripper: Pose,
                       intrinsics: Intrinsics = YCBV_INTRINSICS, menagerie_path: str | os.PathLike | None = None,
                       force_limit: float | None = None, robot: str = "2f85",
-                      T_world_robot_base: Pose | None = None, gripper: GripperModel | None = None) -> Scene:
+                      T_world_robot_base: Pose | None = None, gripper: GripperModel | None = None,
+                      extra=None) -> Scene:
     """:func:`assemble_spec` + the robot, compiled. ``robot="2f85"``: the floating gripper with its
     base at ``T_world_gripper``; ``"panda"``: the Panda at ``T_world_robot_base`` with the
     gripper on its flange (``T_world_gripper`` unused; the arm starts at its home posture).
-    ``gripper``: which model (None: ``resolve_gripper("auto", menagerie_path)``)."""
+    ``gripper``: which model (None: ``resolve_gripper("auto", menagerie_path)``); ``extra``: called
+    with the uncompiled spec after the robot is added (e.g. ``envs.motion.add_belt``)."""
     if gripper is None:
         gripper = resolve_gripper("auto", menagerie_path)
     spec = assemble_spec(library, rng, config, obj_ids, poses, intrinsics)
@@ -67,6 +69,8 @@ def build_grasp_scene(library: ObjectLibrary, rng: np.random.Generator, config: 
         add_panda_2f85(spec, T_world_robot_base, menagerie_path, force_limit=force_limit, gripper=gripper)
     else:
         raise SceneError(f"robot must be '2f85' or 'panda', found {robot!r}")
+    if extra is not None:
+        extra(spec)
     return compile_scene(spec, library, config, obj_ids, intrinsics)
 
 

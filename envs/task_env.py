@@ -9,16 +9,17 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs.closed_loop import LoopConfig
 from envs.errors import ActionError, EnvConfigError
 from envs.outcome import SUCCESS_INFO_KEY, Outcome
 from envs.pile import PileState
+from envs.robots.wrist_camera import wrist_mount
 from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
 from t6d.detection import Detection, select_target_detection
-from t6d.estimators import (Estimator, NoisyOracleEstimator, OracleEstimator, StructuredNoiseEstimator,
+from t6d.estimators import (Estimator, FrameContext, NoisyOracleEstimator, OracleEstimator, StructuredNoiseEstimator,
                             make_estimator)
-from t6d.metrics import rotation_error_deg
 
 ATTEMPT = 0  # the only action when the env holds its own estimator
 
@@ -119,9 +120,15 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     - ``target_obj_ids``: targets drawn (uniformly, seeded) per episode; default all.
     - ``config``: ``envs.world.WorldConfig`` (placement, distractors, planner, execution).
     - ``include_mask``: add the instance mask to the observation.
-    - ``closed_loop_every``: 0 = open loop; k > 0 re-estimates every k control steps (0.02 s each)
-      during the approach and re-plans when the estimate moved > ``replan_threshold`` (m) or
-      ``replan_threshold_deg``.
+    - ``loop``: ``envs.closed_loop.LoopConfig`` (None: the open loop). ``closed``: during the
+      reach a frame of ``loop.camera`` (the scene camera, or the D405 on the wrist,
+      ``envs.robots.wrist_camera``) every ``1 / loop.replan_hz`` s of sim time is estimated, the
+      estimate applied ``loop.latency`` s after its frame, and the grasp re-planned when the target
+      moved more than ``loop.replan_threshold`` (m) or ``loop.replan_threshold_deg``
+      (``envs.closed_loop``). Before every ``estimate`` the estimator learns the frame's camera
+      pose, time and loop (``Estimator.set_frame_context``). The step's info adds
+      ``n_estimates``, ``n_replans``, ``grasp_switches``, ``time_to_grasp`` [s] and ``last_errors``.
+      ``config.motion`` moves the target from the first image on (``envs.motion``).
     - ``render_mode``: ``"rgb_array"`` (viewer camera now) or ``"rgb_array_list"`` (viewer frames
       of the whole attempt at ``metadata["render_fps"]``; ``envs.video.record_episodes`` writes them
       as one MP4 per episode).
@@ -135,14 +142,17 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     - v0, issue #19: ``placement="clutter"`` builds piles with a target rule and plans among the
       neighbours (it dropped the target and its distractors anywhere and planned against the
       table only); single-object episodes are unchanged.
+    - v0, issue #20: ``loop`` (a ``LoopConfig``: camera, rate, latency, filter) replaces
+      ``closed_loop_every`` / ``replan_threshold`` / ``replan_threshold_deg``, which re-rendered
+      only the scene camera and restarted the approach at every re-plan; the target may move
+      (``WorldConfig.motion``); open-loop episodes are unchanged.
     """
 
     metadata = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 25}
 
     def __init__(self, library=None, estimator: Estimator | str | None = "oracle",
                  estimator_kwargs: dict | None = None, target_obj_ids=None, config: WorldConfig | None = None,
-                 include_mask: bool = False, closed_loop_every: int = 0, replan_threshold: float = 0.01,
-                 replan_threshold_deg: float = 10.0, render_mode: str | None = None) -> None:
+                 include_mask: bool = False, loop: LoopConfig | None = None, render_mode: str | None = None) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise EnvConfigError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                                  f"found {render_mode!r}")
@@ -156,9 +166,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.target_obj_ids = [int(i) for i in ids]
         self.estimator = make_estimator(estimator, **(estimator_kwargs or {}))
         self.include_mask = include_mask
-        self.closed_loop_every = int(closed_loop_every)
-        self.replan_threshold = float(replan_threshold)
-        self.replan_threshold_rad = np.deg2rad(replan_threshold_deg)
+        self.loop = loop or LoopConfig()
+        if self.loop.camera == "wrist":
+            wrist_mount(self.world.config.robot)  # a robot without a wrist camera: one line, here
         intr = YCBV_INTRINSICS
         obs = image_spaces(intr.height, intr.width, include_mask)
         obs["target_obj_id"] = spaces.Discrete(max(self.world.library.obj_ids) + 1)
@@ -202,24 +212,23 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         if self.render_mode == "rgb_array_list":
             self._frames.append(self.world.render_viewer())
 
-    def _replan(self):
-        """Closed loop: fresh render + estimate; a new grasp if the estimate moved enough."""
+    def _observe_loop(self, t0: float) -> Pose | None:
+        """A closed loop's frame: render the loop's camera now, estimate, and return the target's
+        world pose (None: out of view or not detected; the loop keeps its last estimate).
+        ``t0``: the sim time of the first image [s]."""
+        import time
+
         w = self.world
+        start = time.perf_counter()
+        images = not w.config.lean or reads_images(self.estimator)
         # visible masks suffice for the ground truth; 2-5x faster
-        frame = w.render(full_masks=False, images=not w.config.lean or reads_images(self.estimator))
+        frame = (w.render_wrist(images=images) if self.loop.camera == "wrist"
+                 else w.render(full_masks=False, images=images))
+        w.render_time += time.perf_counter() - start
+        self.estimator.set_frame_context(FrameContext(frame.T_world_cam, float(w.scene.data.time) - t0,
+                                                      self.loop.camera, True))
         dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
-        T_new = w.target_pose_in_world(dets)
-        if T_new is None:
-            return None  # keep going on the last valid estimate
-        T_old = self._T_world_obj_used
-        dR = np.deg2rad(rotation_error_deg(T_new.R, T_old.R))
-        if np.linalg.norm(T_new.t - T_old.t) <= self.replan_threshold and dR <= self.replan_threshold_rad:
-            return None
-        idx, R, t, _ = w.plan(T_new, obstacles=w.collision_scene(frame, dets, plans_in_truth(self.estimator)))
-        if len(idx) == 0:
-            return None
-        self._T_world_obj_used = T_new
-        return Pose(R[0], t[0])
+        return w.target_pose_in_world(dets, frame.T_world_cam)
 
     # -- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -265,15 +274,15 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         if self._done:
             raise RuntimeError("step() called on a finished episode; call reset() first")
         w, frame = self.world, self._frame
+        closed = self.loop.closed and self.estimator is not None
+        w.render_time = 0.0
         if self.estimator is not None:
+            self.estimator.set_frame_context(FrameContext(frame.T_world_cam, 0.0, "scene", closed))
             dets = self._estimate(frame.rgb, frame.depth, frame.K, w.ground_truth(frame))
         else:
             dets = detections_from_action(action, w.scene.objects[w.target_k].obj_id)
-        T_world_obj = w.target_pose_in_world(dets)
-        valid = T_world_obj is not None
-        if valid:
-            self._T_world_obj_used = T_world_obj
-        replan = self._replan if (self.closed_loop_every > 0 and self.estimator is not None and valid) else None
+        t0 = float(w.scene.data.time)
+        observe = (lambda: self._observe_loop(t0)) if closed else None
         grab_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * w.config.execution.control_dt))))
         counter = {"n": 0}
 
@@ -283,8 +292,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
                 self._grab()
 
         info = w.attempt(dets, on_control_step=on_step if self.render_mode == "rgb_array_list" else None,
-                         replan=replan, replan_every=self.closed_loop_every or None, frame=frame,
-                         truth_scene=plans_in_truth(self.estimator))
+                         frame=frame, truth_scene=plans_in_truth(self.estimator), loop=self.loop, observe=observe)
         reward = 1.0 if info["outcome"] == Outcome.SUCCESS else 0.0
         info["reward_success"] = reward
         info[SUCCESS_INFO_KEY] = bool(reward)

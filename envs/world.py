@@ -20,13 +20,16 @@ import numpy as np
 from envs.errors import EnvConfigError, GraspSetError
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES, GripperHandles, resolve_gripper
+from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecConfig, GraspExecutor, GraspTrace
+from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, TargetMotion, add_belt, draw_motion
 from envs.outcome import Outcome
 from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
 from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
 from envs.pile import ClutterConfig, PileState, flat, touching
 from envs.placement import PlacementConfig, admissible_stable_poses, grasps_within_moment, sample_placement
 from envs.robot_scene import VIEWER_CAMERA, build_grasp_scene
+from envs.robots.wrist_camera import D405_INTRINSICS, WRIST_DEPTH_NOISE, wrist_mount
 from sim.bop import bbox_xywh_to_xyxy
 from sim.camera import ViewpointConfig, sample_viewpoint
 from sim.depth_noise import DepthNoiseConfig, add_depth_noise, frame_with_depth
@@ -54,6 +57,9 @@ class WorldConfig:
         neighbours, :mod:`envs.obstacles`; :meth:`GraspWorld.build_pile`).
     n_distractors: inclusive range of the number of other objects (``stable`` only).
     clutter: piles and planning among neighbours (``envs.pile.ClutterConfig``; ``clutter`` only).
+    motion: the target's motion from the first image on (``envs.motion.TargetMotion``: none,
+        a belt sliding it, a push; ``stable`` only). A ``slide`` scene has the belt under the
+        target, which rests ``envs.motion.BELT_THICKNESS`` higher.
     park_height: gripper start height above the table (out of the camera's view).
     robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
         with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
@@ -99,6 +105,7 @@ class WorldConfig:
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
     lean: bool = False  # skip what no outcome depends on (see above)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
+    motion: TargetMotion = field(default_factory=TargetMotion)
 
     def __post_init__(self) -> None:
         if self.gripper not in GRIPPER_CHOICES:
@@ -109,6 +116,8 @@ class WorldConfig:
             raise EnvConfigError(f"placement must be 'stable' or 'clutter', found {self.placement!r}")
         if self.prep_cache_size < 1:
             raise EnvConfigError(f"prep_cache_size must be >= 1, found {self.prep_cache_size}")
+        if self.motion.moves and self.placement != "stable":
+            raise EnvConfigError("a moving target is a single-object scene's (placement 'stable'), not a pile's")
         lo, hi = self.n_distractors
         if not 0 <= lo <= hi:
             raise EnvConfigError(f"n_distractors must satisfy 0 <= min <= max, found {self.n_distractors}")
@@ -174,6 +183,8 @@ class GraspWorld:
         self._rgb_sensor: RgbSensor | None = None
         self.placement_info: dict[str, Any] = {}
         self.plan_time = 0.0  # [s] wall time of the last attempt's collision scene and planning
+        self.render_time = 0.0  # [s] wall time of the last attempt's closed-loop frames
+        self.motion_plan: MotionPlan | None = None
 
     # -- objects ------------------------------------------------------------------------
     def prep(self, obj_id: int) -> ObjectPrep:
@@ -216,12 +227,18 @@ class GraspWorld:
         obj_ids = [target_obj_id] + others
         objects = [self.library.by_id(i) for i in obj_ids]
         prep = self.prep(target_obj_id)
+        motion = cfg.motion
+        # the direction from a child generator (spawn does not advance rng): the same at every speed
+        self.motion_plan = draw_motion(rng.spawn(1)[0], motion) if motion.moves else None
+        if motion.kind == "slide" and motion.moves:
+            top = top + BELT_THICKNESS  # the target rests on the belt
         T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
         poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
         self.placement_info = {"stable_pose_index": pose_index, "placement_admits_grasp": prep.admits_grasp,
                                "stable_pose_probability": prep.poses[pose_index].probability}
-        park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], top + cfg.park_height])
-        scene = self._compile(rng, obj_ids, poses, park)
+        park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], cfg.scene.table_top_z + cfg.park_height])
+        belt = (T_target.t[:2], self.motion_plan.direction) if motion.kind == "slide" and motion.moves else None
+        scene = self._compile(rng, obj_ids, poses, park, belt=belt)
         res = scene.settle()
         self.placement_info["settled"] = bool(res.settled) if res is not None else False
         self.scene, self.target_k = scene, 0
@@ -229,13 +246,15 @@ class GraspWorld:
         self._finish_build(rng)
         return scene
 
-    def _compile(self, rng: np.random.Generator, obj_ids, poses, park: Pose) -> Scene:
-        """The compiled scene with the robot, at its start posture (the look drawn from ``rng``)."""
+    def _compile(self, rng: np.random.Generator, obj_ids, poses, park: Pose, belt=None) -> Scene:
+        """The compiled scene with the robot, at its start posture (the look drawn from ``rng``);
+        ``belt``: (centre (x, y) [m], direction (x, y)) of a conveyor belt (``envs.motion``)."""
         cfg = self.config
         base = Pose(np.eye(3), [cfg.panda_base[0], cfg.panda_base[1], cfg.scene.table_top_z])
+        extra = None if belt is None else (lambda spec: add_belt(spec, belt[0], belt[1], cfg.scene.table_top_z))
         scene = build_grasp_scene(self.library, rng, cfg.scene, obj_ids, poses, park,
                                   menagerie_path=cfg.menagerie_path, force_limit=cfg.force_limit,
-                                  robot=cfg.robot, T_world_robot_base=base, gripper=self.gripper)
+                                  robot=cfg.robot, T_world_robot_base=base, gripper=self.gripper, extra=extra)
         if cfg.robot == "panda":
             from envs.robots.panda import PandaHandles
 
@@ -280,6 +299,12 @@ class GraspWorld:
         self._depth_rng = np.random.default_rng(int(rng.integers(2**63 - 1)))
         self._rgb_sensor = None if self.config.rgb_noise is None else RgbSensor(self.config.rgb_noise, rng.spawn(1)[0])
 
+    @property
+    def support_z(self) -> float:
+        """[m] height of the surface the target rests on: the table top, or the belt's top."""
+        on_belt = self.motion_plan is not None and self.config.motion.kind == "slide"
+        return self.config.scene.table_top_z + (BELT_THICKNESS if on_belt else 0.0)
+
     # -- clutter piles ------------------------------------------------------------------
     @property
     def clutter(self) -> bool:
@@ -321,6 +346,7 @@ class GraspWorld:
         ``n_touching`` (objects in contact with the target), ``redraws``, ``fell_off`` (objects
         dropped from the scene because they fell off the table), ``settled``."""
         self.close_scene()
+        self.motion_plan = None
         cc = self.config.clutter
         pool = sorted({int(i) for i in pool})
         unknown = [i for i in pool if i not in self.library]
@@ -456,9 +482,19 @@ class GraspWorld:
         there is none)."""
         return rgb if self._rgb_sensor is None else self._rgb_sensor(rgb)
 
-    def render(self, full_masks: bool = True, images: bool = True):
+    def render_wrist(self, full_masks: bool = False, images: bool = True):
+        """The wrist camera's frame (``envs.robots.wrist_camera``: the D405 on the gripper, at the
+        hand's current pose), drawn by the scene camera's renderer; its depth with the D405's
+        noise when the world has depth noise, its RGB with the colour sensor's."""
+        T_world_cam = self.handles.T_world_grasp(self.scene.data) @ wrist_mount(self.config.robot)
+        with self.scene.viewed_from(T_world_cam, D405_INTRINSICS):
+            return self.render(full_masks=full_masks, images=images,
+                               depth_noise=WRIST_DEPTH_NOISE if self.config.depth_noise is not None else None)
+
+    def render(self, full_masks: bool = True, images: bool = True, depth_noise=_UNSET):
         """The scene camera's :class:`sim.render.Frame`, its RGB and depth with the configured
-        sensor noise (``px_count_valid`` counted on that depth); ``full_masks=False`` skips the
+        sensor noise (``px_count_valid`` counted on that depth; ``depth_noise``: another sensor's
+        model, None = exact); ``full_masks=False`` skips the
         unoccluded silhouettes (visible masks only, 2-5x faster); ``images=False`` draws only
         the instance masks (RGB and depth blank, no noise drawn: ``SceneRenderer.render``)."""
         self.renderer.full_masks = full_masks
@@ -470,9 +506,10 @@ class GraspWorld:
             return frame
         if self._rgb_sensor is not None:
             frame = frame_with_rgb(frame, self._rgb_sensor(frame.rgb))
-        if self.config.depth_noise is None:
+        noise = self.config.depth_noise if depth_noise is _UNSET else depth_noise
+        if noise is None:
             return frame
-        return frame_with_depth(frame, self.noisy_depth(frame.depth))
+        return frame_with_depth(frame, add_depth_noise(frame.depth, self._depth_rng, noise))
 
     def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:
         """Random drop poses for the distractors, pushed out of a disc around the target."""
@@ -541,7 +578,7 @@ class GraspWorld:
         if prep.grasps is None:
             return np.zeros(0, int), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
         rank = self.config.clutter.rank if self.clutter else self.config.rank
-        idx, R, t, score = rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.config.scene.table_top_z, rank)
+        idx, R, t, score = rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.support_z, rank)
         if obstacles is not None and len(obstacles) and len(idx):
             free = ~gripper_collides(obstacles, R, t, prep.grasps.width[idx], self.config.execution.approach_start,
                                      self.config.clutter.obstacles.margin)
@@ -558,11 +595,14 @@ class GraspWorld:
             idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
         return idx, R, t, score
 
-    def target_pose_in_world(self, detections: list[Detection]) -> Pose | None:
+    def target_pose_in_world(self, detections: list[Detection], T_world_cam: Pose | None = None) -> Pose | None:
         """``T_world_obj`` of the target's usable estimate (``t6d.detection.target_estimate``,
-        mapped through the scene camera's ``T_world_cam``), or None when there is none."""
+        mapped through ``T_world_cam``, the pose of the camera whose frame was estimated;
+        default the scene camera's), or None when there is none."""
         est = target_estimate(detections, self.scene.objects[self.target_k].obj_id)
-        return self.scene.T_world_cam @ est.T_cam_obj if est.usable else None
+        if not est.usable:
+            return None
+        return (self.scene.T_world_cam if T_world_cam is None else T_world_cam) @ est.T_cam_obj
 
     def reference_grasp(self) -> ReferenceGrasp | None:
         """The grasp planned from the target's *true* resting pose -- the one the oracle
@@ -594,8 +634,8 @@ class GraspWorld:
                                   self.scene.T_world_cam, detections, est.detection if est.usable else None,
                                   self.library, self.config.scene.table_top_z, self.config.clutter.obstacles)
 
-    def attempt(self, detections: list[Detection], on_control_step=None, replan=None,
-                replan_every: int | None = None, frame=None, truth_scene: bool = False) -> dict[str, Any]:
+    def attempt(self, detections: list[Detection], on_control_step=None, frame=None, truth_scene: bool = False,
+                loop: LoopConfig | None = None, observe=None) -> dict[str, Any]:
         """Pick the target's estimate (``t6d.detection.target_estimate``), plan from it, execute,
         classify; the info dict. An estimate that is not a usable pose
         (``t6d.detection.pose_problem``) ends as ``invalid_estimate`` with its errors as misses.
@@ -605,7 +645,17 @@ class GraspWorld:
         ``frame``'s depth image and the detections alone (``config.clutter.obstacles``). A pile
         that did not settle ends as ``unstable``, nothing executed. ``self.plan_time`` is then the
         wall time of making the collision scene and planning [s] (kept out of ``info``, which is a
-        function of the episode)."""
+        function of the episode).
+
+        ``loop`` (``envs.closed_loop.LoopConfig``, None: the open loop without latency): a closed
+        loop re-estimates during the reach through ``observe()`` (a frame of the loop's camera
+        now -> the target's world pose or None) and re-plans (``envs.closed_loop.ClosedLoop``);
+        the hand first waits the loop's latency for the first estimate (an open loop too when
+        the target moves, ``config.motion``, which starts now). The info then carries
+        ``n_estimates``, ``n_replans``, ``grasp_switches``, ``time_to_grasp`` (sim time from the
+        first image to the fingers closed [s]), ``last_errors`` (the errors of the last pose a
+        grasp was planned from, against the true pose then) and ``loop_applied`` (each applied
+        estimate's frame time, apply time and translation error then [m]: not for records)."""
         import time
 
         from t6d import metrics
@@ -657,16 +707,39 @@ class GraspWorld:
         info["grasp_width"] = float(prep.grasps.width[idx[0]])
         T_grasp = Pose(R[0], t[0])
         info["T_world_grasp"] = T_grasp.as_matrix()
-        exec_cfg = self.config.execution
-        if replan_every:
-            exec_cfg = dataclasses.replace(exec_cfg, replan_every=int(replan_every))
+        loop = loop or LoopConfig()
+        motion = (MotionDriver(scene.model, scene.data, self.config.motion, self.motion_plan, scene.body_ids[k])
+                  if self.motion_plan is not None else None)
+        closed = None
+        if loop.closed and observe is not None:
+            def replan(T_world_obj: Pose):
+                idx2, R2, t2, _ = self.plan(T_world_obj, obstacles=obstacles)
+                return (int(idx2[0]), Pose(R2[0], t2[0])) if len(idx2) else None
+
+            closed = ClosedLoop(loop, observe, replan, lambda: scene.T_world_obj(k), T_world_cam @ T_est, T_grasp,
+                                int(idx[0]), 0.0)
+        delay = loop.latency if (closed is not None or motion is not None) else 0.0
         ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
-                           exec_cfg, on_control_step=on_control_step, precompute_paths=self.config.lean)
-        trace: GraspTrace = ex.run(k, T_grasp, replan=replan)
+                           self.config.execution, on_control_step=on_control_step, precompute_paths=self.config.lean)
+        trace: GraspTrace = ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion)
         info.update(outcome=Outcome(trace.outcome).value, detail=trace.detail, sim_time=trace.sim_time,
                     target_final_height=trace.target_final_height, target_push=trace.target_push,
-                    closed_on_target=trace.closed_on_target, n_replans=trace.n_replans,
-                    T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None)
+                    closed_on_target=trace.closed_on_target,
+                    T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None,
+                    time_to_grasp=trace.phase_end_time.get("close"))
+        if closed is not None:
+            lt = closed.trace
+            T_cam_world = T_world_cam.inverse()
+            info.update(n_estimates=lt.n_estimates, n_replans=lt.n_replans, grasp_switches=lt.grasp_switches,
+                        last_errors=metrics.PoseErrors.between(T_cam_world @ lt.T_plan, T_cam_world @ lt.T_plan_true,
+                                                               obj.points,
+                                                               None if ref is None else ref.pad_points).as_info(),
+                        loop_applied=[(a.frame_time, a.apply_time,
+                                       None if a.T_world_obj is None else float(np.linalg.norm(a.T_world_obj.t
+                                                                                               - a.T_world_obj_true.t)))
+                                      for a in lt.applied])
+        else:
+            info.update(n_estimates=1, n_replans=0, grasp_switches=0, last_errors=info["errors"])
         if self.clutter:
             info.update(neighbour_max_push=trace.neighbour_max_push, neighbours_off_table=trace.neighbours_off_table,
                         touched_neighbour=trace.touched_neighbour,

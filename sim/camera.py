@@ -102,9 +102,10 @@ def mujoco_camera_pose(T_world_cam: Pose) -> tuple[np.ndarray, np.ndarray]:
 
 
 def opencv_camera_pose(cam_xpos: np.ndarray, cam_xmat: np.ndarray) -> Pose:
-    """MuJoCo camera pose (``data.cam_xpos``, ``data.cam_xmat``) -> OpenCV ``T_world_cam``."""
+    """MuJoCo camera pose (``data.cam_xpos``, ``data.cam_xmat``) -> OpenCV ``T_world_cam`` (copies,
+    not views of the live state: a frame keeps the pose it was drawn from)."""
     R_world_mjcam = np.asarray(cam_xmat, dtype=np.float64).reshape(3, 3)
-    return Pose(R_world_mjcam @ _R_MJCAM_CVCAM, np.asarray(cam_xpos, dtype=np.float64))
+    return Pose(R_world_mjcam @ _R_MJCAM_CVCAM, np.array(cam_xpos, dtype=np.float64))
 
 
 def mat_to_quat_wxyz(R: np.ndarray) -> np.ndarray:

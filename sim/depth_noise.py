@@ -34,6 +34,8 @@ class DepthNoiseConfig:
     edge_dropout: probability that an edge pixel (or its neighbour within ``edge_width`` px)
         reads 0 (no measurement).
     edge_width: dilation of the edge band [px].
+    min_depth: nearer surfaces read 0 (a stereo camera's minimum range) [m]; 0 = none.
+    name: the label of a named sensor (``kinect``, ``d405``); "" = spelled out by its values.
     """
 
     axial_a: float = KINECT_AXIAL_A
@@ -42,22 +44,40 @@ class DepthNoiseConfig:
     edge_jump: float = 0.02
     edge_dropout: float = 0.5
     edge_width: int = 1
+    min_depth: float = 0.0
+    name: str = ""
 
     def __post_init__(self) -> None:
-        if min(self.axial_a, self.axial_b, self.edge_jump) < 0 or not 0 <= self.edge_dropout <= 1 \
+        if min(self.axial_a, self.axial_b, self.edge_jump, self.min_depth) < 0 or not 0 <= self.edge_dropout <= 1 \
                 or self.edge_width < 0:
             raise ValueError(f"invalid depth noise setting {self}")
 
     @property
     def label(self) -> str:
-        """Short text for records and episode keys (``kinect`` for the default setting)."""
+        """Short text for records and episode keys (``kinect`` for the default setting, a named
+        sensor's name)."""
         if self == DepthNoiseConfig():
             return "kinect"
+        if self.name:
+            return self.name
         return (f"a{self.axial_a:g}b{self.axial_b:g}z{self.axial_z0:g}"
-                f"e{self.edge_jump:g}p{self.edge_dropout:g}w{self.edge_width}")
+                f"e{self.edge_jump:g}p{self.edge_dropout:g}w{self.edge_width}"
+                + (f"m{self.min_depth:g}" if self.min_depth else ""))
 
 
 KINECT = DepthNoiseConfig()
+
+# Intel RealSense D405, the short-range stereo camera made for wrists (datasheet 337029, rev. 017:
+# baseline 18 mm, ideal range 7-50 cm, depth FOV 87 x 58 deg). Its RMS depth error follows Intel's
+# stereo formula (white paper "Tuning depth cameras for best performance"):
+# RMS(z) = z^2 * subpixel / (f * baseline), subpixel 0.08 px, f = 390 px at the 640 x 480 stream
+# (envs.robots.wrist_camera) -> sigma_z = 0.0114 z^2 [m] (1.0 mm at 0.3 m, 2.8 mm at 0.5 m). Nearer
+# than 7 cm it measures nothing. Edges drop out as a stereo matcher's do (the Kinect's setting).
+D405_BASELINE = 0.018  # [m]
+D405_SUBPIXEL = 0.08  # [px]
+D405_FOCAL_PX = 390.0  # [px] at 640 x 480
+D405 = DepthNoiseConfig(axial_a=0.0, axial_b=D405_SUBPIXEL / (D405_FOCAL_PX * D405_BASELINE), axial_z0=0.0,
+                        min_depth=0.07, name="d405")
 
 
 def axial_sigma(depth: np.ndarray, config: DepthNoiseConfig = KINECT) -> np.ndarray:
@@ -102,6 +122,8 @@ def add_depth_noise(depth: np.ndarray, rng: np.random.Generator,
         k = 2 * config.edge_width + 1
         edge = cv2.dilate(edge.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool) & valid
     drop = edge & (rng.random(clean.shape) < config.edge_dropout)
+    if config.min_depth > 0:
+        drop |= clean < config.min_depth
     out = np.where(valid & ~drop, np.maximum(noisy, 1e-4), 0.0)
     return out.astype(np.float32)
 
@@ -125,4 +147,4 @@ def parse_depth_noise(text: str) -> DepthNoiseConfig | None:
     raise ValueError(f"depth noise must be 'kinect' (on) or 'off', found {text!r}")
 
 
-__all__ = ["DepthNoiseConfig", "KINECT", "add_depth_noise", "axial_sigma", "depth_edges", "frame_with_depth", "parse_depth_noise"]
+__all__ = ["DepthNoiseConfig", "KINECT", "D405", "add_depth_noise", "axial_sigma", "depth_edges", "frame_with_depth", "parse_depth_noise"]

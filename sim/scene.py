@@ -12,7 +12,8 @@ Quaternions are MuJoCo's (w, x, y, z).
 from __future__ import annotations
 
 import logging
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -159,6 +160,36 @@ class Scene:
         self.model.cam_pos[c], self.model.cam_quat[c] = mujoco_camera_pose(T_world_cam)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
+
+    @contextmanager
+    def viewed_from(self, T_world_cam: Pose, intrinsics: Intrinsics) -> Iterator[None]:
+        """Within the ``with`` block the scene camera is another camera: at the OpenCV pose
+        ``T_world_cam`` with ``intrinsics`` (of the same image size: the scene's renderer draws
+        it), e.g. a camera on the robot's wrist. Pose, intrinsics and ``self.intrinsics`` are
+        restored exactly on exit; physics is untouched (only the camera and lights' kinematics
+        are recomputed)."""
+        import mujoco
+
+        now = self.intrinsics
+        if (intrinsics.width, intrinsics.height) != (now.width, now.height):
+            raise SceneError(f"a camera of {intrinsics.width}x{intrinsics.height} cannot be drawn by the scene "
+                             f"camera's renderer of {now.width}x{now.height}")
+        c, m = self.camera_id, self.model
+        saved = m.cam_pos[c].copy(), m.cam_quat[c].copy(), m.cam_intrinsic[c].copy()
+        pitch = m.cam_sensorsize[c] / m.cam_resolution[c]  # [m/px]
+        # configure_mujoco_camera's layout: focal lengths, then the principal point's offset
+        m.cam_intrinsic[c] = [intrinsics.fx * pitch[0], intrinsics.fy * pitch[1],
+                              (intrinsics.width / 2 - (intrinsics.cx + 0.5)) * pitch[0],
+                              (intrinsics.height / 2 - (intrinsics.cy + 0.5)) * pitch[1]]
+        self.intrinsics = intrinsics
+        try:
+            self.set_camera(T_world_cam)
+            yield
+        finally:
+            m.cam_pos[c], m.cam_quat[c], m.cam_intrinsic[c] = saved
+            self.intrinsics = now
+            mujoco.mj_kinematics(m, self.data)
+            mujoco.mj_camlight(m, self.data)
 
     def clutter_centre(self) -> np.ndarray:
         """Mean position [m] of the objects still on the table (the table centre if none)."""

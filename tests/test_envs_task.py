@@ -6,6 +6,8 @@ gripper is whichever ``WorldConfig(gripper="auto")`` finds: Menagerie's 2F-85 wi
 from __future__ import annotations
 
 import numpy as np
+
+from envs.closed_loop import LoopConfig
 import pytest
 import gymnasium as gym
 from gymnasium.utils.env_checker import check_env
@@ -125,7 +127,7 @@ def test_an_estimator_returning_nan_gives_invalid_estimate_not_an_exception(stan
         def estimate(self, rgb, depth, K):
             return [Detection(SOUP, 0.9, Pose(np.eye(3), [np.nan, 0.0, 0.7]))]
 
-    env = _make(standin_library, fast_world, estimator=Broken(), closed_loop_every=5)
+    env = _make(standin_library, fast_world, estimator=Broken(), loop=LoopConfig("closed"))
     env.reset(seed=0)
     _, reward, terminated, _, info = env.step(0)
     assert terminated and reward == 0.0 and info["outcome"] == "invalid_estimate"
@@ -169,7 +171,7 @@ def test_diverging_physics_ends_with_unstable_not_an_exception(standin_library, 
 def test_noisy_estimator_and_closed_loop_run(standin_library, fast_world):
     env = _make(standin_library, fast_world, estimator="noisy",
                 estimator_kwargs=dict(translation_sigma_mm=8.0, rotation_sigma_deg=4.0),
-                closed_loop_every=5, replan_threshold=0.002)
+                loop=LoopConfig("closed", replan_hz=10.0, replan_threshold=0.002))
     env.reset(seed=3)
     _, _, _, _, info = env.step(0)
     assert info["outcome"] in OUTCOMES

@@ -9,6 +9,7 @@ import gymnasium as gym
 import pytest
 
 import envs  # noqa: F401  (registers)
+from envs.closed_loop import LoopConfig
 from image_checks import assert_real_depth, assert_real_rgb
 from recording_estimator import FRAMES, RecordingEstimator
 
@@ -20,7 +21,7 @@ def test_a_plug_in_in_the_lean_closed_loop_sees_real_frames_every_time(standin_l
     FRAMES.clear()
     estimator = RecordingEstimator()
     env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[SOUP], estimator=estimator,
-                   config=dataclasses.replace(fast_world, lean=True), closed_loop_every=10)
+                   config=dataclasses.replace(fast_world, lean=True), loop=LoopConfig("closed", replan_hz=5.0))
     try:
         estimator.set_frame_id(SOUP, 0)
         env.reset(seed=0)

@@ -9,6 +9,8 @@ import sys
 import numpy as np
 import pytest
 
+from envs.closed_loop import LoopConfig
+
 zmq = pytest.importorskip("zmq")
 
 from t6d.errors import RemoteEstimatorError  # noqa: E402
@@ -174,13 +176,14 @@ def test_a_served_estimator_drives_the_closed_loop_as_the_local_one(servers):
     local = Counting(5.0)
     infos = []
     for estimator in (local, RemoteEstimator(endpoint)):
-        env = gymnasium.make("t6d/YCBGraspTask-v0", library=lib, estimator=estimator, closed_loop_every=25)
+        env = gymnasium.make("t6d/YCBGraspTask-v0", library=lib, estimator=estimator,
+                             loop=LoopConfig("closed", replan_hz=2.0))
         env.reset(seed=3, options={"target_obj_id": graspable_obj_id()})
         _, _, _, _, info = env.step(0)
         infos.append(info)
         env.close()
     assert local.calls > 1  # closed loop: estimated again during the approach
-    keys = ("outcome", "errors", "n_replans", "sim_time", "target_final_height")
+    keys = ("outcome", "errors", "n_estimates", "n_replans", "last_errors", "sim_time", "target_final_height")
     assert {k: infos[0][k] for k in keys} == {k: infos[1][k] for k in keys}
 
 

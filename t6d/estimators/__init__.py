@@ -17,11 +17,12 @@ Poses are ``T_cam_obj`` in the OpenCV camera frame (x right, y down, z forward),
 May import: ``sim`` and the rest of ``t6d``; never ``envs``, ``benchmark`` or ``cli``.
 """
 
-from t6d.estimators.base import Estimator, GroundTruth, check_inputs
+from t6d.estimators.base import Estimator, FrameContext, GroundTruth, check_inputs
 from t6d.estimators.factory import BUILTIN_ESTIMATORS, make_estimator
 from t6d.estimators.ground_truth import (
     GRASP_AXIS_FAMILIES,
     MODEL_AXIS_FAMILIES,
+    NOISE_REFERENCE_DEPTH,
     NOISE_FAMILIES,
     TRANSLATION_FAMILIES,
     NoisyOracleEstimator,
@@ -45,7 +46,8 @@ from t6d.estimators.network import T6DEstimator
 
 __all__ = [
     "BUILTIN_ESTIMATORS", "BUILTIN_NAMES", "GRASP_AXIS_FAMILIES", "MODEL_AXIS_FAMILIES", "NOISE_FAMILIES",
-    "REFINE_SUFFIXES", "SOURCE_KINDS", "TRANSLATION_FAMILIES", "Estimator", "EstimatorName", "GroundTruth",
+    "NOISE_REFERENCE_DEPTH", "REFINE_SUFFIXES", "SOURCE_KINDS", "TRANSLATION_FAMILIES", "Estimator", "EstimatorName",
+    "FrameContext", "GroundTruth",
     "NoisyOracleEstimator", "OracleEstimator", "StructuredNoiseEstimator", "T6DEstimator", "check_inputs",
     "check_known", "make_estimator", "noise_family_unit", "parse_estimator_args", "parse_estimator_name",
     "parse_noise_family", "random_rotation_perturbation", "split_refine",

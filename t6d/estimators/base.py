@@ -15,6 +15,7 @@ Implementations import this module; the factory (:mod:`t6d.estimators.factory`) 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -22,6 +23,23 @@ from sim.pose import Pose
 from t6d.detection import Detection
 
 GroundTruth = Sequence[Detection]
+
+
+@dataclass(frozen=True)
+class FrameContext:
+    """What an estimator may know of the frame it is about to estimate besides its pixels.
+
+    T_world_cam: the camera's pose in the world (OpenCV axes, metres): a pose estimated in the
+        camera frame maps to the world as ``T_world_cam @ T_cam_obj``;
+    time: the sim time at which the frame was taken [s] (from the first image of the attempt);
+    camera: ``"scene"`` (the fixed scene camera) or ``"wrist"`` (the camera on the gripper);
+    closed_loop: whether the frame is one of a closed loop's (re-estimates during the reach).
+    """
+
+    T_world_cam: Pose
+    time: float = 0.0
+    camera: str = "scene"
+    closed_loop: bool = False
 
 
 def check_inputs(rgb: np.ndarray, depth: np.ndarray | None, K: np.ndarray) -> None:
@@ -55,6 +73,11 @@ class Estimator:
         no grasp is feasible). Ignored by default: only ground-truth estimators are given it
         (the task env calls it when ``uses_ground_truth``), and only
         :class:`StructuredNoiseEstimator`'s grasp-axis families read it."""
+
+    def set_frame_context(self, context: FrameContext) -> None:
+        """The camera pose, time and loop of the frame about to be estimated (ignored by default;
+        called before every ``estimate`` of an env's attempt, so trackers and filters can live
+        behind this interface; the noisy oracle scales its noise with depth in a closed loop)."""
 
     def set_frame_id(self, scene_id: int, im_id: int) -> None:
         """The BOP ids of the images about to be estimated (ignored by default; a replay of a

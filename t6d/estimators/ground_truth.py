@@ -13,7 +13,7 @@ import numpy as np
 from sim.pose import Pose
 from sim.units import mm_to_m
 from t6d.detection import Detection
-from t6d.estimators.base import Estimator, GroundTruth, check_inputs
+from t6d.estimators.base import Estimator, FrameContext, GroundTruth, check_inputs
 
 
 class OracleEstimator(Estimator):
@@ -53,8 +53,14 @@ def random_rotation_perturbation(rng: np.random.Generator, sigma_rad: float) -> 
     return Rotation.from_rotvec(rng.normal(0.0, sigma_rad, 3)).as_matrix()
 
 
+# z_0 of the closed loop's depth-scaled noise [m]: the benchmark's mean scene-camera distance, the
+# middle of sim.camera.ViewpointConfig's 0.75-1.1 m (tests/test_closed_loop.py checks the two agree).
+NOISE_REFERENCE_DEPTH = 0.925
+
+
 class NoisyOracleEstimator(OracleEstimator):
-    """Ground truth plus controlled noise, seeded.
+    """Ground truth plus controlled noise, seeded. The sigmas are those at depth
+    ``NOISE_REFERENCE_DEPTH`` in a closed loop (``depth_scale``), everywhere in an open one.
 
     The noisy pose is ``R = exp([w]x) R_gt`` (w ~ N(0, sigma_r^2 I) in the camera frame, so the
     rotation error is ~ sigma_r sqrt(3) on average) and ``t = t_gt + e``, e ~ N(0, sigma_t^2 I).
@@ -75,15 +81,28 @@ class NoisyOracleEstimator(OracleEstimator):
         self.translation_sigma = mm_to_m(translation_sigma_mm)
         self.rotation_sigma = np.deg2rad(rotation_sigma_deg)  # Convert [deg] to [rad].
         self.rng = np.random.default_rng(seed)
+        self._closed_loop = False
 
     def reset(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
+        self._closed_loop = False
+
+    def set_frame_context(self, context: FrameContext) -> None:
+        """In a closed loop the sigmas scale with the object's depth (``depth_scale``)."""
+        self._closed_loop = bool(context.closed_loop)
+
+    def depth_scale(self, z: float) -> float:
+        """The sigmas' factor for an object at depth ``z`` [m] in the camera: 1 in an open loop;
+        in a closed loop ``z / NOISE_REFERENCE_DEPTH`` (sigma(z) = sigma_0 z / z_0), so a camera
+        that comes closer sees better, as real estimators do."""
+        return max(float(z), 0.0) / NOISE_REFERENCE_DEPTH if self._closed_loop else 1.0
 
     def estimate(self, rgb, depth, K) -> list[Detection]:
         out = []
         for d in super().estimate(rgb, depth, K):
-            R = random_rotation_perturbation(self.rng, self.rotation_sigma) @ d.R
-            t = d.t + self.rng.normal(0.0, self.translation_sigma, 3)
+            f = self.depth_scale(d.t[2])
+            R = random_rotation_perturbation(self.rng, f * self.rotation_sigma) @ d.R
+            t = d.t + self.rng.normal(0.0, f * self.translation_sigma, 3)
             out.append(Detection(d.obj_id, d.score, Pose(R, t), d.box_xyxy))
         return out
 

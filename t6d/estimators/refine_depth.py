@@ -153,6 +153,9 @@ class DepthRefiner(Estimator):
     def set_frame_id(self, scene_id: int, im_id: int) -> None:
         self.inner.set_frame_id(scene_id, im_id)
 
+    def set_frame_context(self, context) -> None:
+        self.inner.set_frame_context(context)
+
     def set_reference_grasp(self, obj_id: int, T_obj_grasp) -> None:
         self.inner.set_reference_grasp(obj_id, T_obj_grasp)  # forwarded only; never read here
 

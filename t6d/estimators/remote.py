@@ -12,13 +12,14 @@ version is answered with an error, an answer of another version raises):
 
 - ``{"op": "hello"}`` -> ``{"ok": true, "name", "uses_ground_truth"}`` (the client sends it once).
 - ``{"op": "estimate", "rgb", "depth" (array or nil), "K", "reset"?, "ground_truth"?,
-  "frame_id"?}`` -> ``{"ok": true, "detections": [...], "reported_time"}``.
+  "frame_id"?, "context"?}`` -> ``{"ok": true, "detections": [...], "reported_time"}``.
 - any failure -> ``{"ok": false, "error": "one line"}`` (raised by the client as
   :class:`t6d.errors.RemoteEstimatorError`).
 
 The rest of the Estimator interface travels with the next ``estimate``, in one round trip:
 ``reset(seed)`` as ``"reset": {"seed": seed}`` (applied first), ``set_frame_id`` as
-``"frame_id"``, and ``set_ground_truth`` as ``"ground_truth"`` -- sent only when the served
+``"frame_id"``, ``set_frame_context`` as ``"context"`` (``{"T_world_cam": 4x4 array, "time",
+"camera", "closed_loop"}``), and ``set_ground_truth`` as ``"ground_truth"`` -- sent only when the served
 estimator says ``uses_ground_truth`` (the oracles). A served oracle therefore sees ground truth
 only because this client sends it; a learned model never receives it.
 
@@ -40,7 +41,7 @@ import numpy as np
 from sim.pose import Pose
 from t6d.detection import Detection
 from t6d.errors import RemoteEstimatorError
-from t6d.estimators.base import Estimator
+from t6d.estimators.base import Estimator, FrameContext
 
 log = logging.getLogger(__name__)
 
@@ -149,6 +150,7 @@ class RemoteEstimator(Estimator):
         self._reset = _NO_RESET
         self._gt = None
         self._frame_id = None
+        self._frame_context = None
         hello = self._call({"op": "hello"})
         self.name = f"remote:{hello.get('name', '?')}"
         self.uses_ground_truth = bool(hello.get("uses_ground_truth", False))
@@ -201,6 +203,10 @@ class RemoteEstimator(Estimator):
     def set_frame_id(self, scene_id: int, im_id: int) -> None:
         self._frame_id = [int(scene_id), int(im_id)]
 
+    def set_frame_context(self, context: FrameContext) -> None:
+        self._frame_context = {"T_world_cam": pack_array(context.T_world_cam.as_matrix()), "time": float(context.time),
+                         "camera": str(context.camera), "closed_loop": bool(context.closed_loop)}
+
     def estimate(self, rgb, depth, K) -> list[Detection]:
         request = {"op": "estimate", "rgb": pack_array(np.asarray(rgb)),
                    "depth": pack_array(None if depth is None else np.asarray(depth)),
@@ -211,6 +217,8 @@ class RemoteEstimator(Estimator):
             request["ground_truth"] = [pack_detection(d) for d in self._gt]
         if self._frame_id is not None:
             request["frame_id"] = self._frame_id
+        if self._frame_context is not None:
+            request["context"] = self._frame_context
         reply = self._call(request)
         self._reset = _NO_RESET  # applied (a failed call keeps it for the next one)
         self.reported_time = reply.get("reported_time")
@@ -238,6 +246,11 @@ def handle(estimator: Estimator, message: dict) -> dict:
             estimator.reset(message["reset"]["seed"])
         if "frame_id" in message:
             estimator.set_frame_id(*message["frame_id"])
+        if "context" in message:
+            c = message["context"]
+            T = np.asarray(unpack_array(c["T_world_cam"]), dtype=np.float64)
+            estimator.set_frame_context(FrameContext(Pose(T[:3, :3], T[:3, 3]), float(c["time"]), str(c["camera"]),
+                                                     bool(c["closed_loop"])))
         if "ground_truth" in message:
             estimator.set_ground_truth([unpack_detection(m) for m in message["ground_truth"]])
         dets = estimator.estimate(unpack_array(message["rgb"]), unpack_array(message["depth"]),

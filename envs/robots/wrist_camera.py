@@ -1,0 +1,54 @@
+"""The wrist camera: an RGB-D camera on the gripper, looking along its approach axis.
+
+The sensor is an Intel RealSense D405 (the D400 family's short-range camera made for wrists;
+datasheet 337029, rev. 017: depth FOV 87 x 58 deg at 16:9, ideal range 7-50 cm), in its 640 x 480
+stream: a 4:3 window of its 1280 x 800 imager scaled by 0.6, so fx = fy = 0.6 x 650 px = 390 px
+(HFOV 78.7 deg, VFOV 63.2 deg), the principal point at the image centre. Its depth noise is
+``sim.depth_noise.D405`` (Intel's stereo RMS formula, nothing nearer than 7 cm).
+
+The mount, in the grasp (pinch) frame of ``envs.robots.gripper`` (x = closing axis, z = approach
+axis, origin between the pads; metres): the camera sits 13 cm behind the pinch point and 7 cm off
+the approach axis along y (clear of the fingers, which move along x), as a D405 bracket on the
+2F-85's coupling does, and looks at the point 10 cm beyond the pinch point, so an object stays
+in view from the start of the approach (20 cm away) until the pads close on it (14.5 cm from the
+lens, inside the D405's range). Image x runs along the closing axis. The same mount serves the
+free-floating 2F-85 and the 2F-85 on the Panda's flange: it is fixed to the gripper, and both
+robots give the grasp frame's pose (``GripperHandles.T_world_grasp`` / ``PandaHandles``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.errors import EnvConfigError
+from sim.camera import Intrinsics
+from sim.depth_noise import D405, D405_FOCAL_PX, DepthNoiseConfig
+from sim.pose import Pose
+
+D405_INTRINSICS = Intrinsics(640, 480, fx=D405_FOCAL_PX, fy=D405_FOCAL_PX, cx=319.5, cy=239.5)
+WRIST_DEPTH_NOISE: DepthNoiseConfig = D405
+
+_LENS = np.array([0.0, 0.07, -0.13])  # [m] in the grasp frame
+_LOOK_AT = np.array([0.0, 0.0, 0.10])  # [m] in the grasp frame
+
+
+def _mount() -> Pose:
+    """OpenCV ``T_grasp_cam``: optical axis from the lens to ``_LOOK_AT``, image x = grasp x."""
+    z = _LOOK_AT - _LENS
+    z /= np.linalg.norm(z)
+    x = np.array([1.0, 0.0, 0.0])
+    y = np.cross(z, x)
+    return Pose(np.stack([x, y, z], axis=1), _LENS)
+
+
+T_GRASP_WRIST_CAM = _mount()
+# The robots that carry a wrist camera, and where (OpenCV camera pose in the grasp frame).
+WRIST_MOUNTS: dict[str, Pose] = {"2f85": T_GRASP_WRIST_CAM, "panda": T_GRASP_WRIST_CAM}
+
+
+def wrist_mount(robot: str) -> Pose:
+    """``T_grasp_cam`` of ``robot``'s wrist camera, or an ``EnvConfigError`` saying it has none."""
+    if robot not in WRIST_MOUNTS:
+        raise EnvConfigError(f"robot {robot!r} has no wrist camera mount (--camera wrist works with: "
+                             f"{', '.join(sorted(WRIST_MOUNTS))})")
+    return WRIST_MOUNTS[robot]
