@@ -11,6 +11,9 @@ from dataclasses import asdict, dataclass, replace
 
 import math
 
+from envs.closed_loop import LoopConfig
+from envs.errors import EnvConfigError
+from envs.motion import TargetMotion
 from envs.obstacles import OBSTACLE_SOURCES, ObstacleConfig
 from t6d.estimators import (REFINE_SUFFIXES, SOURCE_KINDS, EstimatorName, check_known, noise_family_unit,
                             parse_estimator_name, parse_noise_family)
@@ -24,8 +27,9 @@ DEFAULT_NOISE_LEVELS: tuple[tuple[float, float], ...] = (
     (5.0, 5.0), (10.0, 10.0), (20.0, 20.0),
 )
 # Record fields that are measurements of this run, not functions of the episode: wall time of the
-# attempt, of the estimator's calls and of planning the grasp (collision scene included) [s].
-TIMING_FIELDS = ("wall_time", "estimate_time", "plan_time")
+# attempt, of the estimator's calls, of planning the grasp (collision scene included) and of
+# rendering a closed loop's frames [s].
+TIMING_FIELDS = ("wall_time", "estimate_time", "plan_time", "render_time")
 # Benchmark episode seeds lie in [0, BENCH_SEED_LIMIT); training data uses seeds above it
 # (``benchmark.training_scenes``), so no benchmark episode is ever a training image.
 BENCH_SEED_LIMIT = 2**31
@@ -140,6 +144,7 @@ SCENES = ("single", "clutter")  # t6d bench --scene
 # t6d bench --obstacles: where an estimated clutter episode's collision scene comes from (envs.obstacles)
 DEFAULT_OBSTACLES = ObstacleConfig().source
 TASKS = ("pick", "clear")  # t6d bench --task
+DEFAULT_REPLAN_HZ = 10.0  # t6d bench --replan-hz
 
 
 def pool_label(pool) -> str:
@@ -167,7 +172,14 @@ class EpisodeSpec:
     pile's rule, ``envs.pile``; ``obj_id`` is -1: the record names the target). ``task``:
     ``"pick"`` (one attempt) or ``"clear"`` (attempt ``attempt`` of clearing the pile of seed
     ``seed``; ``pile_state``, not part of the key, is the ``envs.pile.PileState`` JSON the previous
-    attempt left, "" for the first; ``max_attempts``: the sequence's limit, 0 = objects + 2)."""
+    attempt left, "" for the first; ``max_attempts``: the sequence's limit, 0 = objects + 2).
+
+    ``loop``, ``camera``, ``replan_hz``, ``filter``: how the attempt uses its estimator
+    (``envs.closed_loop.LoopConfig``: ``open``, or ``closed`` on the ``scene`` or ``wrist`` camera);
+    ``motion``: the target's (an ``envs.motion.TargetMotion`` label: ``none``, ``slide:V``,
+    ``push:V``); ``latency_ms``: the estimator's latency in sim time [ms], resolved before the run
+    (a measured one by ``benchmark.latency``'s calibration). Each is part of the key unless at its
+    default, the latency only where it matters (``uses_latency``)."""
 
     estimator: EstimatorSpec
     obj_id: int
@@ -182,9 +194,21 @@ class EpisodeSpec:
     pile_state: str = ""
     max_attempts: int = 0
     obstacles: str = DEFAULT_OBSTACLES
+    loop: str = "open"
+    camera: str = "scene"
+    replan_hz: float = DEFAULT_REPLAN_HZ
+    filter: str = "none"
+    motion: str = "none"
+    latency_ms: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "pool", tuple(int(i) for i in self.pool))
+        object.__setattr__(self, "motion", TargetMotion.parse(self.motion).label)  # one spelling per motion
+        object.__setattr__(self, "replan_hz", float(self.replan_hz))
+        object.__setattr__(self, "latency_ms", float(self.latency_ms))
+        self.loop_config  # noqa: B018  (checks loop, camera, rate, latency and filter)
+        if self.scene != "single" and (TargetMotion.parse(self.motion).moves or self.loop != "open"):
+            raise ValueError("closed loops and moving targets are single-object episodes (scene='single')")
         object.__setattr__(self, "clutter_objects", tuple(int(i) for i in self.clutter_objects))
         if self.scene not in SCENES:
             raise ValueError(f"scene must be one of {SCENES}, found {self.scene!r}")
@@ -209,11 +233,32 @@ class EpisodeSpec:
                 key += f"|attempt={self.attempt}"
             if self.obstacles != DEFAULT_OBSTACLES:
                 key += f"|obstacles={self.obstacles}"
+        if self.loop == "closed":
+            key += f"|closed:{self.camera}@{self.replan_hz:g}Hz" + (f"|filter={self.filter}" if self.filter != "none" else "")
+        if self.motion != "none":
+            key += f"|motion={self.motion}"
+        if self.uses_latency:
+            key += f"|latency={self.latency_ms:g}ms"
         if self.depth_noise != "off":
             key += f"|depth={self.depth_noise}"
         if self.rgb_noise != "off":
             key += f"|rgb={self.rgb_noise}"
         return key
+
+    @property
+    def uses_latency(self) -> bool:
+        """Whether the estimator's latency matters: a closed loop, or a target that moves while the
+        hand waits for the first estimate."""
+        return self.loop == "closed" or TargetMotion.parse(self.motion).moves
+
+    @property
+    def loop_config(self):
+        """The episode's ``envs.closed_loop.LoopConfig`` (latency in seconds)."""
+        try:
+            return LoopConfig(self.loop, self.camera, float(self.replan_hz), float(self.latency_ms) / 1000.0,
+                              self.filter)
+        except EnvConfigError as e:
+            raise ValueError(str(e)) from None
 
     @property
     def sequence_key(self) -> str:
@@ -226,7 +271,7 @@ class EpisodeSpec:
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeSpec:
         extra = {k: d[k] for k in ("scene", "pool", "clutter_objects", "task", "attempt", "pile_state", "max_attempts",
-                                   "obstacles") if k in d}
+                                   "obstacles", "loop", "camera", "replan_hz", "filter", "motion", "latency_ms") if k in d}
         return cls(EstimatorSpec(**d["estimator"]), int(d["obj_id"]), int(d["seed"]), d.get("depth_noise", "off"),
                    d.get("rgb_noise", "off"), **extra)
 

@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from benchmark.grid import EpisodeSpec
+from envs.motion import TargetMotion
 from envs.outcome import Outcome
 from sim.jsonsafe import finite_or_none
 from sim.units import m_to_mm
@@ -56,8 +57,18 @@ class EpisodeRecord:
     ``max_attempts``, ``sequence_end`` (why the sequence ended after this attempt: ``cleared``,
     ``two_failures``, ``max_attempts``, ``no_target`` (objects left, none qualifies), or None: it
     goes on), ``pile_state`` (the ``envs.pile.PileState`` JSON the next attempt starts from).
+    Loop (``benchmark.grid.EpisodeSpec``, ``envs.closed_loop``): ``loop`` (``open`` or ``closed``),
+    ``camera`` (``scene`` or ``wrist``), ``replan_hz`` [Hz] (closed loops; else None), ``filter``,
+    ``motion`` (the target's, ``none`` / ``slide:V`` / ``push:V``) and its ``motion_speed`` [m/s],
+    ``latency_ms`` (the estimator's latency in sim time [ms], where it matters, else None),
+    ``n_estimates`` (frames estimated, the first image's included), ``n_replans`` (grasps planned
+    again because the target moved), ``grasp_switches`` (re-plans that chose another grasp),
+    ``time_to_grasp`` (sim time from the first image to the fingers closed [s]; None when the
+    attempt did not get there), the errors of the last pose a grasp was planned from against the
+    true pose then: ``last_add_s`` [m], ``last_trans_err_mm``, ``last_rot_err_deg`` (an open
+    loop's are the first estimate's; the pose fields above are always the first estimate's).
     Timings: ``estimate_time`` (the estimator's calls), ``plan_time`` (collision scene and
-    planning) and ``wall_time`` (the attempt) [s];
+    planning), ``render_time`` (a closed loop's frames) and ``wall_time`` (the attempt) [s];
     ``reported_time``: the time the estimator reports itself [s] (a replayed CSV's time column;
     a function of the episode, so not a timing field), None when it reports none.
     """
@@ -120,6 +131,21 @@ class EpisodeRecord:
     max_attempts: int | None = None
     sequence_end: str | None = None
     pile_state: str | None = None
+    loop: str = "open"
+    camera: str = "scene"
+    replan_hz: float | None = None
+    filter: str = "none"
+    motion: str = "none"
+    motion_speed: float = 0.0
+    latency_ms: float | None = None
+    n_estimates: int = 1
+    n_replans: int = 0
+    grasp_switches: int = 0
+    time_to_grasp: float | None = None
+    last_add_s: float | None = None
+    last_trans_err_mm: float | None = None
+    last_rot_err_deg: float | None = None
+    render_time: float = 0.0
 
     @classmethod
     def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
@@ -133,12 +159,16 @@ class EpisodeRecord:
                     seed=int(spec.seed), symmetric=bool(obj.symmetric),
                     diameter=float(obj.diameter), scene=spec.scene, task=spec.task,
                     scene_seed=int(spec.seed) if spec.scene == "clutter" else None,
-                    attempt=int(spec.attempt) if spec.task == "clear" else None)
+                    attempt=int(spec.attempt) if spec.task == "clear" else None,
+                    loop=spec.loop, camera=spec.camera, replan_hz=spec.replan_hz if spec.loop == "closed" else None,
+                    filter=spec.filter, motion=spec.motion, motion_speed=TargetMotion.parse(spec.motion).speed,
+                    latency_ms=spec.latency_ms if spec.uses_latency else None)
 
     @classmethod
     def from_info(cls, spec: EpisodeSpec, info: dict[str, Any], reward: float, *, label: str, robot: str,
                   gripper: str, obj, estimate_time: float, wall_time: float,
-                  reported_time: float | None = None, plan_time: float = 0.0) -> EpisodeRecord:
+                  reported_time: float | None = None, plan_time: float = 0.0,
+                  render_time: float = 0.0) -> EpisodeRecord:
         """The record of an attempt from the task env's ``info`` and ``reward``; ``obj`` is the
         target's ``sim.object_model.ObjectModel``."""
         errors = info.get("errors") or {}
@@ -160,7 +190,20 @@ class EpisodeRecord:
                    estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
                    plan_time=round(float(plan_time), 4),
                    reported_time=None if reported_time is None else float(reported_time),
+                   render_time=round(float(render_time), 4), **cls._loop(info, obj),
                    **(cls._clutter(info) if spec.scene == "clutter" else {}))
+
+    @staticmethod
+    def _loop(info: dict[str, Any], obj) -> dict[str, Any]:
+        """The loop fields of the task env's ``info`` (``envs.world.GraspWorld.attempt``)."""
+        last = info.get("last_errors") or {}
+        add, adds = last.get("add"), last.get("adds")
+        ttg = info.get("time_to_grasp")
+        return dict(n_estimates=int(info.get("n_estimates") or 1), n_replans=int(info.get("n_replans") or 0),
+                    grasp_switches=int(info.get("grasp_switches") or 0),
+                    time_to_grasp=None if ttg is None else round(float(ttg), 4),
+                    last_add_s=adds if obj.symmetric else add, last_trans_err_mm=_mm(last.get("translation_error")),
+                    last_rot_err_deg=last.get("rotation_error_deg"))
 
     @staticmethod
     def _clutter(info: dict[str, Any]) -> dict[str, Any]:

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
                                      scenes_summary)
 from benchmark.stats import group_by, success_in_bins, wilson_interval, wilson_yerr
@@ -126,7 +127,7 @@ def markdown_report(records: list[dict], summary: dict) -> str:
         lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in OUTCOMES) + " |")
     lines += ["", "## Time per estimate", "", "| Estimator | median [ms] |", "|---|---:|"]
     lines += [f"| {label} | {1000 * s['median_estimate_time']:.1f} |" for label, s in summary.items()]
-    lines += [""] + scenes_markdown(records)
+    lines += [""] + scenes_markdown(records) + loops_markdown(records)
     lines += ["", "## Plots", "", "- `pose_to_task.png`: grasp success vs. ADD(-S) error (binned, 95 % Wilson intervals),",
               "  overall and per object.", "- `accuracy_threshold.png`: ADD and ADD-S accuracy-threshold curves with their AUC.",
               "- `outcomes.png`: outcome breakdown per estimator.", ""]
@@ -231,7 +232,7 @@ def write_report(records: list[dict], out: str | Path) -> dict:
     parallel workers finished): the fits and bootstraps sum in that order, so a rerun of the
     same grid gives the same summary to the last bit."""
     out = Path(out)
-    records = labelled_by_scene(sorted(records, key=lambda r: r["key"]))
+    records = labelled_by_loop(labelled_by_scene(sorted(records, key=lambda r: r["key"])))
     summary = summarise(records)
     study = None
     text = markdown_report(records, summary)
@@ -243,9 +244,15 @@ def write_report(records: list[dict], out: str | Path) -> dict:
         text += "\n" + "\n".join(study_markdown(study)) + "\n"
     plot_all(records, summary, out)
     plot_visibility(records, out)
+    plot_success_vs_speed(records, out)
     if study is not None:
         study_plots(study, study_records, out)
+    from benchmark.latency import stored_latencies
+
+    latency = stored_latencies(out)  # the run's calibration (benchmark.latency), kept for resumes
     (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study,
-                                                  "scenes": scenes_summary(records)}, indent=2, allow_nan=False))
+                                                  "scenes": scenes_summary(records), "loops": loops_summary(records),
+                                                  **({"latency": latency} if latency else {})},
+                                                 indent=2, allow_nan=False))
     (out / "report.md").write_text(text)
     return summary

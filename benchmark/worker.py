@@ -46,22 +46,25 @@ def library():
 
 
 def task_env(depth_noise: str = "off", lean: bool | None = None, rgb_noise: str = "off", scene: str = "single",
-             clutter_objects: tuple[int, int] = (4, 8), obstacles: str | None = None):
+             clutter_objects: tuple[int, int] = (4, 8), obstacles: str | None = None, motion: str = "none"):
     """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label),
     ``rgb_noise`` (a ``sim.rgb_noise`` label) and ``scene`` (``single``, or ``clutter`` with piles
-    of ``clutter_objects`` objects and the collision scene from ``obstacles``, ``envs.obstacles``),
-    built once per (depth noise, RGB noise, lean, scene). ``lean``:
+    of ``clutter_objects`` objects and the collision scene from ``obstacles``, ``envs.obstacles``)
+    and ``motion`` (the target's, an ``envs.motion.TargetMotion`` label), built once per (depth
+    noise, RGB noise, lean, scene, motion); the episode sets its loop (``task.loop``). ``lean``:
     ``envs.world.WorldConfig.lean`` (None: the worker's setting, the benchmark's True). A lean env
     renders no images for an image-blind estimator (the oracles) but what its planner reads;
     ``lean=False`` renders every frame in full (what ``benchmark.export`` writes)."""
     envs_by_noise = _WORKER.setdefault("envs", {})
     lean = bool(_WORKER.get("lean", True)) if lean is None else bool(lean)
-    key = (depth_noise, rgb_noise, lean, scene, (tuple(clutter_objects), obstacles) if scene == "clutter" else None)
+    key = (depth_noise, rgb_noise, lean, scene, (tuple(clutter_objects), obstacles) if scene == "clutter" else None,
+           motion)
     if key not in envs_by_noise:
         import gymnasium
 
         import envs  # noqa: F401  (registers the ids)
 
+        from envs.motion import TargetMotion
         from envs.obstacles import ObstacleConfig
         from envs.pile import ClutterConfig
         from envs.world import WorldConfig
@@ -72,7 +75,8 @@ def task_env(depth_noise: str = "off", lean: bool | None = None, rgb_noise: str 
                              depth_noise=parse_depth_noise(depth_noise), rgb_noise=parse_rgb_noise(rgb_noise),
                              lean=lean, placement="clutter" if scene == "clutter" else "stable",
                              clutter=ClutterConfig(n_objects=tuple(clutter_objects),
-                                                   obstacles=ObstacleConfig(obstacles) if obstacles else ObstacleConfig()))
+                                                   obstacles=ObstacleConfig(obstacles) if obstacles else ObstacleConfig()),
+                             motion=TargetMotion.parse(motion))
         envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v0", library=library(), estimator="oracle",
                                             config=config)
     return envs_by_noise[key]
@@ -156,8 +160,13 @@ def run_episode(spec: EpisodeSpec) -> dict:
     if not _WORKER:
         init_worker()
     env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, clutter_objects=spec.clutter_objects,
-                   obstacles=spec.obstacles)
+                   obstacles=spec.obstacles, motion=spec.motion)
     task = env.unwrapped
+    task.loop = spec.loop_config
+    if task.loop.camera == "wrist":
+        from envs.robots.wrist_camera import wrist_mount
+
+        wrist_mount(task.world.config.robot)
     inner = _estimator(spec.estimator)
     inner.set_frame_id(spec.obj_id if spec.scene == "single" else 0, spec.seed)
     task.estimator = timed = _TimedEstimator(inner)
@@ -181,12 +190,39 @@ def run_episode(spec: EpisodeSpec) -> dict:
     else:
         record = EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
                                          wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
-                                         plan_time=task.world.plan_time, **ident)
+                                         plan_time=task.world.plan_time, render_time=task.world.render_time, **ident)
     if spec.task == "clear":
         from benchmark.clear import end_of_sequence
 
         record = replace(record, **end_of_sequence(record.to_dict(), spec, task.world))
     return record.to_dict()
+
+
+def measure_latency(spec: EpisodeSpec, calls: int = 5) -> list[float]:
+    """Wall times [s] of ``calls`` estimates of ``spec``'s estimator on the first image of the
+    episode ``spec`` (after one call to warm it up), in this process: ``benchmark.latency``'s
+    calibration. The ground truth and the frame's context are set as in an episode."""
+    from t6d.estimators import FrameContext
+
+    if not _WORKER:
+        init_worker()
+    env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, clutter_objects=spec.clutter_objects,
+                   obstacles=spec.obstacles, motion=spec.motion)
+    task = env.unwrapped
+    estimator = _estimator(spec.estimator)
+    estimator.set_frame_id(spec.obj_id, spec.seed)
+    task.estimator = estimator
+    env.reset(seed=spec.seed, options={"target_obj_id": spec.obj_id} if spec.scene == "single" else {"pool": list(spec.pool)})
+    frame, world = task._frame, task.world
+    times = []
+    for i in range(calls + 1):
+        estimator.set_frame_context(FrameContext(frame.T_world_cam, 0.0, "scene", spec.loop == "closed"))
+        estimator.set_ground_truth(world.ground_truth(frame))
+        start = time.perf_counter()
+        estimator.estimate(frame.rgb, frame.depth, frame.K)
+        if i:
+            times.append(time.perf_counter() - start)
+    return times
 
 
 def available_objects(models_dir: str | None = None) -> list[int]:

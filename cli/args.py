@@ -30,6 +30,29 @@ positive_int = int_range(1)
 non_negative_int = int_range(0)
 
 
+def positive_float(text: str) -> float:
+    """A finite ``float`` > 0 (a rate, a period)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, found {text!r}")
+    return value
+
+
+def target_motion(text: str) -> str:
+    """``--motion``: ``none``, ``slide:V`` or ``push:V`` (V >= 0 m/s) -> its label, or a one-line
+    ``argparse.ArgumentTypeError``."""
+    from envs.errors import EnvConfigError
+    from envs.motion import TargetMotion
+
+    try:
+        return TargetMotion.parse(text).label
+    except EnvConfigError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+
+
 def finite_float(lo: float | None = None):
     """A finite ``float`` type accepting ``value >= lo`` (None: any finite value)."""
 

@@ -22,7 +22,8 @@ import sys
 import time
 
 from benchmark.grid import BENCH_SEED_LIMIT
-from cli.args import finite_float, int_pair, int_range, positive_int, rgb_noise_choice, writable_folder
+from cli.args import (finite_float, int_pair, int_range, positive_float, positive_int, rgb_noise_choice, target_motion,
+                      writable_folder)
 from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES
 
 
@@ -53,6 +54,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "both; the oracle plans in the true scene")
     parser.add_argument("--max-attempts", type=positive_int, default=None,
                         help="clear: attempts per pile (default: its objects + 2)")
+    parser.add_argument("--loop", choices=["open", "closed"], default="open",
+                        help="open (default): the grasp is planned from the first image's estimate and executed "
+                             "blind; closed: during the reach a frame of --camera is estimated every 1/--replan-hz s "
+                             "of sim time (not faster than estimates return), and the grasp re-planned when the target "
+                             "moved (envs.closed_loop)")
+    parser.add_argument("--camera", choices=["scene", "wrist"], default="scene",
+                        help="closed loop: the fixed scene camera (default) or the RealSense D405 on the gripper "
+                             "(envs.robots.wrist_camera); the first estimate is always the scene camera's image")
+    parser.add_argument("--replan-hz", type=positive_float, default=None, metavar="H",
+                        help="closed loop: frames per second of sim time (default 10)")
+    parser.add_argument("--filter", choices=["none", "cv"], default="none",
+                        help="closed loop: none (the last estimate) or cv (a constant-velocity Kalman filter on the "
+                             "target's position, its rotation smoothed on SO(3), predicting over the latency)")
+    parser.add_argument("--motion", type=target_motion, default="none", metavar="none|slide:V|push:V",
+                        help="the target: still (default), carried by a belt at V m/s from the first image on "
+                             "(slide:V), or given V m/s once at a seeded moment of the approach (push:V); "
+                             "envs.motion; single scenes")
+    parser.add_argument("--latency", choices=["measured"], default="measured",
+                        help="closed loop or moving target: an estimate of a frame taken at sim time t is applied "
+                             "at t + latency; measured (default): each estimator's median wall time over a few "
+                             "calls at the start of the run, kept in summary.json for resumes (benchmark.latency)")
+    parser.add_argument("--latency-ms", type=finite_float(0.0), default=None, metavar="L",
+                        help="a fixed latency of L ms for every estimator instead of the measured one")
     parser.add_argument("--objects", default="all", help="comma-separated BOP ids or names, or 'all'")
     parser.add_argument("--seeds", type=positive_int, default=None,
                         help="seeds 0 .. N-1 per (estimator, object) (default 2; with --study tolerance the preset's "
@@ -221,11 +245,18 @@ def run(args: argparse.Namespace) -> int:
         _warn_rows_outside(parsed, obj_ids, seeds)
         specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
                            scene=args.scene, clutter_objects=args.clutter_objects, task=args.task)
-        if args.max_attempts or args.obstacles:
-            from dataclasses import replace
+        from dataclasses import replace
 
+        if args.max_attempts or args.obstacles:
             specs = [replace(s, **({"max_attempts": args.max_attempts} if args.max_attempts else {}),
                              **({"obstacles": args.obstacles} if args.obstacles else {})) for s in specs]
+        loop = dict(loop=args.loop, camera=args.camera, filter=args.filter, motion=args.motion,
+                    **({"replan_hz": args.replan_hz} if args.replan_hz else {}))
+        specs = [replace(s, **loop) for s in specs]
+        if args.camera == "wrist":
+            from envs.robots.wrist_camera import wrist_mount
+
+            wrist_mount(args.robot)
         from envs.robots.gripper import resolve_gripper
 
         if args.action == "export":
@@ -238,6 +269,8 @@ def run(args: argparse.Namespace) -> int:
             return 0
 
         gripper = resolve_gripper(args.gripper)  # the fallback warning, once, before the run
+        if any(s.uses_latency for s in specs):
+            specs = _with_latency(specs, args)
         run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
                           ray_address=args.ray_address, progress=not args.no_progress, robot=args.robot,
                           gripper=gripper.kind)
@@ -275,6 +308,20 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_latency(specs, args: argparse.Namespace):
+    """The specs with their estimators' latency: ``--latency-ms``, or measured (``benchmark.latency``),
+    said in one line per estimator."""
+    from benchmark.latency import resolve_latencies
+    from benchmark.worker import init_worker
+
+    if args.latency_ms is None:
+        init_worker(args.models_dir, args.device, 1, args.robot, args.gripper)
+    specs, latency = resolve_latencies(specs, args.out, fixed_ms=args.latency_ms)
+    how = "fixed (--latency-ms)" if args.latency_ms is not None else f"measured (summary.json of {args.out})"
+    print("latency " + how + ": " + ", ".join(f"{label} {ms:g} ms" for label, ms in latency.items()))
+    return specs
+
+
 def _scene_problem(args: argparse.Namespace) -> str | None:
     """What is wrong with the scene options together (one line), or None."""
     if args.task == "clear" and args.scene != "clutter":
@@ -287,6 +334,12 @@ def _scene_problem(args: argparse.Namespace) -> str | None:
         return "--study tolerance runs on picks (--task pick)"
     if args.scene != "clutter" and (args.clutter_objects != (4, 8) or args.obstacles):
         return "--clutter-objects and --obstacles are for --scene clutter"
+    if args.loop == "open" and (args.camera != "scene" or args.filter != "none" or args.replan_hz is not None):
+        return "--camera, --filter and --replan-hz are for --loop closed"
+    if (args.loop == "closed" or args.motion != "none") and args.scene != "single":
+        return "--loop closed and --motion are for --scene single"
+    if (args.loop == "closed" or args.motion != "none") and (args.study or args.action == "export"):
+        return "--loop closed and --motion run t6d bench's episodes (not --study or export)"
     return None
 
 

@@ -54,7 +54,7 @@ class LoopConfig:
     replan_threshold_deg: float = 10.0
     max_goal_speed: float = 0.3
     max_goal_rate: float = np.pi / 2
-    cv_accel_sigma: float = 1.0
+    cv_accel_sigma: float = 0.1
     cv_meas_sigma: float = 0.005
     cv_rot_gain: float = 0.5
 

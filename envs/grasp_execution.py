@@ -157,9 +157,9 @@ class GraspExecutor:
         self._watch_touch = False  # before closing: note a gripper contact with a neighbour
         self._touched_neighbour = False
         self._motion = None  # envs.motion.MotionDriver of the running attempt
-        # A moving target: its position and the belt's travel when the gripper first touched it
-        # (the push is measured from there, less what the belt carried it since).
-        self._touch_ref: tuple[np.ndarray, np.ndarray] | None = None
+        # A moving target: its pose and the belt's travel when the gripper first touched it (the
+        # push and the tilt are measured from there, less what the belt carried it since).
+        self._touch_ref: tuple[Pose, np.ndarray] | None = None
 
     # -- low level -----------------------------------------------------------------------
     def _target(self, T_from: Pose, T_to: Pose, i: int, n: int) -> Pose:
@@ -182,7 +182,7 @@ class GraspExecutor:
         if self._motion is not None:
             self._motion.tick()
             if self._touch_ref is None and self._watch_touch and self._target_k in self._any_gripper_touch():
-                self._touch_ref = (self.d.xpos[self.body_ids[self._target_k]].copy(), self._motion.carried())
+                self._touch_ref = (self._obj_pose(self._target_k), self._motion.carried())
         if self._neighbours:
             push = np.linalg.norm(self.d.xpos[self._neighbours] - self._neighbour_rest, axis=1).max()
             self._neighbour_max_push = max(self._neighbour_max_push, float(push))
@@ -310,12 +310,13 @@ class GraspExecutor:
         now = self._obj_pose(target)
         if motion is None:
             trace.target_push = float(np.linalg.norm(now.t - rest.t))
-        elif self._touch_ref is None:
-            trace.target_push = 0.0  # it moved, but the gripper has not touched it
-        else:
-            p_ref, carried_ref = self._touch_ref
-            trace.target_push = float(np.linalg.norm((now.t - p_ref) - (motion.carried() - carried_ref)))
-        trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, rest.R)))
+            trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, rest.R)))
+        elif self._touch_ref is None:  # it moved (or rolled), but the gripper has not touched it
+            trace.target_push, trace.target_tilt = 0.0, 0.0
+        else:  # from the first touch on, less what the belt carried it since
+            ref, carried_ref = self._touch_ref
+            trace.target_push = float(np.linalg.norm((now.t - ref.t) - (motion.carried() - carried_ref)))
+            trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, ref.R)))
         self._watch_touch = False
         if trace.target_push > cfg.push_tolerance or trace.target_tilt > cfg.topple_angle:
             trace.outcome = Outcome.COLLISION

@@ -1,0 +1,141 @@
+"""The report's closed-loop parts: open and closed loop side by side per estimator and target
+motion, and success against the target's speed for each estimator (``success_vs_speed.png``).
+
+A record's *condition* is how its attempt used the estimator: ``open`` or ``closed <camera>``
+(``+cv`` with the filter; the replan rate when it is not the default), and the target's motion.
+Records written before closed loops existed are open-loop, static ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from benchmark.grid import DEFAULT_REPLAN_HZ
+from benchmark.stats import group_by, wilson_interval, wilson_yerr
+
+
+def loop_of(r: dict) -> str:
+    """``open`` or ``closed wrist`` / ``closed scene`` (``+cv``, ``@H Hz`` when not the default)."""
+    if r.get("loop", "open") != "closed":
+        return "open"
+    text = f"closed {r.get('camera', 'scene')}"
+    if r.get("filter", "none") != "none":
+        text += f"+{r['filter']}"
+    if r.get("replan_hz") not in (None, DEFAULT_REPLAN_HZ):
+        text += f"@{r['replan_hz']:g}Hz"
+    return text
+
+
+def condition_of(r: dict) -> str:
+    """The loop and the motion: ``open``, ``closed wrist, slide:0.05`` ..."""
+    motion = r.get("motion", "none")
+    return loop_of(r) + ("" if motion == "none" else f", {motion}")
+
+
+def has_loops(records: list[dict]) -> bool:
+    return any(condition_of(r) != "open" for r in records)
+
+
+def labelled_by_loop(records: list[dict]) -> list[dict]:
+    """The records with the condition in the estimator label (``oracle [closed wrist, slide:0.05]``;
+    the label run under in ``base_estimator``) when the folder holds more than one condition."""
+    if len({condition_of(r) for r in records}) < 2:
+        return records
+    return [{**r, "estimator": f"{r['estimator']} [{condition_of(r)}]",
+             "base_estimator": r.get("base_estimator", r["estimator"])} for r in records]
+
+
+def _median(values) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def loops_summary(records: list[dict]) -> dict | None:
+    """Per estimator (its own label), motion and loop: episodes, success (95 % Wilson interval),
+    median time to grasp [s], mean estimates and re-plans, grasp switches, latency [ms], the
+    median translation error of the last pose planned from [mm] and the share of the attempt's
+    wall time spent rendering the loop's frames; None when every record is open and static."""
+    if not has_loops(records):
+        return None
+    rows = []
+    keyed = [{**r, "_base": r.get("base_estimator", r["estimator"]), "_loop": loop_of(r),
+              "_motion": r.get("motion", "none")} for r in records]
+    for (base, motion, loop), rs in sorted(group_by(keyed, "_base", "_motion", "_loop").items()):
+        n, k = len(rs), sum(bool(r["success"]) for r in rs)
+        wall = float(np.sum([r.get("wall_time", 0.0) for r in rs]))
+        rows.append({"estimator": base, "motion": motion, "speed": float(rs[0].get("motion_speed") or 0.0),
+                     "loop": loop, "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
+                     "median_time_to_grasp": _median(r.get("time_to_grasp") for r in rs),
+                     "mean_estimates": float(np.mean([r.get("n_estimates", 1) for r in rs])),
+                     "mean_replans": float(np.mean([r.get("n_replans", 0) for r in rs])),
+                     "grasp_switches": int(sum(r.get("grasp_switches", 0) for r in rs)),
+                     "latency_ms": _median(r.get("latency_ms") for r in rs),
+                     "median_last_trans_err_mm": _median(r.get("last_trans_err_mm") for r in rs),
+                     "render_share": float(np.sum([r.get("render_time", 0.0) for r in rs]) / wall) if wall else None,
+                     "mean_wall_time": wall / n})
+    return {"rows": rows}
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+def _num(x, fmt: str = "{:.2f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def loops_markdown(records: list[dict]) -> list[str]:
+    """The report's section on loops and moving targets (none without them)."""
+    summary = loops_summary(records)
+    if summary is None:
+        return []
+    lines = ["## Open and closed loop", "",
+             "| Estimator | target | loop | success [%] | time to grasp [s] | estimates | re-plans | grasp switches | "
+             "latency [ms] | last pose's error [mm] | rendering [% of wall time] |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for row in summary["rows"]:
+        lo, hi = row["success_ci95"]
+        lines.append(f"| {row['estimator']} | {row['motion']} | {row['loop']} | {_pct(row['success_rate'])} "
+                     f"({row['episodes']}) [{_pct(lo)}, {_pct(hi)}] | {_num(row['median_time_to_grasp'])} | "
+                     f"{row['mean_estimates']:.1f} | {row['mean_replans']:.1f} | {row['grasp_switches']} | "
+                     f"{_num(row['latency_ms'], '{:.1f}')} | {_num(row['median_last_trans_err_mm'], '{:.1f}')} | "
+                     f"{_pct(row['render_share'])} |")
+    lines += ["", "(episodes in parentheses, 95 % Wilson interval in brackets; time to grasp: sim time from the "
+                  "first image to the fingers closed, median; estimates, re-plans: means per attempt; the last "
+                  "pose's error: translation of the last pose a grasp was planned from against the true pose then, "
+                  "median. `success_vs_speed.png`: success against the target's speed.)", ""]
+    return lines
+
+
+def plot_success_vs_speed(records: list[dict], out) -> list:
+    """``success_vs_speed.png``: success against the target's speed (``slide``; a static target is
+    speed 0), one panel per estimator, one line per loop."""
+    summary = loops_summary(records)
+    if summary is None:
+        return []
+    rows = [r for r in summary["rows"] if r["motion"] == "none" or r["motion"].startswith("slide")]
+    estimators = sorted({r["estimator"] for r in rows})
+    if not estimators:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(estimators), figsize=(4.2 * len(estimators), 3.6), squeeze=False)
+    for ax, label in zip(axes[0], estimators):
+        for (loop,), rs in sorted(group_by([r for r in rows if r["estimator"] == label], "loop").items()):
+            rs = sorted(rs, key=lambda r: r["speed"])
+            rate = [r["success_rate"] for r in rs]
+            ax.errorbar([100 * r["speed"] for r in rs], rate, yerr=wilson_yerr(rate, [r["success_ci95"] for r in rs]),
+                        marker="o", capsize=3, label=loop)
+        ax.set_title(label, fontsize=9)
+        ax.set_xlabel("target speed [cm/s]")
+        ax.set_ylim(0, 1.05)
+        ax.legend(fontsize=7)
+    axes[0][0].set_ylabel("grasp success rate")
+    fig.tight_layout()
+    path = out / "success_vs_speed.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
