@@ -59,7 +59,9 @@ class EpisodeRecord:
     goes on), ``pile_state`` (the ``envs.pile.PileState`` JSON the next attempt starts from).
     Loop (``benchmark.grid.EpisodeSpec``, ``envs.closed_loop``): ``loop`` (``open`` or ``closed``),
     ``camera`` (``scene`` or ``wrist``), ``replan_hz`` [Hz] (closed loops; else None), ``filter``,
-    ``motion`` (the target's, ``none`` / ``slide:V`` / ``push:V``) and its ``motion_speed`` [m/s],
+    ``motion`` (the target's, ``none`` / ``slide:V`` / ``push:V``), its ``motion_speed`` [m/s],
+    ``motion_direction_deg`` (the seeded direction over the table, from world x about z [deg]) and
+    ``push_time`` (a push's moment after the first image [s]),
     ``latency_ms`` (the estimator's latency in sim time [ms], where it matters, else None),
     ``n_estimates`` (frames estimated, the first image's included), ``n_replans`` (grasps planned
     again because the target moved), ``grasp_switches`` (re-plans that chose another grasp),
@@ -137,6 +139,8 @@ class EpisodeRecord:
     filter: str = "none"
     motion: str = "none"
     motion_speed: float = 0.0
+    motion_direction_deg: float | None = None
+    push_time: float | None = None
     latency_ms: float | None = None
     n_estimates: int = 1
     n_replans: int = 0
@@ -203,7 +207,8 @@ class EpisodeRecord:
                     grasp_switches=int(info.get("grasp_switches") or 0),
                     time_to_grasp=None if ttg is None else round(float(ttg), 4),
                     last_add_s=adds if obj.symmetric else add, last_trans_err_mm=_mm(last.get("translation_error")),
-                    last_rot_err_deg=last.get("rotation_error_deg"))
+                    last_rot_err_deg=last.get("rotation_error_deg"),
+                    motion_direction_deg=info.get("motion_direction_deg"), push_time=info.get("push_time"))
 
     @staticmethod
     def _clutter(info: dict[str, Any]) -> dict[str, Any]:

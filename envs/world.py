@@ -653,7 +653,8 @@ class GraspWorld:
         the hand first waits the loop's latency for the first estimate (an open loop too when
         the target moves, ``config.motion``, which starts now). The info then carries
         ``n_estimates``, ``n_replans``, ``grasp_switches``, ``time_to_grasp`` (sim time from the
-        first image to the fingers closed [s]), ``last_errors`` (the errors of the last pose a
+        first image to the fingers closed [s]), a moving target's ``motion_direction_deg`` (of its
+        seeded direction, from world x about z) and ``push_time`` [s], ``last_errors`` (the errors of the last pose a
         grasp was planned from, against the true pose then) and ``loop_applied`` (each applied
         estimate's frame time, apply time and translation error then [m]: not for records)."""
         import time
@@ -719,6 +720,9 @@ class GraspWorld:
             closed = ClosedLoop(loop, observe, replan, lambda: scene.T_world_obj(k), T_world_cam @ T_est, T_grasp,
                                 int(idx[0]), 0.0)
         delay = loop.latency if (closed is not None or motion is not None) else 0.0
+        if motion is not None:
+            info.update(motion_direction_deg=float(np.rad2deg(np.arctan2(*self.motion_plan.direction[::-1]))),
+                        push_time=self.motion_plan.push_time if self.config.motion.kind == "push" else None)
         ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
                            self.config.execution, on_control_step=on_control_step, precompute_paths=self.config.lean)
         trace: GraspTrace = ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion)
