@@ -209,6 +209,10 @@ def run(args: argparse.Namespace) -> int:
     except (T6DError, ValueError) as e:
         print(f"t6d bench: {e}", file=sys.stderr)
         return 2
+    if (args.loop == "closed" or args.motion != "none") and any(p.kind == "bop" for p in parsed):
+        print("t6d bench: a bop: replay holds one pose per exported (still) episode: --loop closed and --motion need a "
+              "live estimator (a plug-in, or remote: served by t6d serve)", file=sys.stderr)
+        return 2
     if args.robot == "panda" and not _panda_found():
         print("t6d bench: --robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
               "export MENAGERIE_ROOT=/path/to/mujoco_menagerie, or use --robot 2f85", file=sys.stderr)

@@ -7,6 +7,7 @@ import os
 
 import numpy as np
 
+from t6d.camera_transfer import transfer_pose
 from t6d.detection import Detection
 from t6d.estimators.base import Estimator, check_inputs
 
@@ -37,12 +38,16 @@ class T6DEstimator(Estimator):
         self.score_threshold = float(score_threshold)
 
     def estimate(self, rgb, depth, K) -> list[Detection]:
+        """Detections of the network; for an image of another camera than its training one
+        (``K`` != ``T6DConfig.camera_matrix``) each pose is transferred to ``K``
+        (:func:`t6d.camera_transfer.transfer_pose`): the wrist camera, a virtual camera."""
         import torch
 
         check_inputs(rgb, depth, K)
         with torch.inference_mode():
             (dets,) = self.model.predict(np.ascontiguousarray(rgb, dtype=np.uint8), self.score_threshold)
-        return list(dets)
+        K_net = self.model.config.camera_matrix
+        return [Detection(d.obj_id, d.score, transfer_pose(d.T_cam_obj, K_net, K), d.box_xyxy) for d in dets]
 
     def close(self) -> None:
         self.model = None

@@ -12,6 +12,8 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 BACKBONES = ("resnet18", "resnet34", "resnet50")
 ROTATION_FRAMES = ("egocentric", "allocentric")
 
@@ -41,7 +43,11 @@ class T6DConfig:
     aux_loss: bool = True
     input_size: tuple[int, ...] = ()  # (H, W) [px] images are resized to; () = as given.
     # A model learns its training camera: resizing scales the intrinsics, and predict() resizes
-    # the same way, so it must be fed images of the camera it was trained on.
+    # the same way. camera_K: (fx, fy, cx, cy) [px] of the training images at their file size
+    # (set by t6d.train from the dataset); () = YCB-Video's camera (sim.camera.YCBV_INTRINSICS),
+    # which every dataset of this project used before the field existed. Poses of images from
+    # another camera of that size are transferred to it (t6d.camera_transfer).
+    camera_K: tuple[float, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # free-form notes; not compared on load
 
     def __post_init__(self) -> None:
@@ -67,11 +73,26 @@ class T6DConfig:
         if size and (len(size) != 2 or min(size) < 32):
             raise ValueError(f"input_size must be () or (H, W) with H, W >= 32, found {self.input_size}")
         object.__setattr__(self, "input_size", size)
+        camera = tuple(float(v) for v in self.camera_K)
+        if camera and (len(camera) != 4 or not all(np.isfinite(camera)) or min(camera[:2]) <= 0):
+            raise ValueError(f"camera_K must be () or (fx, fy, cx, cy) [px] with fx, fy > 0, found {self.camera_K}")
+        object.__setattr__(self, "camera_K", camera)
+
+    @property
+    def camera_matrix(self) -> np.ndarray:
+        """(3, 3) intrinsics [px] of the training images (``camera_K``, else YCB-Video's)."""
+        from sim.camera import YCBV_INTRINSICS
+
+        if not self.camera_K:
+            return YCBV_INTRINSICS.K
+        fx, fy, cx, cy = self.camera_K
+        return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["obj_ids"] = list(self.obj_ids)
         d["input_size"] = list(self.input_size)
+        d["camera_K"] = list(self.camera_K)
         return d
 
     def to_json(self) -> str:
@@ -79,7 +100,7 @@ class T6DConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> T6DConfig:
-        return dataclass_from_dict(cls, d, tuple_fields=("obj_ids", "input_size"))
+        return dataclass_from_dict(cls, d, tuple_fields=("obj_ids", "input_size", "camera_K"))
 
     def differences(self, other: T6DConfig) -> dict[str, tuple[Any, Any]]:
         """Fields (but ``extra``) whose values differ: name -> (self's, other's)."""
