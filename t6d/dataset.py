@@ -4,8 +4,9 @@ and PoseCNN's 2,949 keyframes when a keyframe list is given).
 
 Each item is an image normalised as the backbone expects (ImageNet mean/std, optionally
 resized to ``input_size``) and a ``Target``: class labels, boxes (cx, cy, w, h) normalised to
-the image, R_cam_obj and t_cam_obj [m] (OpenCV camera frame). Augmentation is photometric only:
-geometric changes would break the camera intrinsics the network learns.
+the image, R_cam_obj and t_cam_obj [m] (OpenCV camera frame). Augmentation is photometric, and
+optionally the zoom-in pass's crops, whose targets are re-expressed for the camera the network
+learns (``zoom``); no other geometric change, which would break that camera.
 
 All annotations are read once, at construction; an item only reads its image file.
 """
@@ -26,6 +27,7 @@ from sim.bop import BopDataset, bbox_xywh_to_xyxy
 from t6d.errors import T6DError
 from t6d.models.matcher import Target
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
+from t6d.zoom import ZoomConfig
 
 
 class DatasetError(T6DError):
@@ -113,11 +115,24 @@ class BopPoseDataset(Dataset):
         images: only these (scene_id, im_id), e.g. from ``read_keyframes`` / ``read_bop19_targets``.
         seed: augmentation randomness is drawn from (seed, epoch, index): reproducible whatever
             the number of loader workers; call ``set_epoch`` to vary it.
+        zoom, zoom_probability: with this probability an item is instead a zoomed crop
+            (``t6d.zoom.crop_around``, jittered) around one of its objects, resampled to
+            ``input_size``: the zoom-in pass's training images. Its targets are the objects' boxes
+            in the crop (those keeping >= 10 % of their box in it) and their poses as the network
+            should answer them for its own camera (``t6d.zoom.network_target``: the pixel, the
+            apparent size and the view of the ray kept), so the same weights serve full images
+            and crops. This is a geometric augmentation that keeps the camera model consistent.
     """
 
     def __init__(self, root: str | Path, split: str, obj_ids: tuple[int, ...], min_visib_fract: float = 0.1,
                  input_size: tuple[int, int] | None = None, augment: Photometric | None = None,
-                 images: set[tuple[int, int]] | None = None, seed: int = 0):
+                 images: set[tuple[int, int]] | None = None, seed: int = 0, zoom: ZoomConfig | None = None,
+                 zoom_probability: float = 0.0):
+        if zoom_probability and (zoom is None or not input_size):
+            raise DatasetError("zoomed crops need a ZoomConfig and an input_size (the crops are made at it)")
+        if not 0.0 <= zoom_probability <= 1.0:
+            raise DatasetError(f"zoom_probability must lie in [0, 1], found {zoom_probability}")
+        self.zoom, self.zoom_probability = zoom, float(zoom_probability)
         self.root = Path(root)
         self.split = split
         self.obj_ids = tuple(obj_ids)
@@ -185,16 +200,47 @@ class BopPoseDataset(Dataset):
             raise DatasetError(f"{item.rgb_path}: image is {bgr.shape[1]}x{bgr.shape[0]}, camera.json says "
                                f"{self.image_size[1]}x{self.image_size[0]}")
         image = bgr[..., ::-1].astype(np.float32) / 255.0
+        rng = np.random.default_rng(np.random.SeedSequence([self.seed, epoch, index]))
         if self.augment is not None:
-            rng = np.random.default_rng(np.random.SeedSequence([self.seed, epoch, index]))
             image = self.augment.apply(image, rng)
+        labels, boxes, R, t = item.labels, item.boxes, item.R, item.t
+        if self.zoom_probability and len(labels) and rng.random() < self.zoom_probability:
+            image, labels, boxes, R, t = self._zoomed(item, image, rng)
         x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)
         if self.input_size and tuple(x.shape[-2:]) != self.input_size:
             x = F.interpolate(x[None], size=self.input_size, mode="bilinear", antialias=True, align_corners=False)[0]
         x = (x - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[:, None, None]
-        target = Target(torch.from_numpy(item.labels), torch.from_numpy(item.boxes),
-                        torch.from_numpy(item.R), torch.from_numpy(item.t))
+        target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t))
         return x, target, (item.scene_id, item.im_id)
+
+    def _zoomed(self, item: _Item, image: np.ndarray, rng: np.random.Generator):
+        """A zoomed crop of ``image`` around one of the item's objects (drawn from ``rng``) and its
+        targets (the constructor's ``zoom``)."""
+        from sim.pose import Pose
+        from t6d.zoom import crop_around, network_target, scaled_intrinsics
+
+        h, w = self.image_size
+        scale = np.array([w, h, w, h])
+        cxcywh = item.boxes.astype(np.float64) * scale
+        xyxy = np.column_stack([cxcywh[:, :2] - cxcywh[:, 2:] / 2, cxcywh[:, :2] + cxcywh[:, 2:] / 2])
+        j = int(rng.integers(len(item.labels)))
+        crop = crop_around(xyxy[j], item.K, self.input_size, self.zoom, rng)
+        K_net = scaled_intrinsics(item.K, self.image_size, self.input_size)  # the camera the network learns
+        ch, cw = self.input_size
+        labels, boxes, Rs, ts = [], [], [], []
+        for k in range(len(item.labels)):
+            b = crop.box(xyxy[k])
+            area = (b[2] - b[0]) * (b[3] - b[1])
+            c = np.array([max(b[0], 0.0), max(b[1], 0.0), min(b[2], cw), min(b[3], ch)])
+            if c[2] <= c[0] or c[3] <= c[1] or (c[2] - c[0]) * (c[3] - c[1]) < 0.1 * area:
+                continue
+            T = network_target(Pose(item.R[k].astype(np.float64), item.t[k].astype(np.float64)), crop.K, K_net)
+            labels.append(item.labels[k])
+            boxes.append([(c[0] + c[2]) / 2 / cw, (c[1] + c[3]) / 2 / ch, (c[2] - c[0]) / cw, (c[3] - c[1]) / ch])
+            Rs.append(T.R)
+            ts.append(T.t)
+        return (crop.image(image), np.asarray(labels, dtype=np.int64), np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
+                np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3))
 
 
     def label_map(self, index: int) -> torch.Tensor:

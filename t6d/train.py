@@ -40,6 +40,7 @@ from t6d.models import T6DConfig, T6DDirect, build_model
 from t6d.models.config import dataclass_from_dict
 from t6d.models.criterion import LossNormalizers, SetCriterion, build_criterion
 from t6d.object_models import ObjectModels
+from t6d.zoom import ZoomConfig
 
 log = logging.getLogger(__name__)
 
@@ -81,6 +82,10 @@ class TrainConfig:
     pretrain_lr: float = 1e-3
     min_visib_fract: float = 0.1
     augment: bool = True
+    # the zoom-in pass's training crops (t6d.dataset, t6d.zoom): this share of the training images
+    # become a jittered crop around one object; zoom: ZoomConfig overrides. 0 = off (the paper's).
+    zoom_probability: float = 0.0
+    zoom: dict[str, Any] = field(default_factory=dict)
     workers: int = 2
     seed: int = 0
     checkpoint_every: int = 1000
@@ -228,7 +233,8 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     input_size = model_config.input_size or None
     augment = Photometric() if config.augment else None
     train_set = BopPoseDataset(config.data, config.train_split, obj_ids, config.min_visib_fract, input_size,
-                               augment, seed=config.seed)
+                               augment, seed=config.seed, zoom=ZoomConfig(**config.zoom) if config.zoom_probability else None,
+                               zoom_probability=config.zoom_probability)
     if not model_config.camera_K:  # the camera the model learns (t6d.camera_transfer)
         K = train_set.items[0].K
         model_config = dataclasses.replace(model_config, camera_K=(K[0, 0], K[1, 1], K[0, 2], K[1, 2]))

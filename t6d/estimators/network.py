@@ -10,6 +10,7 @@ import numpy as np
 from t6d.camera_transfer import transfer_pose
 from t6d.detection import Detection
 from t6d.estimators.base import Estimator, check_inputs
+from t6d.zoom import ZoomConfig, crop_around, scaled_intrinsics
 
 
 class T6DEstimator(Estimator):
@@ -21,10 +22,15 @@ class T6DEstimator(Estimator):
         score_threshold: detections below this class probability are dropped.
         num_threads: torch intra-op threads (keep it low when a renderer shares the CPU);
             None leaves torch's setting alone.
+        zoom: the zoom-in pass (``t6d.zoom``; True = its default ``ZoomConfig``): the network run
+            a second time, in one batch, on a crop around each detection resampled to its input
+            (the object spanning ``zoom.share`` of it), each crop's pose taken in the crop's
+            virtual camera and mapped back to the image's (``t6d.camera_transfer``); the score
+            and box stay the first pass's. Needs a model with an ``input_size``.
     """
 
     def __init__(self, model, device: str = "cpu", score_threshold: float = 0.5,
-                 num_threads: int | None = 1) -> None:
+                 num_threads: int | None = 1, zoom: ZoomConfig | bool | None = None) -> None:
         import torch
 
         from t6d.checkpoint import load_model
@@ -36,6 +42,9 @@ class T6DEstimator(Estimator):
         self.model = model.to(device).eval()
         self.device = device
         self.score_threshold = float(score_threshold)
+        self.zoom = ZoomConfig() if zoom is True else (zoom or None)
+        if self.zoom is not None and not self.model.config.input_size:
+            raise ValueError("the zoom-in pass needs a model with an input_size (its crops are made at it)")
 
     def estimate(self, rgb, depth, K) -> list[Detection]:
         """Detections of the network; for an image of another camera than its training one
@@ -47,7 +56,26 @@ class T6DEstimator(Estimator):
         with torch.inference_mode():
             (dets,) = self.model.predict(np.ascontiguousarray(rgb, dtype=np.uint8), self.score_threshold)
         K_net = self.model.config.camera_matrix
-        return [Detection(d.obj_id, d.score, transfer_pose(d.T_cam_obj, K_net, K), d.box_xyxy) for d in dets]
+        dets = [Detection(d.obj_id, d.score, transfer_pose(d.T_cam_obj, K_net, K), d.box_xyxy) for d in dets]
+        return self._zoom_in(rgb, K, dets) if self.zoom is not None and dets else dets
+
+    def _zoom_in(self, rgb: np.ndarray, K: np.ndarray, dets: list[Detection]) -> list[Detection]:
+        """The second pass (``zoom``): each detection's pose from the crop around its box, when the
+        crop's pass finds its class there (the first pass's pose otherwise)."""
+        import torch
+
+        size = tuple(self.model.config.input_size)
+        K_net = scaled_intrinsics(self.model.config.camera_matrix, np.asarray(rgb).shape[:2], size)
+        crops = [crop_around(d.box_xyxy, K, size, self.zoom) for d in dets]
+        batch = torch.from_numpy(np.stack([c.image(rgb) for c in crops])).permute(0, 3, 1, 2).float() / 255.0
+        with torch.inference_mode():
+            second = self.model.predict(batch, score_threshold=0.0)
+        out = []
+        for d, crop, found in zip(dets, crops, second):
+            same = [e for e in found if e.obj_id == d.obj_id]  # most confident first
+            pose = transfer_pose(same[0].T_cam_obj, K_net, crop.K) if same else d.T_cam_obj
+            out.append(Detection(d.obj_id, d.score, pose, d.box_xyxy))
+        return out
 
     def close(self) -> None:
         self.model = None
