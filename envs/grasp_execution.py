@@ -71,6 +71,10 @@ class GraspExecConfig:
     max_speed: float = 50.0  # [m/s or rad/s] any qvel above this = physics diverged
     sag_gain: float = 0.04  # (per control step; 0.1 oscillated) integral gain of the load-sag compensation during lift and hold
     max_sag_offset: float = 0.1
+    # a closed loop's commanded grasp moves at most this fast [m/s, rad/s]: above the open loop's
+    # min-jerk peaks (1.875 x ~0.9 m and x pi rad over the 1 s move)
+    max_command_speed: float = 2.5
+    max_command_rate: float = 8.0
 
 
 @dataclass
@@ -408,12 +412,13 @@ class GraspExecutor:
                   ("pregrasp", int(round(cfg.pregrasp_time / cfg.control_dt)), lambda g: back(g, cfg.approach_start),
                    lambda g: back(g, cfg.pregrasp_distance)),
                   ("approach", n_approach, lambda g: back(g, cfg.pregrasp_distance), lambda g: g))
+        self._command = T_start
         for name, n, start, end in phases:
             n = max(1, n)
             for i in range(1, n + 1):
                 loop.tick(float(d.time) - t0)
                 g = loop.goal(float(d.time) - t0, cfg.control_dt)
-                self.h.set_target(d, _interp(start(g), end(g), _min_jerk(i / n)))
+                self._command_towards(_interp(start(g), end(g), _min_jerk(i / n)))
                 if name == "move":
                     d.ctrl[self.h.actuator] = CTRL_OPEN
                 if not self._step():
@@ -426,7 +431,27 @@ class GraspExecutor:
         """Closing in a closed loop: the hand keeps following the loop's goal."""
         if loop is not None:
             loop.tick(float(self.d.time) - t0)
-            self.h.set_target(self.d, loop.goal(float(self.d.time) - t0, self.cfg.control_dt))
+            self._command_towards(loop.goal(float(self.d.time) - t0, self.cfg.control_dt))
+
+    def _command_towards(self, T: Pose) -> None:
+        """Command the hand to ``T``, or as far towards it from the last command as
+        ``max_command_speed`` / ``max_command_rate`` allow in one control step: a closed loop's
+        paths are redrawn every step (a slerp towards a goal that turned past the antipode flips
+        to the other way round), and the command must never jump. The open loop's paths and a
+        closed loop with a goal that does not move stay within the bounds: commanded as they are."""
+        cfg, last = self.cfg, self._command
+        d = T.t - last.t
+        n = float(np.linalg.norm(d))
+        step = cfg.max_command_speed * cfg.control_dt
+        t = T.t if n <= step else last.t + d * (step / n)
+        from scipy.spatial.transform import Rotation
+
+        w = Rotation.from_matrix(last.R.T @ T.R).as_rotvec()
+        a = float(np.linalg.norm(w))
+        turn = cfg.max_command_rate * cfg.control_dt
+        R = T.R if a <= turn else last.R @ Rotation.from_rotvec(w * (turn / a)).as_matrix()
+        self._command = T if (t is T.t and R is T.R) else Pose(R, t)
+        self.h.set_target(self.d, self._command)
 
     def _on_table(self) -> np.ndarray:
         """(n_neighbours,) bool: which neighbours' centres of mass are over the table, above its top
