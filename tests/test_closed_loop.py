@@ -3,8 +3,6 @@ records of `t6d bench --loop closed`, and the one-line answers to bad input."""
 
 import dataclasses
 import json
-import subprocess
-import sys
 
 import gymnasium as gym
 import numpy as np
@@ -15,6 +13,8 @@ from envs.closed_loop import ClosedLoop, ConstantVelocityFilter, LoopConfig
 from envs.errors import EnvConfigError
 from envs.motion import TargetMotion
 from sim.pose import Pose
+
+from bench_cli import run_bench
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 SOUP = 4  # the stand-in tomato soup can: the scripted grasp lifts it
@@ -211,13 +211,6 @@ def test_a_bad_motion_is_one_line(text, words):
 
 
 # -- t6d bench --------------------------------------------------------------------------------
-def _bench(tmp_path, *args, out="out"):
-    cmd = [sys.executable, "-m", "cli.main", "bench", "--out", str(tmp_path / out), "--gripper", "builtin",
-           "--no-progress", "--workers", "1", *args]
-    env = {k: v for k, v in __import__("os").environ.items() if k != "T6D_MODELS_DIR"}
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
-
-
 @pytest.mark.parametrize("args, message", [
     (["--loop", "closed", "--replan-hz", "0"], "expected a finite number > 0, found '0'"),
     (["--loop", "closed", "--replan-hz", "nan"], "expected a finite number > 0"),
@@ -227,7 +220,7 @@ def _bench(tmp_path, *args, out="out"):
     (["--loop", "closed", "--scene", "clutter"], "--loop closed and --motion are for --scene single"),
 ])
 def test_bad_loop_options_answer_in_one_line(tmp_path, args, message):
-    result = _bench(tmp_path, "--estimator", "oracle", "--objects", str(SOUP), "--seeds", "1", *args)
+    result = run_bench(tmp_path, "--estimator", "oracle", "--objects", str(SOUP), "--seeds", "1", *args)
     assert result.returncode == 2
     assert message in result.stderr
     assert "Traceback" not in result.stderr
@@ -240,7 +233,7 @@ def test_closed_loop_bench_records_are_identical_across_runs_and_report_the_loop
             "--loop", "closed", "--camera", "wrist", "--motion", "slide:0.03", "--latency-ms", "40", "--filter", "cv"]
     runs = []
     for out in ("a", "b"):
-        result = _bench(tmp_path, *args, out=out)
+        result = run_bench(tmp_path, *args, out=out)
         assert result.returncode == 0, result.stderr
         assert "latency fixed (--latency-ms): oracle 40 ms" in result.stdout
         lines = (tmp_path / out / "records.jsonl").read_text().splitlines()
@@ -258,13 +251,13 @@ def test_closed_loop_bench_records_are_identical_across_runs_and_report_the_loop
 
 def test_a_measured_latency_is_calibrated_once_and_reused_on_resume(tmp_path):
     args = ["--estimator", "noisy", "--noise", "5,5", "--objects", str(SOUP), "--seeds", "1", "--motion", "slide:0.02"]
-    first = _bench(tmp_path, *args)
+    first = run_bench(tmp_path, *args)
     assert first.returncode == 0, first.stderr
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     lat = summary["latency"]["noise t5mm r5deg"]
     assert lat["calls"] == 5 and lat["ms"] >= 0
     assert set(summary["latency"]) == {"oracle", "noise t5mm r5deg"}
-    second = _bench(tmp_path, *args)
+    second = run_bench(tmp_path, *args)
     assert second.returncode == 0, second.stderr
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["latency"] == summary["latency"]
     assert len((tmp_path / "out" / "records.jsonl").read_text().splitlines()) == 2  # resumed: nothing redone

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -17,6 +15,8 @@ from envs.pile import ClutterConfig, PileState
 from envs.world import GraspWorld
 from sim.pose import Pose
 from sim.scene import SceneConfig
+
+from bench_cli import run_bench
 
 SUGAR, SOUP, GELATIN, WOOD, PUDDING, CRACKER = 3, 4, 8, 16, 7, 2
 DOWN = np.diag([1.0, -1.0, -1.0])  # a grasp frame approaching straight down, closing along world x
@@ -233,13 +233,6 @@ def test_a_pile_that_never_settles_is_unstable_and_the_episode_ends(standin_libr
 
 
 # -- the command line -----------------------------------------------------------------------
-def _bench(tmp_path, *args, out="out"):
-    cmd = [sys.executable, "-m", "cli.main", "bench", "--out", str(tmp_path / out), "--gripper", "builtin",
-           "--no-progress", "--workers", "1", *args]
-    env = {k: v for k, v in __import__("os").environ.items() if k != "T6D_MODELS_DIR"}
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
-
-
 @pytest.mark.parametrize("args, message", [
     (["--scene", "pile"], "invalid choice: 'pile'"),
     (["--task", "sweep", "--scene", "clutter"], "invalid choice: 'sweep'"),
@@ -251,13 +244,13 @@ def _bench(tmp_path, *args, out="out"):
     (["--scene", "clutter", "--max-attempts", "3"], "--max-attempts is for --task clear"),
 ])
 def test_bad_scene_options_answer_in_one_line(tmp_path, args, message):
-    res = _bench(tmp_path, *args)
+    res = run_bench(tmp_path, *args)
     assert res.returncode == 2 and message in res.stderr
     assert len(res.stderr.strip().splitlines()) <= 3 and "Traceback" not in res.stderr
 
 
 def test_a_pool_without_a_graspable_object_answers_in_one_line(tmp_path):
-    res = _bench(tmp_path, "--scene", "clutter", "--objects", "1", "--estimator", "oracle", "--seeds", "1",
+    res = run_bench(tmp_path, "--scene", "clutter", "--objects", "1", "--estimator", "oracle", "--seeds", "1",
                  "--clutter-objects", "1,1")
     assert res.returncode == 2 and "qualified as a target" in res.stderr and "Traceback" not in res.stderr
 
@@ -271,7 +264,7 @@ def test_clearing_runs_per_attempt_resumes_and_stops_after_two_failures(tmp_path
 
     args = ["--scene", "clutter", "--task", "clear", "--seeds", "1", "--clutter-objects", "4,4", "--objects",
             "3,4,7,8,9,21", "--max-attempts", "2"]
-    res = _bench(tmp_path, *args, "--estimator", "oracle")
+    res = run_bench(tmp_path, *args, "--estimator", "oracle")
     assert res.returncode == 0, res.stderr
     path = tmp_path / "out" / "records.jsonl"
     records = [json.loads(line) for line in path.read_text().splitlines()]
@@ -282,11 +275,11 @@ def test_clearing_runs_per_attempt_resumes_and_stops_after_two_failures(tmp_path
         assert PileState.from_json(r["pile_state"]).target >= 0
     if len(records) > 1:  # resume after losing the last attempt's record: the same record again
         path.write_text("".join(json.dumps(r) + "\n" for r in records[:-1]))
-        res = _bench(tmp_path, *args, "--estimator", "oracle")
+        res = run_bench(tmp_path, *args, "--estimator", "oracle")
         again = [json.loads(line) for line in path.read_text().splitlines()]
         strip = lambda r: {k: v for k, v in r.items() if k not in TIMING_FIELDS}  # noqa: E731
         assert strip(again[-1]) == strip(records[-1])
-    res = _bench(tmp_path, *args, "--estimator", "noisy", "--noise", "400,0", out="hopeless")
+    res = run_bench(tmp_path, *args, "--estimator", "noisy", "--noise", "400,0", out="hopeless")
     assert res.returncode == 0, res.stderr
     hopeless = [json.loads(line) for line in (tmp_path / "hopeless" / "records.jsonl").read_text().splitlines()]
     hopeless = sorted((r for r in hopeless if r["kind"] == "noisy"), key=lambda r: r["attempt"])  # the oracle runs beside
