@@ -50,7 +50,7 @@ class EstimatorSpec:
     """kind: ``oracle`` (ground truth), ``noisy`` (ground truth + Gaussian noise: translation
     sigma [mm] per axis, rotation sigma [deg] of the rotation-vector components) or ``t6d``
     (T6D-Direct from ``checkpoint``, keeping detections whose class probability is at least
-    ``score_threshold``). ``refine``: ``"depth"`` wraps it in ``t6d.estimators.refine_depth.DepthRefiner``
+    ``score_threshold``; ``zoom``: with its zoom-in pass, ``t6d+zoom``). ``refine``: ``"depth"`` wraps it in ``t6d.estimators.refine_depth.DepthRefiner``
     (name ``X+depth``), ``"depth_box"`` in its box-only ablation (``X+depth_box``: the refiner
     uses the detection's box and class, not its pose).
 
@@ -70,6 +70,7 @@ class EstimatorSpec:
     source: str = ""
     args: tuple[str, ...] = ()
     display: str = ""
+    zoom: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "args", tuple(self.args))  # a list after a JSON round trip
@@ -90,6 +91,8 @@ class EstimatorSpec:
                 raise ValueError(f"noise level must be finite and >= 0, found {self.level}")
         if self.refine not in REFINERS:
             raise ValueError(f"refine must be one of {REFINERS}, found {self.refine!r}")
+        if self.zoom and self.kind != "t6d":
+            raise ValueError(f"the zoom-in pass is T6D-Direct's (t6d+zoom), not {self.kind!r}'s")
 
     @property
     def base_label(self) -> str:
@@ -104,8 +107,9 @@ class EstimatorSpec:
             return f"noise {self.family} {self.level:g}{unit or ' (mm, deg)'}"
         if self.kind == "noisy":
             return f"noise t{self.trans_sigma_mm:g}mm r{self.rot_sigma_deg:g}deg"
-        if self.kind == "t6d" and self.score_threshold != 0.5:
-            return f"t6d score>={self.score_threshold:g}"
+        if self.kind == "t6d":
+            name = "t6d+zoom" if self.zoom else "t6d"
+            return name + (f" score>={self.score_threshold:g}" if self.score_threshold != 0.5 else "")
         return self.kind
 
     @property
@@ -137,7 +141,7 @@ class EstimatorSpec:
     def name(self) -> str:
         """The ``t6d.estimators.make_estimator`` name (``t6d+depth``, ``pkg.mod:factory+depth`` ...)."""
         kind = "structured" if self.family else self.kind
-        return str(EstimatorName(kind, self.source, self.refine))
+        return str(EstimatorName(kind, self.source, self.refine, zoom=self.zoom))
 
 
 SCENES = ("single", "clutter")  # t6d bench --scene
@@ -298,7 +302,7 @@ def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracl
             cands = [EstimatorSpec("noisy", family=a, level=b) if isinstance(a, str) else EstimatorSpec("noisy", a, b)
                      for a, b in noise_levels]
         elif kind == "t6d":
-            cands = [EstimatorSpec("t6d", checkpoint=checkpoint, score_threshold=score_threshold)]
+            cands = [EstimatorSpec("t6d", checkpoint=checkpoint, score_threshold=score_threshold, zoom=parsed.zoom)]
         elif kind == "plugin":
             cands = [EstimatorSpec(kind, source=source, args=tuple(plugin_args),
                                    display=(displays or {}).get(base, ""))]

@@ -97,7 +97,7 @@ def _estimator(spec: EstimatorSpec):
 
             device = _WORKER.get("device", "cpu")
             kwargs.update(model=load_model(spec.checkpoint, device=device), device=device,
-                          score_threshold=spec.score_threshold)
+                          score_threshold=spec.score_threshold)  # t6d+zoom: spec.name carries the zoom
         elif spec.kind == "plugin":
             kwargs.update(parse_estimator_args(spec.args))
         cache[spec] = make_estimator(spec.name, **kwargs)

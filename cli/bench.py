@@ -223,7 +223,7 @@ def run(args: argparse.Namespace) -> int:
         library = ObjectLibrary.load(args.models_dir) if args.models_dir else ObjectLibrary.from_env()
         obj_ids = library.select(args.objects)
         checkpoint, score_threshold = "", 0.5 if args.score_threshold is None else args.score_threshold
-        if "t6d" in bases:
+        if any(p.kind == "t6d" for p in parsed):
             checkpoint = args.checkpoint
             if not checkpoint:
                 from t6d.shipped import shipped_checkpoint_for, shipped_score_threshold

@@ -143,3 +143,16 @@ def test_the_zoom_pass_takes_each_pose_from_its_crop_in_the_crops_camera():
     assert d.score == 0.9 and np.allclose(d.box_xyxy, [300, 220, 340, 260])  # the first pass's
     (d,) = T6DEstimator(_FakeNetwork(None), zoom=True, num_threads=None).estimate(rgb, None, K)
     assert np.allclose(d.t, [0.0, 0.0, 0.8])  # nothing in the crop: the first pass's pose
+
+
+def test_t6d_plus_zoom_is_a_name_of_the_grammar_and_a_label_of_the_benchmark():
+    from benchmark.grid import estimator_specs
+    from t6d.estimators import parse_estimator_name
+
+    n = parse_estimator_name("t6d+zoom+depth")
+    assert (n.kind, n.zoom, n.refine, str(n)) == ("t6d", True, "depth", "t6d+zoom+depth")
+    with pytest.raises(ValueError, match="zoom-in pass"):
+        type(n)("noisy", zoom=True)
+    specs = estimator_specs((), checkpoint="c.safetensors", names=("t6d", "t6d+zoom", "t6d+zoom+depth"))
+    assert [s.label for s in specs] == ["oracle", "t6d", "t6d+zoom", "t6d+zoom+depth"]
+    assert specs[2].name == "t6d+zoom" and specs[3].name == "t6d+zoom+depth"

@@ -15,7 +15,8 @@ from t6d.estimators.network import T6DEstimator
 def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=None, **kwargs) -> Estimator | None:
     """An estimator from its name (:func:`t6d.estimators.names.parse_estimator_name`):
     ``"oracle"``, ``"noisy"`` (kwargs: translation_sigma_mm, rotation_sigma_deg, seed),
-    ``"structured"`` (family, level, seed), ``"t6d"`` (kwargs of :class:`T6DEstimator`), a
+    ``"structured"`` (family, level, seed), ``"t6d"`` (kwargs of :class:`T6DEstimator`; ``"t6d+zoom"``
+    with its zoom-in pass), a
     plug-in (its factory gets ``kwargs``), ``bop:CSV`` or ``remote:URL`` (kwarg ``timeout``);
     an Estimator or None passes through.
 
@@ -47,6 +48,8 @@ def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=
         from t6d.estimators.plugins import load_plugin
 
         return load_plugin(name.source, **kwargs)
+    if name.zoom:
+        kwargs = {**kwargs, "zoom": True}
     return BUILTIN_ESTIMATORS[name.kind](**kwargs)
 
 

@@ -3,6 +3,7 @@
 
     name    := base [ "+depth" | "+depth_box" ]
     base    := "oracle" | "noisy" | "structured" | "t6d"        (built-in)
+             | "t6d+zoom"                                    (T6D-Direct with its zoom-in pass, t6d.zoom)
              | "bop:" PATH                                   (a replayed BOP19 results CSV)
              | "remote:" URL                                 (an estimator served by ``t6d serve``)
              | "package.module:factory" | a registered name   (a plug-in, :mod:`t6d.estimators.plugins`)
@@ -19,6 +20,7 @@ from t6d.estimators.plugins import ENTRY_POINT_GROUP, is_plugin_spec, registered
 BUILTIN_NAMES = ("oracle", "noisy", "structured", "t6d")
 SOURCE_KINDS = ("plugin", "bop", "remote")  # estimators named by a source: an import path, a CSV, an address
 REFINE_SUFFIXES = {"+depth": True, "+depth_box": False}  # suffix -> DepthRefiner(use_estimate_pose=...)
+ZOOM_SUFFIX = "+zoom"  # t6d+zoom: T6DEstimator(zoom=True)
 
 
 def split_refine(name: str) -> tuple[str, str]:
@@ -34,20 +36,26 @@ def split_refine(name: str) -> tuple[str, str]:
 class EstimatorName:
     """A parsed estimator name. ``kind``: one of :data:`BUILTIN_NAMES` or :data:`SOURCE_KINDS`;
     ``source``: the plug-in spec, CSV path or server URL ("" for a built-in); ``refine``: "",
-    "depth" or "depth_box" (:data:`REFINE_SUFFIXES`)."""
+    "depth" or "depth_box" (:data:`REFINE_SUFFIXES`); ``zoom``: T6D-Direct's zoom-in pass
+    (``t6d+zoom``; the ``t6d`` kind only)."""
 
     kind: str
     source: str = ""
     refine: str = ""
+    zoom: bool = False
+
+    def __post_init__(self) -> None:
+        if self.zoom and self.kind != "t6d":
+            raise ValueError(f"{ZOOM_SUFFIX} is T6D-Direct's zoom-in pass (t6d+zoom), not {self.kind!r}'s")
 
     @property
     def base(self) -> str:
-        """The name without its refiner suffix (``bop:PATH``, ``pkg.mod:factory``, ``t6d``)."""
+        """The name without its refiner suffix (``bop:PATH``, ``pkg.mod:factory``, ``t6d``, ``t6d+zoom``)."""
         if self.kind == "plugin":
             return self.source
         if self.kind in SOURCE_KINDS:
             return f"{self.kind}:{self.source}"
-        return self.kind
+        return self.kind + (ZOOM_SUFFIX if self.zoom else "")
 
     def __str__(self) -> str:
         return self.base + (f"+{self.refine}" if self.refine else "")
@@ -59,6 +67,8 @@ def parse_estimator_name(name: str) -> EstimatorName:
     base, refine = split_refine(str(name).strip())
     if base in BUILTIN_NAMES:
         return EstimatorName(base, "", refine)
+    if base == "t6d" + ZOOM_SUFFIX:
+        return EstimatorName("t6d", "", refine, zoom=True)
     for kind in ("bop", "remote"):
         if base.startswith(kind + ":"):
             return EstimatorName(kind, base[len(kind) + 1:], refine)
@@ -70,7 +80,8 @@ def unknown_estimator_message(name: str, builtin=BUILTIN_NAMES) -> str:
     the caller offers)."""
     return (f"unknown estimator {name!r}; valid: {', '.join(builtin)}, a registered plug-in "
             f"{sorted(registered_estimators())} ({ENTRY_POINT_GROUP}), 'package.module:factory', 'bop:results.csv' "
-            f"or 'remote:tcp://HOST:PORT', each optionally followed by one of {', '.join(REFINE_SUFFIXES)}")
+            f"or 'remote:tcp://HOST:PORT' (and t6d{ZOOM_SUFFIX}: its zoom-in pass), each optionally followed by one of "
+            f"{', '.join(REFINE_SUFFIXES)}")
 
 
 def check_known(parsed: EstimatorName, builtin=BUILTIN_NAMES) -> EstimatorName:
