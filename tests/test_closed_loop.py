@@ -261,3 +261,38 @@ def test_a_measured_latency_is_calibrated_once_and_reused_on_resume(tmp_path):
     assert second.returncode == 0, second.stderr
     assert json.loads((tmp_path / "out" / "summary.json").read_text())["latency"] == summary["latency"]
     assert len((tmp_path / "out" / "records.jsonl").read_text().splitlines()) == 2  # resumed: nothing redone
+
+
+def test_the_commanded_grasp_never_jumps_when_the_goal_does():
+    """The closed loop's command (GraspExecutor._command_towards): a desired pose within the step's
+    speed and turn rate is commanded as it is; one beyond (a goal flipped by 180 deg, moved 1 m) is
+    approached at those bounds, never jumped to."""
+    from scipy.spatial.transform import Rotation
+
+    from envs.grasp_execution import GraspExecConfig, GraspExecutor
+
+    class Handles:
+        def __init__(self):
+            self.sent = []
+
+        def set_target(self, data, T):
+            self.sent.append(T)
+
+    cfg = GraspExecConfig()
+    ex = object.__new__(GraspExecutor)  # only the command's state: no scene needed
+    ex.cfg, ex.d, ex.h = cfg, None, Handles()
+    start = Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, 1.2])
+    ex._command = start
+    near = Pose(start.R @ Rotation.from_euler("z", 5, degrees=True).as_matrix(), start.t + [0.01, 0.0, 0.0])
+    ex._command_towards(near)
+    assert ex.h.sent[-1] is near  # within bounds: exactly the desired pose
+    far = Pose(near.R @ Rotation.from_euler("x", 180, degrees=True).as_matrix(), near.t + [1.0, 0.0, 0.0])
+    for _ in range(100):
+        ex._command_towards(far)
+    sent = ex.h.sent[1:]
+    prev = [near] + sent[:-1]
+    steps = [np.linalg.norm(a.t - b.t) for a, b in zip(sent, prev)]
+    turns = [np.linalg.norm(Rotation.from_matrix(b.R.T @ a.R).as_rotvec()) for a, b in zip(sent, prev)]
+    assert max(steps) <= cfg.max_command_speed * cfg.control_dt + 1e-12
+    assert max(turns) <= cfg.max_command_rate * cfg.control_dt + 1e-9
+    assert np.allclose(sent[-1].as_matrix(), far.as_matrix())  # and it gets there (1 m at 2.5 m/s: 20 steps)
