@@ -7,15 +7,17 @@ actuator (kv = 2e4 N s/m on a 200 kg plate: a 10 ms time constant, and the loads
 it by < 0.1 mm/s). The target rests on the plate and friction carries it, as on a real belt,
 so a gripper that pushes it meets the belt's friction, and a lifted object leaves the belt. The
 plate does not touch the table (an ``exclude`` pair with the world body); its top is
-``BELT_THICKNESS`` above the table top, where the target is placed. The belt is still while the
-scene settles and starts at the first image (``MotionDriver.start``).
+``BELT_THICKNESS`` above the table top, where the target is placed, and it wears the table's
+material, so the images of a moving target differ from a still one's by the motion, not by the
+look of a belt. The belt is still while the scene settles and starts at the first image
+(``MotionDriver.start``).
 
 ``push`` gives the target's free joint a horizontal velocity of V m/s in the seeded direction at
 a time drawn uniformly from the approach's straight part (``PUSH_WINDOW`` after the first image);
 the table's friction then stops it (with the table's friction 1, V^2 / 2g: 1.3 cm at 0.5 m/s).
 
-The direction (and push time) come from a child of the scene's generator (``rng.spawn``), so a
-seed gives the same direction at every speed. Speeds in m/s, lengths in m, times in s.
+The direction (and push time) come from a generator keyed off the scene's seed (``motion_rng``),
+so a seed gives the same scene, look and direction at every speed. Speeds in m/s, lengths in m, times in s.
 """
 
 from __future__ import annotations
@@ -87,6 +89,17 @@ class MotionPlan:
     push_time: float
 
 
+_MOTION_KEY = 0x6D6F74  # "mot"
+
+
+def motion_rng(scene_rng: np.random.Generator) -> np.random.Generator:
+    """The motion's own generator for a scene built from ``scene_rng``: keyed off its seed
+    (``SeedSequence(entropy, spawn_key + (key,))``), neither drawing from it nor spawning a child
+    of it, so the scene and its look are the same with and without motion."""
+    ss = scene_rng.bit_generator.seed_seq
+    return np.random.default_rng(np.random.SeedSequence(ss.entropy, spawn_key=(*ss.spawn_key, _MOTION_KEY)))
+
+
 def draw_motion(rng: np.random.Generator, motion: TargetMotion) -> MotionPlan:
     """The seeded direction and push time of ``motion`` from ``rng`` (a child generator)."""
     phi = rng.uniform(0.0, 2 * np.pi)
@@ -110,8 +123,11 @@ def add_belt(spec, centre_xy, direction: np.ndarray, table_top_z: float) -> None
     body.mass = BELT_MASS
     body.inertia = [BELT_MASS / 3 * (hy ** 2 + hz ** 2), BELT_MASS / 3 * (hx ** 2 + hz ** 2),
                     BELT_MASS / 3 * (hx ** 2 + hy ** 2)]
+    # the table's own look (sim.scene's "table_mat"), so a moving target's images differ from a
+    # still one's only by the motion, not by a belt a network never saw
+    look = {"material": "table_mat"} if any(m.name == "table_mat" for m in spec.materials) else {"rgba": [0.5, 0.5, 0.5, 1]}
     body.add_geom(name="belt_plate", type=mujoco.mjtGeom.mjGEOM_BOX, size=[hx, hy, hz],
-                  friction=[1.0, 0.005, 0.0001], rgba=[0.12, 0.12, 0.13, 1.0])
+                  friction=[1.0, 0.005, 0.0001], **look)
     spec.add_exclude(bodyname1="world", bodyname2=BELT_BODY)
     spec.add_actuator(name=BELT_ACTUATOR, target=BELT_JOINT, trntype=mujoco.mjtTrn.mjTRN_JOINT,
                       gainprm=[BELT_KV] + [0.0] * 9, biasprm=[0.0, 0.0, -BELT_KV] + [0.0] * 7,

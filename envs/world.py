@@ -22,7 +22,7 @@ from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES, GripperHandles, resolve_gripper
 from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecConfig, GraspExecutor, GraspTrace
-from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, TargetMotion, add_belt, draw_motion
+from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, TargetMotion, add_belt, draw_motion, motion_rng
 from envs.outcome import Outcome
 from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
 from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
@@ -228,8 +228,10 @@ class GraspWorld:
         objects = [self.library.by_id(i) for i in obj_ids]
         prep = self.prep(target_obj_id)
         motion = cfg.motion
-        # the direction from a child generator (spawn does not advance rng): the same at every speed
-        self.motion_plan = draw_motion(rng.spawn(1)[0], motion) if motion.moves else None
+        # the direction from a generator of its own, keyed off rng's seed without drawing from rng or
+        # spawning a child of it (the scene's look spawns one): the scene, its look and the
+        # direction are the same at every speed, and the scene is the still target's but the belt
+        self.motion_plan = draw_motion(motion_rng(rng), motion) if motion.moves else None
         if motion.kind == "slide" and motion.moves:
             top = top + BELT_THICKNESS  # the target rests on the belt
         T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
