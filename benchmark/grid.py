@@ -15,6 +15,7 @@ from envs.closed_loop import LoopConfig
 from envs.errors import EnvConfigError
 from envs.motion import TargetMotion
 from envs.obstacles import OBSTACLE_SOURCES, ObstacleConfig
+from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE
 from t6d.estimators import (REFINE_SUFFIXES, SOURCE_KINDS, EstimatorName, check_known, noise_family_unit,
                             parse_estimator_name, parse_noise_family)
 
@@ -179,7 +180,8 @@ class EpisodeSpec:
     attempt left, "" for the first; ``max_attempts``: the sequence's limit, 0 = objects + 2).
 
     ``loop``, ``camera``, ``replan_hz``, ``filter``: how the attempt uses its estimator
-    (``envs.closed_loop.LoopConfig``: ``open``, or ``closed`` on the ``scene`` or ``wrist`` camera);
+    (``envs.closed_loop.LoopConfig``: ``open``, or ``closed`` on the ``scene`` or ``wrist`` camera,
+    the wrist's image ``wrist_image`` in size, ``envs.robots.wrist_camera.WRIST_IMAGES``);
     ``motion``: the target's (an ``envs.motion.TargetMotion`` label: ``none``, ``slide:V``,
     ``push:V``); ``latency_ms``: the estimator's latency in sim time [ms], resolved before the run
     (a measured one by ``benchmark.latency``'s calibration). Each is part of the key unless at its
@@ -200,6 +202,7 @@ class EpisodeSpec:
     obstacles: str = DEFAULT_OBSTACLES
     loop: str = "open"
     camera: str = "scene"
+    wrist_image: str = DEFAULT_WRIST_IMAGE
     replan_hz: float = DEFAULT_REPLAN_HZ
     filter: str = "none"
     motion: str = "none"
@@ -238,7 +241,8 @@ class EpisodeSpec:
             if self.obstacles != DEFAULT_OBSTACLES:
                 key += f"|obstacles={self.obstacles}"
         if self.loop == "closed":
-            key += f"|closed:{self.camera}@{self.replan_hz:g}Hz" + (f"|filter={self.filter}" if self.filter != "none" else "")
+            camera = f"wrist-{self.wrist_image}" if self.camera == "wrist" else self.camera
+            key += f"|closed:{camera}@{self.replan_hz:g}Hz" + (f"|filter={self.filter}" if self.filter != "none" else "")
         if self.motion != "none":
             key += f"|motion={self.motion}"
         if self.uses_latency:
@@ -259,8 +263,8 @@ class EpisodeSpec:
     def loop_config(self):
         """The episode's ``envs.closed_loop.LoopConfig`` (latency in seconds)."""
         try:
-            return LoopConfig(self.loop, self.camera, float(self.replan_hz), float(self.latency_ms) / 1000.0,
-                              self.filter)
+            return LoopConfig(loop=self.loop, camera=self.camera, wrist_image=self.wrist_image,
+                              replan_hz=float(self.replan_hz), latency=float(self.latency_ms) / 1000.0, filter=self.filter)
         except EnvConfigError as e:
             raise ValueError(str(e)) from None
 
@@ -275,7 +279,8 @@ class EpisodeSpec:
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeSpec:
         extra = {k: d[k] for k in ("scene", "pool", "clutter_objects", "task", "attempt", "pile_state", "max_attempts",
-                                   "obstacles", "loop", "camera", "replan_hz", "filter", "motion", "latency_ms") if k in d}
+                                   "obstacles", "loop", "camera", "wrist_image", "replan_hz", "filter", "motion", "latency_ms")
+                 if k in d}
         return cls(EstimatorSpec(**d["estimator"]), int(d["obj_id"]), int(d["seed"]), d.get("depth_noise", "off"),
                    d.get("rgb_noise", "off"), **extra)
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from benchmark.grid import DEFAULT_REPLAN_HZ
+from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE
 from benchmark.stats import group_by, wilson_interval, wilson_yerr
 
 
@@ -19,6 +20,8 @@ def loop_of(r: dict) -> str:
     if r.get("loop", "open") != "closed":
         return "open"
     text = f"closed {r.get('camera', 'scene')}"
+    if r.get("camera") == "wrist" and r.get("wrist_image", DEFAULT_WRIST_IMAGE) != DEFAULT_WRIST_IMAGE:
+        text += f" {r.get('wrist_image') or '640x480'}"  # records before wrist_image: the full size
     if r.get("filter", "none") != "none":
         text += f"+{r['filter']}"
     if r.get("replan_hz") not in (None, DEFAULT_REPLAN_HZ):

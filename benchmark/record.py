@@ -58,7 +58,8 @@ class EpisodeRecord:
     ``two_failures``, ``max_attempts``, ``no_target`` (objects left, none qualifies), or None: it
     goes on), ``pile_state`` (the ``envs.pile.PileState`` JSON the next attempt starts from).
     Loop (``benchmark.grid.EpisodeSpec``, ``envs.closed_loop``): ``loop`` (``open`` or ``closed``),
-    ``camera`` (``scene`` or ``wrist``), ``replan_hz`` [Hz] (closed loops; else None), ``filter``,
+    ``camera`` (``scene`` or ``wrist``) and ``wrist_image`` (its size, ``320x240`` or ``640x480``; None
+    without it), ``replan_hz`` [Hz] (closed loops; else None), ``filter``,
     ``motion`` (the target's, ``none`` / ``slide:V`` / ``push:V``), its ``motion_speed`` [m/s],
     ``motion_direction_deg`` (the seeded direction over the table, from world x about z [deg]) and
     ``push_time`` (a push's moment after the first image [s]),
@@ -135,6 +136,7 @@ class EpisodeRecord:
     pile_state: str | None = None
     loop: str = "open"
     camera: str = "scene"
+    wrist_image: str | None = None
     replan_hz: float | None = None
     filter: str = "none"
     motion: str = "none"
@@ -164,7 +166,9 @@ class EpisodeRecord:
                     diameter=float(obj.diameter), scene=spec.scene, task=spec.task,
                     scene_seed=int(spec.seed) if spec.scene == "clutter" else None,
                     attempt=int(spec.attempt) if spec.task == "clear" else None,
-                    loop=spec.loop, camera=spec.camera, replan_hz=spec.replan_hz if spec.loop == "closed" else None,
+                    loop=spec.loop, camera=spec.camera,
+                    wrist_image=spec.wrist_image if spec.loop == "closed" and spec.camera == "wrist" else None,
+                    replan_hz=spec.replan_hz if spec.loop == "closed" else None,
                     filter=spec.filter, motion=spec.motion, motion_speed=TargetMotion.parse(spec.motion).speed,
                     latency_ms=spec.latency_ms if spec.uses_latency else None)
 

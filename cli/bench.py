@@ -62,6 +62,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--camera", choices=["scene", "wrist"], default="scene",
                         help="closed loop: the fixed scene camera (default) or the RealSense D405 on the gripper "
                              "(envs.robots.wrist_camera); the first estimate is always the scene camera's image")
+    parser.add_argument("--wrist-image", choices=["320x240", "640x480"], default=None,
+                        help="--camera wrist: the D405's image, binned 2x2 to 320x240 (default: a fifth of the "
+                             "full size's rendering time) or its full 640x480 stream")
     parser.add_argument("--replan-hz", type=positive_float, default=None, metavar="H",
                         help="closed loop: frames per second of sim time (default 10)")
     parser.add_argument("--filter", choices=["none", "cv"], default="none",
@@ -255,7 +258,8 @@ def run(args: argparse.Namespace) -> int:
             specs = [replace(s, **({"max_attempts": args.max_attempts} if args.max_attempts else {}),
                              **({"obstacles": args.obstacles} if args.obstacles else {})) for s in specs]
         loop = dict(loop=args.loop, camera=args.camera, filter=args.filter, motion=args.motion,
-                    **({"replan_hz": args.replan_hz} if args.replan_hz else {}))
+                    **({"replan_hz": args.replan_hz} if args.replan_hz else {}),
+                    **({"wrist_image": args.wrist_image} if args.wrist_image else {}))
         specs = [replace(s, **loop) for s in specs]
         if args.camera == "wrist":
             from envs.robots.wrist_camera import wrist_mount
@@ -340,6 +344,8 @@ def _scene_problem(args: argparse.Namespace) -> str | None:
         return "--clutter-objects and --obstacles are for --scene clutter"
     if args.loop == "open" and (args.camera != "scene" or args.filter != "none" or args.replan_hz is not None):
         return "--camera, --filter and --replan-hz are for --loop closed"
+    if args.wrist_image and args.camera != "wrist":
+        return "--wrist-image is for --camera wrist"
     if (args.loop == "closed" or args.motion != "none") and args.scene != "single":
         return "--loop closed and --motion are for --scene single"
     if (args.loop == "closed" or args.motion != "none") and (args.study or args.action == "export"):

@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs.errors import EnvConfigError
+from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, WRIST_IMAGES
 from sim.pose import Pose
 
 LOOPS = ("open", "closed")
@@ -47,6 +48,7 @@ class LoopConfig:
 
     loop: str = "open"
     camera: str = "scene"
+    wrist_image: str = DEFAULT_WRIST_IMAGE  # the wrist camera's image size (envs.robots.wrist_camera.WRIST_IMAGES)
     replan_hz: float = 10.0
     latency: float = 0.0
     filter: str = "none"
@@ -63,6 +65,8 @@ class LoopConfig:
             raise EnvConfigError(f"loop must be one of {LOOPS}, found {self.loop!r}")
         if self.camera not in CAMERAS:
             raise EnvConfigError(f"camera must be one of {CAMERAS}, found {self.camera!r}")
+        if self.wrist_image not in WRIST_IMAGES:
+            raise EnvConfigError(f"the wrist image is one of {sorted(WRIST_IMAGES)}, found {self.wrist_image!r}")
         if self.filter not in FILTERS:
             raise EnvConfigError(f"filter must be one of {FILTERS}, found {self.filter!r}")
         if not (np.isfinite(self.replan_hz) and self.replan_hz > 0):

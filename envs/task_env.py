@@ -222,7 +222,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         start = time.perf_counter()
         images = not w.config.lean or reads_images(self.estimator)
         # visible masks suffice for the ground truth; 2-5x faster
-        frame = (w.render_wrist(images=images) if self.loop.camera == "wrist"
+        frame = (w.render_wrist(images=images, size=self.loop.wrist_image) if self.loop.camera == "wrist"
                  else w.render(full_masks=False, images=images))
         w.render_time += time.perf_counter() - start
         self.estimator.set_frame_context(FrameContext(frame.T_world_cam, float(w.scene.data.time) - t0,

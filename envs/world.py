@@ -29,7 +29,7 @@ from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
 from envs.pile import ClutterConfig, PileState, flat, touching
 from envs.placement import PlacementConfig, admissible_stable_poses, grasps_within_moment, sample_placement
 from envs.robot_scene import VIEWER_CAMERA, build_grasp_scene
-from envs.robots.wrist_camera import D405_INTRINSICS, WRIST_DEPTH_NOISE, wrist_mount
+from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, WRIST_DEPTH_NOISE, wrist_intrinsics, wrist_mount
 from sim.bop import bbox_xywh_to_xyxy
 from sim.camera import ViewpointConfig, sample_viewpoint
 from sim.depth_noise import DepthNoiseConfig, add_depth_noise, frame_with_depth
@@ -176,6 +176,8 @@ class GraspWorld:
         # config.lean: the mujoco.Renderer (OpenGL context) reused across scenes; False when this
         # mujoco's Renderer cannot be rebound (sim.render.can_rebind)
         self._gl_renderer = None
+        self._gl_wrist: dict[str, Any] = {}  # config.lean: a mujoco.Renderer per wrist image size, kept
+        self._wrist_renderers: dict[str, SceneRenderer] = {}  # this scene's, by wrist image size
         self._viewer = None
         self.handles: GripperHandles | None = None
         self.target_k = 0
@@ -484,26 +486,48 @@ class GraspWorld:
         there is none)."""
         return rgb if self._rgb_sensor is None else self._rgb_sensor(rgb)
 
-    def render_wrist(self, full_masks: bool = False, images: bool = True):
+    def render_wrist(self, full_masks: bool = False, images: bool = True, size: str = DEFAULT_WRIST_IMAGE):
         """The wrist camera's frame (``envs.robots.wrist_camera``: the D405 on the gripper, at the
-        hand's current pose), drawn by the scene camera's renderer; its depth with the D405's
-        noise when the world has depth noise, its RGB with the colour sensor's."""
+        hand's current pose, an image of ``size``): the scene camera moved there and given the
+        wrist's intrinsics (``sim.scene.Scene.viewed_from``), drawn by a renderer of that size
+        (one per scene; ``config.lean``: its OpenGL context kept across scenes, as the scene
+        camera's); its depth with the D405's noise when the world has depth noise, its RGB with
+        the colour sensor's."""
+        intr = wrist_intrinsics(size)
         T_world_cam = self.handles.T_world_grasp(self.scene.data) @ wrist_mount(self.config.robot)
-        with self.scene.viewed_from(T_world_cam, D405_INTRINSICS):
-            return self.render(full_masks=full_masks, images=images,
+        with self.scene.viewed_from(T_world_cam, intr):
+            r = self._wrist_renderers.get(size)
+            if r is None or r.scene is not self.scene:
+                if r is not None:
+                    r.close()
+                self._wrist_renderers[size] = self._sized_renderer(size, intr)
+            return self.render(full_masks=full_masks, images=images, renderer=self._wrist_renderers[size],
                                depth_noise=WRIST_DEPTH_NOISE if self.config.depth_noise is not None else None)
 
-    def render(self, full_masks: bool = True, images: bool = True, depth_noise=_UNSET):
+    def _sized_renderer(self, key: str, intr) -> SceneRenderer:
+        """A renderer of the current scene for images of ``intr``'s size (``config.lean``: its
+        OpenGL context kept across scenes under ``key``)."""
+        import mujoco
+
+        if not self.config.lean or self._gl_renderer is False:  # False: this mujoco cannot rebind
+            return SceneRenderer(self.scene, shadows=self.config.shadows)
+        if key not in self._gl_wrist:
+            self._gl_wrist[key] = mujoco.Renderer(self.scene.model, height=intr.height, width=intr.width)
+        return SceneRenderer(self.scene, shadows=self.config.shadows, renderer=self._gl_wrist[key])
+
+    def render(self, full_masks: bool = True, images: bool = True, depth_noise=_UNSET, renderer=None):
         """The scene camera's :class:`sim.render.Frame`, its RGB and depth with the configured
         sensor noise (``px_count_valid`` counted on that depth; ``depth_noise``: another sensor's
-        model, None = exact); ``full_masks=False`` skips the
+        model, None = exact; ``renderer``: another ``SceneRenderer`` of the scene, e.g. the wrist
+        camera's); ``full_masks=False`` skips the
         unoccluded silhouettes (visible masks only, 2-5x faster); ``images=False`` draws only
         the instance masks (RGB and depth blank, no noise drawn: ``SceneRenderer.render``)."""
-        self.renderer.full_masks = full_masks
+        renderer = renderer or self.renderer
+        renderer.full_masks = full_masks
         try:
-            frame = self.renderer.render(images=images)
+            frame = renderer.render(images=images)
         finally:
-            self.renderer.full_masks = True
+            renderer.full_masks = True
         if not images:
             return frame
         if self._rgb_sensor is not None:
@@ -535,6 +559,9 @@ class GraspWorld:
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
+        for r in self._wrist_renderers.values():
+            r.close()
+        self._wrist_renderers = {}
         self.scene = None
         self._reference_grasp = _UNSET
 
@@ -544,6 +571,9 @@ class GraspWorld:
         if self._gl_renderer:
             self._gl_renderer.close()
         self._gl_renderer = None
+        for gl in self._gl_wrist.values():
+            gl.close()
+        self._gl_wrist = {}
 
     # -- images -------------------------------------------------------------------------
     def ground_truth(self, frame) -> list[Detection]:

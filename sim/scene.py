@@ -164,19 +164,17 @@ class Scene:
     @contextmanager
     def viewed_from(self, T_world_cam: Pose, intrinsics: Intrinsics) -> Iterator[None]:
         """Within the ``with`` block the scene camera is another camera: at the OpenCV pose
-        ``T_world_cam`` with ``intrinsics`` (of the same image size: the scene's renderer draws
-        it), e.g. a camera on the robot's wrist. Pose, intrinsics and ``self.intrinsics`` are
-        restored exactly on exit; physics is untouched (only the camera and lights' kinematics
-        are recomputed)."""
+        ``T_world_cam`` with ``intrinsics`` (any image size; a renderer of that size draws it,
+        ``sim.render.SceneRenderer``), e.g. a camera on the robot's wrist. Pose, intrinsics and
+        ``self.intrinsics`` are restored exactly on exit; physics is untouched (only the camera
+        and lights' kinematics are recomputed)."""
         import mujoco
 
         now = self.intrinsics
-        if (intrinsics.width, intrinsics.height) != (now.width, now.height):
-            raise SceneError(f"a camera of {intrinsics.width}x{intrinsics.height} cannot be drawn by the scene "
-                             f"camera's renderer of {now.width}x{now.height}")
         c, m = self.camera_id, self.model
         saved = m.cam_pos[c].copy(), m.cam_quat[c].copy(), m.cam_intrinsic[c].copy()
-        pitch = m.cam_sensorsize[c] / m.cam_resolution[c]  # [m/px]
+        # MuJoCo's frustum is the sensor's: a render of another size samples it at that size's pitch
+        pitch = m.cam_sensorsize[c] / np.array([intrinsics.width, intrinsics.height])  # [m/px]
         # configure_mujoco_camera's layout: focal lengths, then the principal point's offset
         m.cam_intrinsic[c] = [intrinsics.fx * pitch[0], intrinsics.fy * pitch[1],
                               (intrinsics.width / 2 - (intrinsics.cx + 0.5)) * pitch[0],

@@ -32,8 +32,12 @@ def _episode(env, seed=0):
 
 
 # -- the wrist camera --------------------------------------------------------------------
-def test_the_wrist_camera_sees_a_known_point_where_its_pose_and_intrinsics_put_it(standin_library, fast_world):
-    from envs.robots.wrist_camera import D405_INTRINSICS, wrist_mount
+@pytest.mark.parametrize("size", ["320x240", "640x480"])
+def test_the_wrist_camera_sees_a_known_point_where_its_pose_and_intrinsics_put_it(standin_library, fast_world, size):
+    from envs.robots.wrist_camera import wrist_intrinsics, wrist_mount
+
+    intr = wrist_intrinsics(size)
+    tol = 3 if size == "640x480" else 2  # [px]
 
     env = _env(standin_library, fast_world)
     env.reset(seed=0)
@@ -43,20 +47,21 @@ def test_the_wrist_camera_sees_a_known_point_where_its_pose_and_intrinsics_put_i
     top = T_world_obj.t + np.array([0.0, 0.0, 0.15])
     w.handles.teleport(w.scene.model, w.scene.data, Pose(np.diag([1.0, -1.0, -1.0]), top))
     before = w.scene.T_world_cam
-    frame = w.render_wrist(images=True)
+    frame = w.render_wrist(images=True, size=size)
+    assert frame.rgb.shape == (intr.height, intr.width, 3)
     T_expected = w.handles.T_world_grasp(w.scene.data) @ wrist_mount("2f85")
     assert np.allclose(frame.T_world_cam.as_matrix(), T_expected.as_matrix(), atol=1e-9)
-    assert np.allclose(frame.K, D405_INTRINSICS.K)
+    assert np.allclose(frame.K, intr.K)
     assert np.allclose(w.scene.T_world_cam.as_matrix(), before.as_matrix())  # the scene camera is back
-    assert w.scene.intrinsics != D405_INTRINSICS
+    assert w.scene.intrinsics != intr
     # the object's silhouette lies where its mesh projects (a known set of world points)
     obj = w.scene.objects[w.target_k]
     pts = (frame.T_world_cam.inverse() @ T_world_obj).transform_points(np.asarray(obj.mesh.vertices))
-    uv = D405_INTRINSICS.project(pts)
+    uv = intr.project(pts)
     ys, xs = np.nonzero(frame.instance == w.target_k)
-    assert len(xs) > 500
-    assert abs(xs.min() - uv[:, 0].min()) < 3 and abs(xs.max() - uv[:, 0].max()) < 3
-    assert abs(ys.min() - uv[:, 1].min()) < 3 and abs(ys.max() - uv[:, 1].max()) < 3
+    assert len(xs) > 100
+    assert abs(xs.min() - uv[:, 0].min()) < tol and abs(xs.max() - uv[:, 0].max()) < tol
+    assert abs(ys.min() - uv[:, 1].min()) < tol and abs(ys.max() - uv[:, 1].max()) < tol
     # the D405's depth: the can's top at its distance along the optical axis
     z = frame.depth[frame.instance == w.target_k]
     assert pts[:, 2].min() - 0.005 < np.median(z) < pts[:, 2].max() + 0.005
@@ -217,6 +222,7 @@ def test_a_bad_motion_is_one_line(text, words):
     (["--motion", "slide:-0.02"], "the speed must be a finite number >= 0 m/s"),
     (["--latency-ms", "-1"], "expected a finite number >= 0, found '-1'"),
     (["--camera", "wrist"], "--camera, --filter and --replan-hz are for --loop closed"),
+    (["--loop", "closed", "--wrist-image", "640x480"], "--wrist-image is for --camera wrist"),
     (["--loop", "closed", "--scene", "clutter"], "--loop closed and --motion are for --scene single"),
 ])
 def test_bad_loop_options_answer_in_one_line(tmp_path, args, message):
@@ -241,9 +247,9 @@ def test_closed_loop_bench_records_are_identical_across_runs_and_report_the_loop
                            key=lambda r: r["key"]))
     assert runs[0] == runs[1]
     r = next(r for r in runs[0] if r["estimator"] == "oracle")
-    assert r["key"] == "oracle|4|1|closed:wrist@10Hz|filter=cv|motion=slide:0.03|latency=40ms|depth=kinect|rgb=d435"
-    assert (r["loop"], r["camera"], r["filter"], r["motion"], r["motion_speed"], r["latency_ms"]) == \
-        ("closed", "wrist", "cv", "slide:0.03", 0.03, 40.0)
+    assert r["key"] == "oracle|4|1|closed:wrist-320x240@10Hz|filter=cv|motion=slide:0.03|latency=40ms|depth=kinect|rgb=d435"
+    assert (r["loop"], r["camera"], r["wrist_image"], r["filter"], r["motion"], r["motion_speed"], r["latency_ms"]) == \
+        ("closed", "wrist", "320x240", "cv", "slide:0.03", 0.03, 40.0)
     assert r["n_estimates"] > 10 and r["time_to_grasp"] is not None
     report = (tmp_path / "a" / "report.md").read_text()
     assert "## Open and closed loop" in report and (tmp_path / "a" / "success_vs_speed.png").is_file()

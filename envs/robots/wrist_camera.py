@@ -3,7 +3,8 @@
 The sensor is an Intel RealSense D405 (the D400 family's short-range camera made for wrists;
 datasheet 337029, rev. 017: depth FOV 87 x 58 deg at 16:9, ideal range 7-50 cm), in its 640 x 480
 stream: a 4:3 window of its 1280 x 800 imager scaled by 0.6, so fx = fy = 0.6 x 650 px = 390 px
-(HFOV 78.7 deg, VFOV 63.2 deg), the principal point at the image centre. Its depth noise is
+(HFOV 78.7 deg, VFOV 63.2 deg), the principal point at the image centre; by default binned 2 x 2
+to 320 x 240 (``WRIST_IMAGES``). Its depth noise is
 ``sim.depth_noise.D405`` (Intel's stereo RMS formula, nothing nearer than 7 cm).
 
 The mount, in the grasp (pinch) frame of ``envs.robots.gripper`` (x = closing axis, z = approach
@@ -26,6 +27,15 @@ from sim.depth_noise import D405, D405_FOCAL_PX, DepthNoiseConfig
 from sim.pose import Pose
 
 D405_INTRINSICS = Intrinsics(640, 480, fx=D405_FOCAL_PX, fy=D405_FOCAL_PX, cx=319.5, cy=239.5)
+# The wrist images a closed loop renders, by size: the 640 x 480 stream, or the same binned 2 x 2
+# (320 x 240; the default: a closed loop renders a frame every 0.1 s, and at full size rendering
+# took 66 % of an oracle episode's wall time, docs/closed_loop.md). Depth noise is the 640 x 480
+# stream's either way (binning averages, it does not add noise).
+WRIST_IMAGES: dict[str, Intrinsics] = {
+    "640x480": D405_INTRINSICS,
+    "320x240": Intrinsics(320, 240, fx=D405_FOCAL_PX / 2, fy=D405_FOCAL_PX / 2, cx=159.5, cy=119.5),
+}
+DEFAULT_WRIST_IMAGE = "320x240"
 WRIST_DEPTH_NOISE: DepthNoiseConfig = D405
 
 _LENS = np.array([0.0, 0.07, -0.13])  # [m] in the grasp frame
@@ -44,6 +54,13 @@ def _mount() -> Pose:
 T_GRASP_WRIST_CAM = _mount()
 # The robots that carry a wrist camera, and where (OpenCV camera pose in the grasp frame).
 WRIST_MOUNTS: dict[str, Pose] = {"2f85": T_GRASP_WRIST_CAM, "panda": T_GRASP_WRIST_CAM}
+
+
+def wrist_intrinsics(size: str = DEFAULT_WRIST_IMAGE) -> Intrinsics:
+    """The wrist image's intrinsics of ``size`` (``WRIST_IMAGES``: ``"320x240"`` or ``"640x480"``)."""
+    if size not in WRIST_IMAGES:
+        raise EnvConfigError(f"the wrist image is one of {sorted(WRIST_IMAGES)}, found {size!r}")
+    return WRIST_IMAGES[size]
 
 
 def wrist_mount(robot: str) -> Pose:
