@@ -12,7 +12,10 @@ camera had its training intrinsics ``K_net``. The pixels it sees fix what it mea
 - its appearance, which fixes the rotation *relative to the viewing ray* (the allocentric
   rotation; Kundu et al. 2018): R = R_ray(t) R_ray(t_pred)^T R_pred (``t6d.rotation.ray_rotation``).
 
-With ``K_image == K_net`` the pose is returned unchanged. Frames: OpenCV camera frame, metres.
+With ``K_image == K_net`` the pose is returned unchanged. The two cameras are compared as the
+network sees them, at one image size: :func:`transfer_to_frame` scales both to the network's
+input first (a frame of another size than the training images). Frames: OpenCV camera frame,
+metres; pixel centres at integer coordinates.
 This is the virtual-camera transfer CosyPose and GDR-Net use for crops, applied to whole images.
 """
 
@@ -42,3 +45,22 @@ def transfer_pose(T_pred: Pose, K_net: np.ndarray, K_image: np.ndarray) -> Pose:
     rays = ray_rotation(torch.from_numpy(np.stack([t_new, t])))
     R = rays[0].numpy() @ rays[1].numpy().T @ np.asarray(T_pred.R, dtype=np.float64)
     return Pose(R, t_new)
+
+
+def scaled_intrinsics(K: np.ndarray, from_size: tuple[int, int], to_size: tuple[int, int]) -> np.ndarray:
+    """``K`` (3, 3) of an image of ``from_size`` (H, W) resized to ``to_size``: the resize the
+    network's ``predict`` does (pixel centres at integers: u' = (u + 0.5) sx - 0.5)."""
+    sy, sx = to_size[0] / from_size[0], to_size[1] / from_size[1]
+    A = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
+    return A @ np.asarray(K, dtype=np.float64)
+
+
+def transfer_to_frame(T_pred: Pose, K_net: np.ndarray, net_size: tuple[int, int], K_frame: np.ndarray,
+                      frame_size: tuple[int, int], input_size: tuple[int, ...] = ()) -> Pose:
+    """A network's pose for a frame of ``frame_size`` (H, W) and intrinsics ``K_frame``, the
+    network having learned ``K_net`` on images of ``net_size``: with an ``input_size`` (the
+    network resizes every image to it) both cameras are compared there; without one, as given."""
+    if input_size:
+        K_net = scaled_intrinsics(K_net, net_size, input_size)
+        K_frame = scaled_intrinsics(K_frame, frame_size, input_size)
+    return transfer_pose(T_pred, K_net, K_frame)

@@ -217,7 +217,8 @@ class BopPoseDataset(Dataset):
         """A zoomed crop of ``image`` around one of the item's objects (drawn from ``rng``) and its
         targets (the constructor's ``zoom``)."""
         from sim.pose import Pose
-        from t6d.zoom import crop_around, network_target, scaled_intrinsics
+        from t6d.camera_transfer import scaled_intrinsics
+        from t6d.zoom import crop_around, network_target
 
         h, w = self.image_size
         scale = np.array([w, h, w, h])

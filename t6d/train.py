@@ -237,7 +237,8 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
                                zoom_probability=config.zoom_probability)
     if not model_config.camera_K:  # the camera the model learns (t6d.camera_transfer)
         K = train_set.items[0].K
-        model_config = dataclasses.replace(model_config, camera_K=(K[0, 0], K[1, 1], K[0, 2], K[1, 2]))
+        model_config = dataclasses.replace(model_config, camera_K=(K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
+                                           camera_size=tuple(train_set.image_size))
     val_set = None
     if config.val_split:
         val_set = BopPoseDataset(config.data, config.val_split, obj_ids, 0.0, input_size)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.pose import Pose
+from t6d.camera_transfer import transfer_pose
 
 
 @dataclass(frozen=True)
@@ -84,19 +85,9 @@ def crop_around(box_xyxy: np.ndarray, K: np.ndarray, size: tuple[int, int], conf
     return Crop(A, (int(h), int(w)), K_crop)
 
 
-def scaled_intrinsics(K: np.ndarray, from_size: tuple[int, int], to_size: tuple[int, int]) -> np.ndarray:
-    """``K`` (3, 3) of an image of ``from_size`` (H, W) resized to ``to_size``: the resize the
-    network's ``predict`` does (pixel centres at integers: u' = (u + 0.5) sx - 0.5)."""
-    sy, sx = to_size[0] / from_size[0], to_size[1] / from_size[1]
-    A = np.array([[sx, 0.0, 0.5 * sx - 0.5], [0.0, sy, 0.5 * sy - 0.5], [0.0, 0.0, 1.0]])
-    return A @ np.asarray(K, dtype=np.float64)
-
-
 def network_target(T_cam_obj: Pose, K_image: np.ndarray, K_net: np.ndarray) -> Pose:
     """The pose a network that learned the camera ``K_net`` should answer for an object at
     ``T_cam_obj`` in an image of the camera ``K_image`` (a crop's virtual camera): the training
     target of a crop, the inverse of :func:`t6d.camera_transfer.transfer_pose` (which maps the
     answer back exactly)."""
-    from t6d.camera_transfer import transfer_pose
-
     return transfer_pose(T_cam_obj, K_image, K_net)

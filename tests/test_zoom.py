@@ -6,8 +6,8 @@ from scipy.spatial.transform import Rotation
 
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
-from t6d.camera_transfer import transfer_pose
-from t6d.zoom import ZoomConfig, crop_around, network_target, scaled_intrinsics
+from t6d.camera_transfer import scaled_intrinsics, transfer_pose
+from t6d.zoom import ZoomConfig, crop_around, network_target
 
 K = YCBV_INTRINSICS.K
 NET = (120, 160)

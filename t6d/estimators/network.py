@@ -7,10 +7,10 @@ import os
 
 import numpy as np
 
-from t6d.camera_transfer import transfer_pose
+from t6d.camera_transfer import scaled_intrinsics, transfer_pose, transfer_to_frame
 from t6d.detection import Detection
 from t6d.estimators.base import Estimator, check_inputs
-from t6d.zoom import ZoomConfig, crop_around, scaled_intrinsics
+from t6d.zoom import ZoomConfig, crop_around
 
 
 class T6DEstimator(Estimator):
@@ -48,15 +48,18 @@ class T6DEstimator(Estimator):
 
     def estimate(self, rgb, depth, K) -> list[Detection]:
         """Detections of the network; for an image of another camera than its training one
-        (``K`` != ``T6DConfig.camera_matrix``) each pose is transferred to ``K``
-        (:func:`t6d.camera_transfer.transfer_pose`): the wrist camera, a virtual camera."""
+        (another ``K``, or another size) each pose is transferred to ``K``
+        (:func:`t6d.camera_transfer.transfer_to_frame`, the two compared at the network's input):
+        the wrist camera, a virtual camera."""
         import torch
 
         check_inputs(rgb, depth, K)
         with torch.inference_mode():
             (dets,) = self.model.predict(np.ascontiguousarray(rgb, dtype=np.uint8), self.score_threshold)
-        K_net = self.model.config.camera_matrix
-        dets = [Detection(d.obj_id, d.score, transfer_pose(d.T_cam_obj, K_net, K), d.box_xyxy) for d in dets]
+        cfg = self.model.config
+        size = np.asarray(rgb).shape[:2]
+        dets = [Detection(d.obj_id, d.score, transfer_to_frame(d.T_cam_obj, cfg.camera_matrix, cfg.camera_image_size, K,
+                                                                size, cfg.input_size), d.box_xyxy) for d in dets]
         return self._zoom_in(rgb, K, dets) if self.zoom is not None and dets else dets
 
     def _zoom_in(self, rgb: np.ndarray, K: np.ndarray, dets: list[Detection]) -> list[Detection]:
@@ -64,8 +67,9 @@ class T6DEstimator(Estimator):
         crop's pass finds its class there (the first pass's pose otherwise)."""
         import torch
 
-        size = tuple(self.model.config.input_size)
-        K_net = scaled_intrinsics(self.model.config.camera_matrix, np.asarray(rgb).shape[:2], size)
+        cfg = self.model.config
+        size = tuple(cfg.input_size)
+        K_net = scaled_intrinsics(cfg.camera_matrix, cfg.camera_image_size, size)  # the network's camera at its input
         crops = [crop_around(d.box_xyxy, K, size, self.zoom) for d in dets]
         batch = torch.from_numpy(np.stack([c.image(rgb) for c in crops])).permute(0, 3, 1, 2).float() / 255.0
         with torch.inference_mode():

@@ -44,10 +44,12 @@ class T6DConfig:
     input_size: tuple[int, ...] = ()  # (H, W) [px] images are resized to; () = as given.
     # A model learns its training camera: resizing scales the intrinsics, and predict() resizes
     # the same way. camera_K: (fx, fy, cx, cy) [px] of the training images at their file size
-    # (set by t6d.train from the dataset); () = YCB-Video's camera (sim.camera.YCBV_INTRINSICS),
-    # which every dataset of this project used before the field existed. Poses of images from
-    # another camera of that size are transferred to it (t6d.camera_transfer).
+    # camera_size (H, W) [px] (set by t6d.train from the dataset); () = YCB-Video's 640 x 480
+    # camera (sim.camera.YCBV_INTRINSICS), which every dataset of this project used before the
+    # fields existed. Poses of images from another camera are transferred to it
+    # (t6d.camera_transfer), compared at the network's input (network_camera).
     camera_K: tuple[float, ...] = ()
+    camera_size: tuple[int, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # free-form notes; not compared on load
 
     def __post_init__(self) -> None:
@@ -77,10 +79,17 @@ class T6DConfig:
         if camera and (len(camera) != 4 or not all(np.isfinite(camera)) or min(camera[:2]) <= 0):
             raise ValueError(f"camera_K must be () or (fx, fy, cx, cy) [px] with fx, fy > 0, found {self.camera_K}")
         object.__setattr__(self, "camera_K", camera)
+        camera_size = tuple(int(v) for v in self.camera_size)
+        if camera_size and (len(camera_size) != 2 or min(camera_size) < 1):
+            raise ValueError(f"camera_size must be () or (H, W) [px], found {self.camera_size}")
+        if bool(camera) != bool(camera_size):
+            raise ValueError("camera_K and camera_size go together: both () or both set")
+        object.__setattr__(self, "camera_size", camera_size)
 
     @property
     def camera_matrix(self) -> np.ndarray:
-        """(3, 3) intrinsics [px] of the training images (``camera_K``, else YCB-Video's)."""
+        """(3, 3) intrinsics [px] of the training images at their file size ``camera_image_size``
+        (``camera_K``, else YCB-Video's)."""
         from sim.camera import YCBV_INTRINSICS
 
         if not self.camera_K:
@@ -88,11 +97,20 @@ class T6DConfig:
         fx, fy, cx, cy = self.camera_K
         return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
 
+    @property
+    def camera_image_size(self) -> tuple[int, int]:
+        """(H, W) [px] of the training images (``camera_size``, else YCB-Video's 480 x 640)."""
+        from sim.camera import YCBV_INTRINSICS
+
+        return tuple(self.camera_size) or (YCBV_INTRINSICS.height, YCBV_INTRINSICS.width)
+
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["obj_ids"] = list(self.obj_ids)
         d["input_size"] = list(self.input_size)
         d["camera_K"] = list(self.camera_K)
+        d["camera_size"] = list(self.camera_size)
         return d
 
     def to_json(self) -> str:
@@ -100,7 +118,7 @@ class T6DConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> T6DConfig:
-        return dataclass_from_dict(cls, d, tuple_fields=("obj_ids", "input_size", "camera_K"))
+        return dataclass_from_dict(cls, d, tuple_fields=("obj_ids", "input_size", "camera_K", "camera_size"))
 
     def differences(self, other: T6DConfig) -> dict[str, tuple[Any, Any]]:
         """Fields (but ``extra``) whose values differ: name -> (self's, other's)."""
