@@ -301,7 +301,11 @@ def test_single_scene_records_are_unchanged(monkeypatch):
     ]
     for spec, outcome, add, n_feasible in pinned:
         r = run_episode(spec)
-        assert (r["outcome"], r["n_feasible_grasps"], r["scene"]) == (outcome, n_feasible, "single"), spec.key
+        assert (r["outcome"], r["scene"]) == (outcome, "single"), spec.key
+        # The grasp set comes from ray casts on sampled surface points (envs.grasp_sets): another
+        # trimesh / embreex release moves a few borderline grasps (2274 instead of 2270 on a fresh
+        # machine on 2026-12-17, with 6fdcf76's own code too), so the count is pinned to 0.5 %.
+        assert r["n_feasible_grasps"] == pytest.approx(n_feasible, rel=0.005), spec.key
         assert r["add"] == pytest.approx(add, rel=1e-9, abs=1e-15), spec.key
 
 
