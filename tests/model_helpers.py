@@ -42,3 +42,21 @@ def random_target(n_objects: int, num_classes: int, seed: int) -> Target:
         rotation=torch.from_numpy(Rotation.random(n_objects, random_state=seed).as_matrix()).float().reshape(-1, 3, 3),
         translation=torch.from_numpy(t).float(),
     )
+
+
+class FakeNetwork:
+    """A stand-in for ``T6DDirect`` behind ``T6DEstimator``: a config with a 120 x 160 input and
+    one class (BOP id 4), and ``predict`` answering ``answer(images)`` (a list per image)."""
+
+    def __init__(self, answer):
+        self.config = T6DConfig(num_classes=1, obj_ids=(4,), input_size=(120, 160), backbone="resnet18")
+        self.answer = answer
+
+    def to(self, device):
+        return self
+
+    def eval(self):
+        return self
+
+    def predict(self, images, score_threshold=0.5):
+        return self.answer(images)

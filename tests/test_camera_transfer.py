@@ -60,25 +60,12 @@ def test_the_network_estimator_transfers_its_poses_to_the_frames_camera():
             assert np.allclose(db.T_cam_obj.as_matrix(), expected.as_matrix(), atol=1e-6)
 
 
-class _Constant:
-    """A stand-in network that answers one pose for any image, at a 120 x 160 input."""
+def _constant(pose):
+    """A stand-in network answering one pose for any image."""
+    from model_helpers import FakeNetwork
+    from t6d.detection import Detection
 
-    def __init__(self, pose):
-        from t6d.models import T6DConfig
-
-        self.config = T6DConfig(num_classes=1, obj_ids=(4,), input_size=(120, 160), backbone="resnet18")
-        self.pose = pose
-
-    def to(self, device):
-        return self
-
-    def eval(self):
-        return self
-
-    def predict(self, images, score_threshold=0.5):
-        from t6d.detection import Detection
-
-        return [[Detection(4, 0.9, self.pose, np.array([10.0, 10.0, 50.0, 40.0]))]]
+    return FakeNetwork(lambda images: [[Detection(4, 0.9, pose, np.array([10.0, 10.0, 50.0, 40.0]))]])
 
 
 def test_a_frame_of_another_size_is_compared_at_the_networks_input():
@@ -89,7 +76,7 @@ def test_a_frame_of_another_size_is_compared_at_the_networks_input():
     from t6d.estimators import T6DEstimator
 
     P = _pose(3)
-    est = T6DEstimator(_Constant(P), num_threads=None)
+    est = T6DEstimator(_constant(P), num_threads=None)
     full = est.estimate(np.zeros((480, 640, 3), np.uint8), None, K_NET)[0]
     half = est.estimate(np.zeros((240, 320, 3), np.uint8), None, scaled_intrinsics(K_NET, (480, 640), (240, 320)))[0]
     assert np.allclose(full.T_cam_obj.as_matrix(), P.as_matrix())

@@ -104,30 +104,20 @@ def test_zoomed_training_items_are_crops_whose_targets_the_network_answers_in_it
     assert checked >= 3
 
 
-class _FakeNetwork:
-    """A stand-in for T6DDirect: the first pass finds one object; on a crop it answers
-    ``crop_pose`` (or nothing)."""
+def _fake_network(crop_pose):
+    """A stand-in network: the first pass finds one object; on a crop it answers ``crop_pose``
+    (or nothing)."""
+    from model_helpers import FakeNetwork
+    from t6d.detection import Detection
 
-    def __init__(self, crop_pose):
-        from t6d.models import T6DConfig
-
-        self.config = T6DConfig(num_classes=1, obj_ids=(4,), input_size=NET, backbone="resnet18")
-        self.crop_pose = crop_pose
-
-    def to(self, device):
-        return self
-
-    def eval(self):
-        return self
-
-    def predict(self, images, score_threshold=0.5):
-        from t6d.detection import Detection
-
+    def answer(images):
         if isinstance(images, np.ndarray):
             return [[Detection(4, 0.9, Pose(np.eye(3), [0.0, 0.0, 0.8]), np.array([300.0, 220.0, 340.0, 260.0]))]]
         assert tuple(images.shape[-2:]) == NET
-        return [[Detection(4, 0.7, self.crop_pose, np.zeros(4))] if self.crop_pose is not None else []
+        return [[Detection(4, 0.7, crop_pose, np.zeros(4))] if crop_pose is not None else []
                 for _ in range(images.shape[0])]
+
+    return FakeNetwork(answer)
 
 
 def test_the_zoom_pass_takes_each_pose_from_its_crop_in_the_crops_camera():
@@ -135,13 +125,13 @@ def test_the_zoom_pass_takes_each_pose_from_its_crop_in_the_crops_camera():
 
     rgb = np.zeros((480, 640, 3), np.uint8)
     P = Pose(Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix(), [0.01, -0.02, 0.5])
-    est = T6DEstimator(_FakeNetwork(P), score_threshold=0.5, zoom=True, num_threads=None)
+    est = T6DEstimator(_fake_network(P), score_threshold=0.5, zoom=True, num_threads=None)
     (d,) = est.estimate(rgb, None, K)
     crop = crop_around(np.array([300.0, 220.0, 340.0, 260.0]), K, NET)
     expected = transfer_pose(P, scaled_intrinsics(K, (480, 640), NET), crop.K)
     assert np.allclose(d.T_cam_obj.as_matrix(), expected.as_matrix())
     assert d.score == 0.9 and np.allclose(d.box_xyxy, [300, 220, 340, 260])  # the first pass's
-    (d,) = T6DEstimator(_FakeNetwork(None), zoom=True, num_threads=None).estimate(rgb, None, K)
+    (d,) = T6DEstimator(_fake_network(None), zoom=True, num_threads=None).estimate(rgb, None, K)
     assert np.allclose(d.t, [0.0, 0.0, 0.8])  # nothing in the crop: the first pass's pose
 
 
