@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs.errors import EnvConfigError
-from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, WRIST_IMAGES
+from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, wrist_intrinsics
 from sim.pose import Pose
 
 LOOPS = ("open", "closed")
@@ -65,8 +65,7 @@ class LoopConfig:
             raise EnvConfigError(f"loop must be one of {LOOPS}, found {self.loop!r}")
         if self.camera not in CAMERAS:
             raise EnvConfigError(f"camera must be one of {CAMERAS}, found {self.camera!r}")
-        if self.wrist_image not in WRIST_IMAGES:
-            raise EnvConfigError(f"the wrist image is one of {sorted(WRIST_IMAGES)}, found {self.wrist_image!r}")
+        wrist_intrinsics(self.wrist_image)  # an unknown size: its one-line error
         if self.filter not in FILTERS:
             raise EnvConfigError(f"filter must be one of {FILTERS}, found {self.filter!r}")
         if not (np.isfinite(self.replan_hz) and self.replan_hz > 0):
@@ -87,8 +86,6 @@ class LoopConfig:
         return max(1.0 / self.replan_hz, self.latency)
 
 
-OPEN_LOOP = LoopConfig()
-
 
 def _rotvec(R: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
@@ -100,6 +97,20 @@ def _exp(w: np.ndarray) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
     return Rotation.from_rotvec(w).as_matrix()
+
+
+def step_towards(current: Pose, target: Pose, max_step: float, max_turn: float) -> Pose:
+    """``target`` when it lies within ``max_step`` [m] and ``max_turn`` [rad] of ``current`` (the
+    very object), else the pose that far from ``current`` towards it (translation along the
+    straight line, rotation along the geodesic): the one rate limit of a closed loop's goal and of
+    the executor's command."""
+    d = target.t - current.t
+    n = float(np.linalg.norm(d))
+    t = target.t if n <= max_step else current.t + d * (max_step / n)
+    w = _rotvec(current.R.T @ target.R)
+    a = float(np.linalg.norm(w))
+    R = target.R if a <= max_turn else current.R @ _exp(w * (max_turn / a))
+    return target if (t is target.t and R is target.R) else Pose(R, t)
 
 
 class ConstantVelocityFilter:
@@ -248,13 +259,5 @@ class ClosedLoop:
         target, cmd = self.goal_target(t), self._cmd
         if target is cmd or (np.array_equal(target.t, cmd.t) and np.array_equal(target.R, cmd.R)):
             return cmd
-        d = target.t - cmd.t
-        n = np.linalg.norm(d)
-        step = self.cfg.max_goal_speed * dt
-        tpos = target.t if n <= step else cmd.t + d * (step / n)
-        w = _rotvec(cmd.R.T @ target.R)
-        a = np.linalg.norm(w)
-        turn = self.cfg.max_goal_rate * dt
-        R = target.R if a <= turn else cmd.R @ _exp(w * (turn / a))
-        self._cmd = Pose(R, tpos)
+        self._cmd = step_towards(cmd, target, self.cfg.max_goal_speed * dt, self.cfg.max_goal_rate * dt)
         return self._cmd

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from envs.closed_loop import step_towards
 from envs.outcome import Outcome
 from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, GripperHandles
 from sim.pose import Pose
@@ -439,18 +440,9 @@ class GraspExecutor:
         paths are redrawn every step (a slerp towards a goal that turned past the antipode flips
         to the other way round), and the command must never jump. The open loop's paths and a
         closed loop with a goal that does not move stay within the bounds: commanded as they are."""
-        cfg, last = self.cfg, self._command
-        d = T.t - last.t
-        n = float(np.linalg.norm(d))
-        step = cfg.max_command_speed * cfg.control_dt
-        t = T.t if n <= step else last.t + d * (step / n)
-        from scipy.spatial.transform import Rotation
-
-        w = Rotation.from_matrix(last.R.T @ T.R).as_rotvec()
-        a = float(np.linalg.norm(w))
-        turn = cfg.max_command_rate * cfg.control_dt
-        R = T.R if a <= turn else last.R @ Rotation.from_rotvec(w * (turn / a)).as_matrix()
-        self._command = T if (t is T.t and R is T.R) else Pose(R, t)
+        cfg = self.cfg
+        self._command = step_towards(self._command, T, cfg.max_command_speed * cfg.control_dt,
+                                     cfg.max_command_rate * cfg.control_dt)
         self.h.set_target(self.d, self._command)
 
     def _on_table(self) -> np.ndarray:
