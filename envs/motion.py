@@ -61,6 +61,11 @@ class TargetMotion:
     def moves(self) -> bool:
         return self.kind != "none" and self.speed > 0
 
+    @property
+    def on_belt(self) -> bool:
+        """Whether the scene has a belt under the target (a ``slide`` that moves)."""
+        return self.kind == "slide" and self.moves
+
     @classmethod
     def parse(cls, text: str) -> TargetMotion:
         """``none`` | ``slide:V`` | ``push:V`` (V in m/s, >= 0) -> a TargetMotion; anything else an
@@ -143,7 +148,6 @@ class MotionDriver:
         import mujoco
 
         self.m, self.d, self.motion, self.plan = model, data, motion, plan
-        self.body = target_body
         self._actuator = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, BELT_ACTUATOR)
         jnt = model.body_jntadr[target_body]
         self._dof = int(model.jnt_dofadr[jnt])

@@ -234,14 +234,14 @@ class GraspWorld:
         # spawning a child of it (the scene's look spawns one): the scene, its look and the
         # direction are the same at every speed, and the scene is the still target's but the belt
         self.motion_plan = draw_motion(motion_rng(rng), motion) if motion.moves else None
-        if motion.kind == "slide" and motion.moves:
+        if motion.on_belt:
             top = top + BELT_THICKNESS  # the target rests on the belt
         T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
         poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
         self.placement_info = {"stable_pose_index": pose_index, "placement_admits_grasp": prep.admits_grasp,
                                "stable_pose_probability": prep.poses[pose_index].probability}
         park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], cfg.scene.table_top_z + cfg.park_height])
-        belt = (T_target.t[:2], self.motion_plan.direction) if motion.kind == "slide" and motion.moves else None
+        belt = (T_target.t[:2], self.motion_plan.direction) if motion.on_belt else None
         scene = self._compile(rng, obj_ids, poses, park, belt=belt)
         res = scene.settle()
         self.placement_info["settled"] = bool(res.settled) if res is not None else False
@@ -306,7 +306,7 @@ class GraspWorld:
     @property
     def support_z(self) -> float:
         """[m] height of the surface the target rests on: the table top, or the belt's top."""
-        on_belt = self.motion_plan is not None and self.config.motion.kind == "slide"
+        on_belt = self.motion_plan is not None and self.config.motion.on_belt  # a pile has no plan
         return self.config.scene.table_top_z + (BELT_THICKNESS if on_belt else 0.0)
 
     # -- clutter piles ------------------------------------------------------------------
