@@ -146,6 +146,17 @@ class _TimedEstimator:
             self.seconds += time.perf_counter() - start
 
 
+def _reset_args(spec: EpisodeSpec) -> dict:
+    """The task env's ``reset`` keywords of the episode ``spec``: its seed and options (a single
+    scene's target; a pile's pool, and the pile a clearing run left with its own seed)."""
+    if spec.scene == "single":
+        return {"seed": spec.seed, "options": {"target_obj_id": spec.obj_id}}
+    from envs.pile import PileState
+
+    seed = PileState.from_json(spec.pile_state).rng_seed if spec.pile_state else spec.seed
+    return {"seed": seed, "options": {"pool": list(spec.pool), **({"pile_state": spec.pile_state} if spec.pile_state else {})}}
+
+
 def run_episode(spec: EpisodeSpec) -> dict:
     """One grasp attempt -> its record (``benchmark.record.EpisodeRecord``, as a dict). The
     estimator learns the episode's BOP ids first (``Estimator.set_frame_id``: scene_id = obj_id,
@@ -162,23 +173,12 @@ def run_episode(spec: EpisodeSpec) -> dict:
     env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, clutter_objects=spec.clutter_objects,
                    obstacles=spec.obstacles, motion=spec.motion)
     task = env.unwrapped
-    task.loop = spec.loop_config
-    if task.loop.camera == "wrist":
-        from envs.robots.wrist_camera import wrist_mount
-
-        wrist_mount(task.world.config.robot)
+    task.loop = spec.loop_config  # a wrist camera the robot has no mount for: the env's one-line error
     inner = _estimator(spec.estimator)
     inner.set_frame_id(spec.obj_id if spec.scene == "single" else 0, spec.seed)
     task.estimator = timed = _TimedEstimator(inner)
-    if spec.scene == "single":
-        seed, options = spec.seed, {"target_obj_id": spec.obj_id}
-    else:
-        from envs.pile import PileState
-
-        seed = PileState.from_json(spec.pile_state).rng_seed if spec.pile_state else spec.seed
-        options = {"pool": list(spec.pool), **({"pile_state": spec.pile_state} if spec.pile_state else {})}
     start = time.perf_counter()
-    _, reset_info = env.reset(seed=seed, options=options)
+    _, reset_info = env.reset(**_reset_args(spec))
     obj = library().by_id(int(reset_info["target_obj_id"]))
     ident = dict(label=spec.estimator.label, robot=_WORKER.get("robot", "2f85"), gripper=task.world.gripper.label,
                  obj=obj)
@@ -212,7 +212,7 @@ def measure_latency(spec: EpisodeSpec, calls: int = 5) -> list[float]:
     estimator = _estimator(spec.estimator)
     estimator.set_frame_id(spec.obj_id, spec.seed)
     task.estimator = estimator
-    env.reset(seed=spec.seed, options={"target_obj_id": spec.obj_id} if spec.scene == "single" else {"pool": list(spec.pool)})
+    env.reset(**_reset_args(spec))
     frame, world = task._frame, task.world
     times = []
     for i in range(calls + 1):

@@ -167,8 +167,6 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.estimator = make_estimator(estimator, **(estimator_kwargs or {}))
         self.include_mask = include_mask
         self.loop = loop or LoopConfig()
-        if self.loop.camera == "wrist":
-            wrist_mount(self.world.config.robot)  # a robot without a wrist camera: one line, here
         intr = YCBV_INTRINSICS
         obs = image_spaces(intr.height, intr.width, include_mask)
         obs["target_obj_id"] = spaces.Discrete(max(self.world.library.obj_ids) + 1)
@@ -184,6 +182,19 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self._frame = None
         self._frames: list[np.ndarray] = []
         self._done = True
+
+    @property
+    def loop(self) -> LoopConfig:
+        """How the attempt uses its estimator (``envs.closed_loop.LoopConfig``); settable between
+        episodes (the benchmark's worker does). A wrist camera on a robot without a mount for it
+        is refused here, in one line."""
+        return self._loop
+
+    @loop.setter
+    def loop(self, loop: LoopConfig) -> None:
+        if loop.camera == "wrist":
+            wrist_mount(self.world.config.robot)
+        self._loop = loop
 
     # -- helpers ------------------------------------------------------------------------
     def _observe(self, frame=None) -> dict:
