@@ -24,6 +24,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--symmetry", choices=["posecnn", "bop"], default="posecnn",
                         help="which objects ADD(-S) scores with ADD-S")
     parser.add_argument("--score-threshold", type=float, default=0.1)
+    parser.add_argument("--zoom", action="store_true",
+                        help="with the zoom-in pass (t6d+zoom: each detection's pose from a crop around it, "
+                             "t6d.zoom), run as the benchmark runs it, one full-size image at a time")
     parser.add_argument("--out", help="folder for table.md, table.csv, the BOP CSV and summary.json")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int)
@@ -40,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from t6d.evaluate import evaluate_model
     from t6d.metrics import symmetric_obj_ids
     from t6d.pose_table import save_bop_results, table_to_csv, table_to_markdown
+    from t6d.zoom import ZoomConfig
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -56,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
         points = {o.obj_id: o.points for o in library}
         diameters = {o.obj_id: o.diameter for o in library}
         result = evaluate_model(model, dataset, points, diameters, args.score_threshold,
-                                symmetric_ids=symmetric_obj_ids(args.symmetry))
+                                symmetric_ids=symmetric_obj_ids(args.symmetry), zoom=ZoomConfig() if args.zoom else None)
     except (T6DError, SimError, ValueError, KeyError) as e:
         print(f"t6d eval: {e}", file=sys.stderr)
         return 2
@@ -74,6 +78,6 @@ def run(args: argparse.Namespace) -> int:
         (out / "summary.json").write_text(json.dumps({
             "checkpoint": str(args.checkpoint), "data": str(args.data), "split": args.split, "images": len(dataset),
             "auc_adds": mean.auc_adds, "auc_add_s": mean.auc_add_s, "acc_add_s_01d": mean.acc_add_s_01d,
-            "seconds_per_image": result.seconds_per_image, "device": args.device}, indent=2))
+            "seconds_per_image": result.seconds_per_image, "device": args.device, "zoom": args.zoom}, indent=2))
         print(f"written to {out}")
     return 0

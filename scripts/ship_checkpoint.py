@@ -32,6 +32,7 @@ from t6d.dataset import BopPoseDataset
 from t6d.evaluate import evaluate_model, ground_truth, predict_dataset, recall_score_threshold, summarise
 from t6d.pose_table import table_to_markdown
 from t6d.shipped import SHIPPED_NAME, WEIGHTS_DIR
+from t6d.zoom import ZoomConfig
 
 METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d")
 # The benchmark's default threshold for the shipped model keeps a detection of the right class for
@@ -52,6 +53,8 @@ def main() -> None:
     p.add_argument("--compare", help="another checkpoint to score on the same images")
     p.add_argument("--name", default=SHIPPED_NAME)
     p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--zoom", action="store_true",
+                   help="also score the zoom-in pass (t6d+zoom) of this model and of --compare on the same images")
     p.add_argument("--card", default="{}", help="JSON object merged into the card (commands, seeds, times)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -93,18 +96,27 @@ def main() -> None:
     _, base_rows = summarise(gts, baseline.estimates(gts), points, diameters)
     print("\nMean-pose baseline (ground-truth detections), same images:\n" + table_to_markdown(base_rows))
     tables = {"fp32": a, "fp16": b, "baseline": _rows(base_rows)}
+    times = {"fp32": res32.seconds_per_image}
+    if args.zoom:
+        res_z = evaluate_model(fp16, test, points, diameters, thr, zoom=ZoomConfig())
+        print(f"\nfp16 weights with the zoom-in pass (t6d+zoom), same images, {1000 * res_z.seconds_per_image:.0f} ms/image:\n"
+              + table_to_markdown(res_z.rows))
+        tables["fp16_zoom"], times["fp16_zoom"] = _rows(res_z.rows), res_z.seconds_per_image
     if args.compare:
         other = load_model(args.compare).eval()
         other_test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(other.config.input_size))
-        res_o = evaluate_model(other, other_test, points, diameters, thr)
-        print(f"\n{args.compare}, same images:\n" + table_to_markdown(res_o.rows))
-        tables["compare"] = _rows(res_o.rows)
+        for key, zoom in (("compare", None), ("compare_zoom", ZoomConfig() if args.zoom else None)):
+            if key == "compare_zoom" and zoom is None:
+                continue
+            res_o = evaluate_model(other, other_test, points, diameters, thr, zoom=zoom)
+            print(f"\n{args.compare}{' with the zoom-in pass' if zoom else ''}, same images:\n" + table_to_markdown(res_o.rows))
+            tables[key] = _rows(res_o.rows)
     card = {
         "name": args.name, "objects": {str(i): models.by_id(i).name for i in obj_ids},
         "input_size": list(fp32.config.input_size), "weights_dtype": "float16", "size_mb": round(size_mb, 2),
         "held_out": {"data": str(data), "split": args.split, "images": len(test), "score_threshold": thr},
         "score_threshold": bench_thr, "score_threshold_rule": f"keeps the right class for {RECALL:.0%} of held-out objects",
-        "seconds_per_image": res32.seconds_per_image, "tables": tables, "train_config": train_config,
+        "seconds_per_image": res32.seconds_per_image, "seconds_per_image_by_table": times, "tables": tables, "train_config": train_config,
         **json.loads(args.card),
     }
     (WEIGHTS_DIR / f"{args.name}.json").write_text(json.dumps(card, indent=1, default=list) + "\n")

@@ -193,13 +193,7 @@ class BopPoseDataset(Dataset):
         training sampler does, so that a batch does not depend on loader workers or resumes)."""
         index, epoch = key if isinstance(key, tuple) else (key, self.epoch)
         item = self.items[index]
-        bgr = cv2.imread(str(item.rgb_path), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise DatasetError(f"{item.rgb_path}: cannot read image")
-        if bgr.shape[:2] != self.image_size:
-            raise DatasetError(f"{item.rgb_path}: image is {bgr.shape[1]}x{bgr.shape[0]}, camera.json says "
-                               f"{self.image_size[1]}x{self.image_size[0]}")
-        image = bgr[..., ::-1].astype(np.float32) / 255.0
+        image = self.rgb(index).astype(np.float32) / 255.0
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, epoch, index]))
         if self.augment is not None:
             image = self.augment.apply(image, rng)
@@ -212,6 +206,17 @@ class BopPoseDataset(Dataset):
         x = (x - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[:, None, None]
         target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t))
         return x, target, (item.scene_id, item.im_id)
+
+    def rgb(self, index: int) -> np.ndarray:
+        """Item ``index``'s image as read, (H, W, 3) uint8 RGB at the file's size (camera.json's)."""
+        item = self.items[index]
+        bgr = cv2.imread(str(item.rgb_path), cv2.IMREAD_COLOR)
+        if bgr is None:
+            raise DatasetError(f"{item.rgb_path}: cannot read image")
+        if bgr.shape[:2] != self.image_size:
+            raise DatasetError(f"{item.rgb_path}: image is {bgr.shape[1]}x{bgr.shape[0]}, camera.json says "
+                               f"{self.image_size[1]}x{self.image_size[0]}")
+        return np.ascontiguousarray(bgr[..., ::-1])
 
     def _zoomed(self, item: _Item, image: np.ndarray, rng: np.random.Generator):
         """A zoomed crop of ``image`` around one of the item's objects (drawn from ``rng``) and its

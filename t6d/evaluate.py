@@ -19,6 +19,7 @@ from t6d.dataset import BopPoseDataset, collate
 from t6d.metrics import POSECNN_SYMMETRIC_OBJ_IDS
 from t6d.models.t6d_direct import T6DDirect
 from t6d.pose_table import GtPose, PoseEstimate, PoseRecord, TableRow, evaluate_poses, per_object_table
+from t6d.zoom import ZoomConfig
 from sim.pose import Pose
 
 
@@ -72,6 +73,21 @@ def predict_dataset(model: T6DDirect, dataset: BopPoseDataset, score_threshold: 
     return estimates, seconds / max(images, 1)
 
 
+def estimate_dataset(estimator, dataset: BopPoseDataset) -> tuple[list[PoseEstimate], float]:
+    """Run an :class:`~t6d.estimators.base.Estimator` over every image of the split at its file
+    size (RGB only, no depth; each image's own ``K``), as the benchmark calls it; returns the
+    estimates and the mean seconds per image (the whole ``estimate`` call)."""
+    estimates, seconds = [], 0.0
+    for index, item in enumerate(dataset.items):
+        rgb = dataset.rgb(index)
+        start = time.perf_counter()
+        detections = estimator.estimate(rgb, None, item.K)
+        elapsed = time.perf_counter() - start
+        seconds += elapsed
+        estimates += [PoseEstimate.from_detection(d, item.scene_id, item.im_id, elapsed) for d in detections]
+    return estimates, seconds / max(len(dataset.items), 1)
+
+
 def recall_score_threshold(gts: list[GtPose], estimates: Iterable[PoseEstimate], recall: float = 0.95) -> float:
     """The largest class-probability threshold that still keeps a detection of the right class
     for at least ``recall`` of the ground-truth instances (the protocol's pick: the best-scoring
@@ -93,7 +109,16 @@ def recall_score_threshold(gts: list[GtPose], estimates: Iterable[PoseEstimate],
 
 def evaluate_model(model: T6DDirect, dataset: BopPoseDataset, model_points: dict[int, np.ndarray],
                    diameters: dict[int, float], score_threshold: float = 0.1, batch_size: int = 1,
-                   symmetric_ids=POSECNN_SYMMETRIC_OBJ_IDS) -> EvalResult:
-    estimates, spi = predict_dataset(model, dataset, score_threshold, batch_size)
+                   symmetric_ids=POSECNN_SYMMETRIC_OBJ_IDS, zoom: ZoomConfig | None = None) -> EvalResult:
+    """``zoom``: with the zoom-in pass, through the estimator (:class:`T6DEstimator`, the
+    benchmark's path, one image at a time at its file size; ``batch_size`` unused)."""
+    if zoom is not None:
+        from t6d.estimators.network import T6DEstimator
+
+        estimator = T6DEstimator(model, device=str(next(model.parameters()).device), score_threshold=score_threshold,
+                                 num_threads=None, zoom=zoom)
+        estimates, spi = estimate_dataset(estimator, dataset)
+    else:
+        estimates, spi = predict_dataset(model, dataset, score_threshold, batch_size)
     records, rows = summarise(ground_truth(dataset), estimates, model_points, diameters, symmetric_ids)
     return EvalResult(records, estimates, rows, spi)

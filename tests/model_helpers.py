@@ -9,6 +9,11 @@ from t6d.models.matcher import Target
 from t6d.object_models import ObjectModels
 
 
+# TrainConfig.model of a tiny T6D-Direct (t6d.train sets the classes from the data)
+TINY_MODEL = dict(backbone="resnet18", hidden_dim=64, nheads=4, enc_layers=1, dec_layers=2, dim_feedforward=128,
+                  head_hidden_dim=64, num_queries=6, dropout=0.0)
+
+
 def tiny_config(**overrides) -> T6DConfig:
     """A T6D-Direct small enough to train in seconds on a CPU."""
     kw = dict(backbone="resnet18", num_classes=3, num_queries=6, hidden_dim=64, nheads=4, enc_layers=1,

@@ -38,6 +38,41 @@ def test_eval_writes_the_table_bop_csv_and_timing(tiny_bop_dataset, tiny_checkpo
     assert (tmp_path / "table.csv").read_text().splitlines()[0].startswith("obj_id,object,")
 
 
+def test_eval_zoom_runs_the_estimators_zoom_pass_on_each_full_size_image(tiny_bop_dataset, tmp_path, capsys):
+    """``t6d eval --zoom`` scores what ``t6d+zoom`` answers in the benchmark: the estimator on the
+    file's image and K; its poses are the crops' (they differ from the one pass's), its boxes and
+    scores the first pass's."""
+    from t6d.dataset import BopPoseDataset
+    from t6d.estimators.network import T6DEstimator
+
+    root, split = tiny_bop_dataset
+    torch.manual_seed(1)
+    model = build_model(tiny_config(obj_ids=TINY_BOP_OBJ_IDS, input_size=(96, 128)))
+    checkpoint = save_model(model, tmp_path / "model.safetensors")
+    rows = {}
+    for name, flags in (("zoom", ["--zoom"]), ("one", [])):
+        assert main(["eval", "--checkpoint", str(checkpoint), "--data", str(root), "--split", split,
+                     "--score-threshold", "0.0", "--out", str(tmp_path / name), *flags]) == 0
+        assert json.loads((tmp_path / name / "summary.json").read_text())["zoom"] == bool(flags)
+        rows[name] = load_bop_results(next((tmp_path / name).glob("t6d-direct_*.csv")))
+    dataset = BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, 0.0, (96, 128))
+    item = dataset.items[0]
+    direct = T6DEstimator(model, score_threshold=0.0, num_threads=None, zoom=True).estimate(dataset.rgb(0), None, item.K)
+    zoomed = [e for e in rows["zoom"] if (e.scene_id, e.im_id) == (item.scene_id, item.im_id)]
+    one = [e for e in rows["one"] if (e.scene_id, e.im_id) == (item.scene_id, item.im_id)]
+    assert len(direct) == len(zoomed) == len(one) == 6
+    for d, z, o in zip(direct, zoomed, one):
+        assert (z.obj_id, z.score) == (d.obj_id, pytest.approx(d.score, abs=1e-6)) and o.obj_id == d.obj_id
+        np.testing.assert_allclose(z.T_cam_obj.t, d.T_cam_obj.t, atol=1e-4)
+    assert max(np.abs(z.T_cam_obj.t - o.T_cam_obj.t).max() for z, o in zip(zoomed, one)) > 1e-3
+
+
+def test_eval_zoom_needs_a_model_with_an_input_size(tiny_bop_dataset, tiny_checkpoint, capsys):
+    root, split = tiny_bop_dataset
+    assert main(["eval", "--checkpoint", str(tiny_checkpoint), "--data", str(root), "--split", split, "--zoom"]) == 2
+    assert "t6d eval: the zoom-in pass needs a model with an input_size" in capsys.readouterr().err
+
+
 def test_eval_reports_a_missing_split_without_a_traceback(tiny_bop_dataset, tiny_checkpoint, capsys):
     root, _ = tiny_bop_dataset
     assert main(["eval", "--checkpoint", str(tiny_checkpoint), "--data", str(root), "--split", "nope"]) == 2

@@ -63,6 +63,25 @@ def test_smaller_backbones_share_torchvision_names(name, channels):
     assert m.input_proj.in_channels == channels
 
 
+@pytest.mark.parametrize("name", ["resnet18", "resnet50"])
+def test_dc5_dilation_halves_the_stride_with_the_same_parameters(name):
+    """DETR's DC5: layer4 dilated, a stride-16 map; a checkpoint of one setting loads into the other,
+    and the first layer4 block's shortcut (stride 2 against 1) samples the same grid."""
+    plain, dc5 = build_model(tiny_config(backbone=name)), build_model(tiny_config(backbone=name, dilation=True))
+    assert dc5.load_state_dict(plain.state_dict()).missing_keys == []
+    body_a, body_b = plain.backbone[0].body.eval(), dc5.backbone[0].body.eval()
+    x = torch.randn(1, 3, 128, 160)
+    assert body_a(x).shape[-2:] == (4, 5) and body_b(x).shape[-2:] == (8, 10)
+    assert body_b.layer4[1].conv2.dilation == (2, 2) and body_b.layer4[0].downsample[0].stride == (1, 1)
+    with torch.no_grad():
+        stem = body_a.layer3(body_a.layer2(body_a.layer1(body_a.maxpool(body_a.relu(body_a.bn1(body_a.conv1(x)))))))
+        shortcut_a = body_a.layer4[0].downsample[0](stem)
+        shortcut_b = body_b.layer4[0].downsample[0](stem)
+    torch.testing.assert_close(shortcut_b[..., ::2, ::2], shortcut_a)  # stride 1 sampled at stride 2 = stride 2
+    out = dc5(torch.rand(1, 3, 128, 160))
+    assert out.translation.shape == (1, 6, 3)
+
+
 def test_every_head_and_the_trainable_backbone_receive_gradient():
     torch.manual_seed(0)
     model = build_model(tiny_config()).train()

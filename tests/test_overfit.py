@@ -1,4 +1,7 @@
-"""A small T6D-Direct memorises a handful of synthetic images: the loss falls at least 10x."""
+"""A small T6D-Direct memorises a handful of synthetic images: the loss falls at least 10x; and
+issue 21's diagnostic: the training path fits the rotations of a handful of rendered images."""
+
+import csv
 
 import numpy as np
 import pytest
@@ -7,7 +10,10 @@ import torch
 from t6d.models import build_model
 from t6d.models.criterion import build_criterion
 
-from model_helpers import object_models, random_target, tiny_config
+from t6d.train import TrainConfig, train
+
+from conftest import TINY_BOP_OBJ_IDS
+from model_helpers import TINY_MODEL, object_models, random_target, tiny_config
 
 COLOURS = np.array([[230, 40, 40], [40, 200, 60], [50, 80, 230]], dtype=np.float32) / 255.0
 
@@ -53,3 +59,23 @@ def test_small_config_overfits_a_handful_of_synthetic_images():
         end = total_loss().item()
     print(f"loss {start:.3f} -> {end:.4f}")
     assert end < start / 10, (start, end)
+
+
+def test_the_training_path_fits_the_rotations_of_a_handful_of_rendered_images(tiny_bop_dataset, tmp_path):
+    """The overfit diagnostic of docs/issue21_rotation_diagnosis.md, in seconds: ``t6d.train.train``
+    (the dataset's targets, the matcher, the criterion's rotation loss on the objects' model
+    points) on the 6 rendered images of the tiny BOP set, every image in every batch, no
+    augmentation, the rotation weighted up (``weight_rot``). ``loss_rot`` must fall: a rotation
+    that cannot be fitted on a handful of images is a bug (a target in the wrong frame, labels
+    paired with the wrong object's points), not a budget."""
+    root, _ = tiny_bop_dataset
+    config = TrainConfig(data=str(root), obj_ids=TINY_BOP_OBJ_IDS, model=dict(TINY_MODEL, backbone_norm="batch",
+                         input_size=(60, 80)), iterations=80, lr_drop=80, batch_size=6, micro_batch=6, workers=0,
+                         checkpoint_every=1000, val_every=0, lr=1e-3, lr_backbone=1e-3, augment=False, weight_rot=5.0,
+                         weight_trans=1.0)
+    train(config, tmp_path, progress=False)
+    with open(tmp_path / "losses.csv") as f:
+        rot = [float(row["loss_rot"]) for row in csv.DictReader(f)]
+    first, last = np.mean(rot[:5]), np.mean(rot[-5:])
+    print(f"loss_rot {first:.4f} -> {last:.4f} m")
+    assert last < 0.5 * first, (first, last)

@@ -15,9 +15,8 @@ from t6d.checkpoint import load_model
 from t6d.train import BatchStream, TrainConfig, cpu_config, train
 
 from conftest import TINY_BOP_OBJ_IDS
+from model_helpers import TINY_MODEL
 
-TINY_MODEL = dict(backbone="resnet18", hidden_dim=64, nheads=4, enc_layers=1, dec_layers=2, dim_feedforward=128,
-                  head_hidden_dim=64, num_queries=6, dropout=0.0)
 
 
 def tiny_train_config(root, **kw) -> TrainConfig:

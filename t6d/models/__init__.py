@@ -10,7 +10,7 @@ from t6d.models.transformer import Transformer
 
 def build_model(config: T6DConfig) -> T6DDirect:
     """Build T6D-Direct from a configuration (randomly initialised)."""
-    backbone = Joiner(Backbone(config.backbone, config.train_backbone, config.backbone_norm),
+    backbone = Joiner(Backbone(config.backbone, config.train_backbone, config.backbone_norm, config.dilation),
                       PositionEmbeddingSine(config.hidden_dim // 2, normalize=True))
     transformer = Transformer(config.hidden_dim, config.nheads, config.enc_layers, config.dec_layers,
                               config.dim_feedforward, config.dropout, config.pre_norm)

@@ -47,8 +47,8 @@ class FrozenBatchNorm2d(nn.Module):
         return x * scale + bias
 
 
-def _conv3x3(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
-    return nn.Conv2d(cin, cout, 3, stride=stride, padding=1, bias=False)
+def _conv3x3(cin: int, cout: int, stride: int = 1, dilation: int = 1) -> nn.Conv2d:
+    return nn.Conv2d(cin, cout, 3, stride=stride, padding=dilation, dilation=dilation, bias=False)
 
 
 def _conv1x1(cin: int, cout: int, stride: int = 1) -> nn.Conv2d:
@@ -62,12 +62,12 @@ class BasicBlock(nn.Module):
     expansion = 1
 
     def __init__(self, inplanes: int, planes: int, stride: int = 1, downsample: nn.Module | None = None,
-                 norm: type[nn.Module] = FrozenBatchNorm2d):
+                 norm: type[nn.Module] = FrozenBatchNorm2d, dilation: int = 1):
         super().__init__()
-        self.conv1 = _conv3x3(inplanes, planes, stride)
+        self.conv1 = _conv3x3(inplanes, planes, stride, dilation)
         self.bn1 = norm(planes)
         self.relu = nn.ReLU(inplace=True)
-        self.conv2 = _conv3x3(planes, planes)
+        self.conv2 = _conv3x3(planes, planes, dilation=dilation)
         self.bn2 = norm(planes)
         self.downsample = downsample
 
@@ -82,11 +82,11 @@ class Bottleneck(nn.Module):
     expansion = 4
 
     def __init__(self, inplanes: int, planes: int, stride: int = 1, downsample: nn.Module | None = None,
-                 norm: type[nn.Module] = FrozenBatchNorm2d):
+                 norm: type[nn.Module] = FrozenBatchNorm2d, dilation: int = 1):
         super().__init__()
         self.conv1 = _conv1x1(inplanes, planes)
         self.bn1 = norm(planes)
-        self.conv2 = _conv3x3(planes, planes, stride)
+        self.conv2 = _conv3x3(planes, planes, stride, dilation)
         self.bn2 = norm(planes)
         self.conv3 = _conv1x1(planes, planes * self.expansion)
         self.bn3 = norm(planes * self.expansion)
@@ -109,9 +109,13 @@ RESNET_SPECS: dict[str, tuple[type[nn.Module], tuple[int, int, int, int]]] = {
 
 
 class ResNet(nn.Module):
-    """torchvision's ResNet trunk without ``avgpool``/``fc``: [B, 3, H, W] -> [B, C, H/32, W/32]."""
+    """torchvision's ResNet trunk without ``avgpool``/``fc``: [B, 3, H, W] -> [B, C, H/32, W/32];
+    with ``dilation`` (DETR's DC5, torchvision's ``replace_stride_with_dilation=[False, False,
+    True]``) ``layer4`` keeps ``layer3``'s resolution, its 3x3 convolutions dilated by 2 from its
+    second block on: [B, C, H/16, W/16], the same parameters. Unlike torchvision, the BasicBlock
+    of ResNet-18/34 dilates too."""
 
-    def __init__(self, name: str, norm: str = "frozen"):
+    def __init__(self, name: str, norm: str = "frozen", dilation: bool = False):
         super().__init__()
         if name not in RESNET_SPECS:
             raise ValueError(f"unknown backbone {name!r}; expected one of {sorted(RESNET_SPECS)}")
@@ -127,13 +131,15 @@ class ResNet(nn.Module):
         self.layer1 = self._make_layer(block, 64, layers[0])
         self.layer2 = self._make_layer(block, 128, layers[1], stride=2)
         self.layer3 = self._make_layer(block, 256, layers[2], stride=2)
-        self.layer4 = self._make_layer(block, 512, layers[3], stride=2)
+        self.layer4 = self._make_layer(block, 512, layers[3], stride=1 if dilation else 2, dilation=2 if dilation else 1)
         self.num_channels = 512 * block.expansion
         for m in self.modules():
             if isinstance(m, nn.Conv2d):
                 nn.init.kaiming_normal_(m.weight, mode="fan_out", nonlinearity="relu")
 
-    def _make_layer(self, block, planes: int, blocks: int, stride: int = 1) -> nn.Sequential:
+    def _make_layer(self, block, planes: int, blocks: int, stride: int = 1, dilation: int = 1) -> nn.Sequential:
+        """``dilation`` > 1: the layer's first block undilated (torchvision's ``previous_dilation``),
+        the others dilated."""
         downsample = None
         if stride != 1 or self.inplanes != planes * block.expansion:
             downsample = nn.Sequential(
@@ -142,7 +148,7 @@ class ResNet(nn.Module):
             )
         layers = [block(self.inplanes, planes, stride, downsample, self.norm)]
         self.inplanes = planes * block.expansion
-        layers += [block(self.inplanes, planes, norm=self.norm) for _ in range(1, blocks)]
+        layers += [block(self.inplanes, planes, norm=self.norm, dilation=dilation) for _ in range(1, blocks)]
         return nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -154,9 +160,9 @@ class Backbone(nn.Module):
     """ResNet body; stem and ``layer1`` frozen as in DETR (all of it when not trained). With
     ``norm="batch"`` (training from scratch: nothing pretrained to keep) every layer trains."""
 
-    def __init__(self, name: str, train_backbone: bool = True, norm: str = "frozen"):
+    def __init__(self, name: str, train_backbone: bool = True, norm: str = "frozen", dilation: bool = False):
         super().__init__()
-        self.body = ResNet(name, norm)
+        self.body = ResNet(name, norm, dilation)
         self.num_channels = self.body.num_channels
         trained = ("layer2", "layer3", "layer4") if norm == "frozen" else ("",)
         for pname, parameter in self.body.named_parameters():
@@ -165,7 +171,7 @@ class Backbone(nn.Module):
 
     def forward(self, images: torch.Tensor, mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """images [B, 3, H, W], mask [B, H, W] (True = padding) -> features, feature mask."""
-        features = self.body(images)  # [B, C, H/32, W/32]
+        features = self.body(images)  # [B, C, H/32, W/32] (H/16, W/16 dilated)
         feature_mask = nn.functional.interpolate(mask[None].float(), size=features.shape[-2:])[0].bool()
         return features, feature_mask
 

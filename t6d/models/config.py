@@ -26,6 +26,9 @@ class T6DConfig:
     backbone: str = "resnet50"
     train_backbone: bool = True  # layer2-4 trainable (stem and layer1 always frozen, as DETR)
     backbone_norm: str = "frozen"  # FrozenBatchNorm2d (DETR, pretrained backbones) or "batch" (from scratch)
+    # DETR's DC5 (--dilation): layer4 dilated instead of strided, a stride-16 feature map (4x the
+    # tokens), the same parameters, so a checkpoint of either setting loads into the other
+    dilation: bool = False
     hidden_dim: int = 256
     nheads: int = 8
     enc_layers: int = 6
