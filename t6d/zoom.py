@@ -22,17 +22,19 @@ from t6d.camera_transfer import transfer_pose
 @dataclass(frozen=True)
 class ZoomConfig:
     """``share``: the fraction of the crop's larger side the box's larger side spans (the object
-    fills this much of the network's input); ``min_scale``: never zoom out (s >= this);
+    fills this much of the network's input); ``min_scale``: the fewest crop pixels per image pixel
+    (0, the default: every box is fitted, the whole object in view; 1 kept large objects at the
+    image's resolution and cut them at the crop's border, which left their depth unmeasurable);
     training jitter (uniform): the box centre moved by up to ``shift`` of its size, the share
     scaled by a factor in ``[1 - scale, 1 + scale]``."""
 
     share: float = 0.6
-    min_scale: float = 1.0
+    min_scale: float = 0.0
     shift: float = 0.15
     scale: float = 0.25
 
     def __post_init__(self) -> None:
-        if not 0 < self.share <= 1 or self.min_scale <= 0 or not 0 <= self.shift < 1 or not 0 <= self.scale < 1:
+        if not 0 < self.share <= 1 or self.min_scale < 0 or not 0 <= self.shift < 1 or not 0 <= self.scale < 1:
             raise ValueError(f"invalid zoom setting {self}")
 
 

@@ -27,6 +27,7 @@ def _centroid(img):
 @pytest.mark.parametrize("point, box", [
     ([0.02, -0.01, 0.8], (300, 200, 360, 250)),  # an object ~60 px wide: the crop enlarges 1.6x
     ([-0.10, 0.05, 0.6], (100, 280, 180, 350)),
+    ([0.0, 0.02, 0.7], (200, 100, 420, 330)),  # larger than the crop at the image's resolution: shrunk, fitted whole
 ])
 def test_a_known_point_lands_in_the_crop_where_the_crops_camera_projects_it(point, box):
     point = np.asarray(point)
@@ -36,7 +37,7 @@ def test_a_known_point_lands_in_the_crop_where_the_crops_camera_projects_it(poin
     img = crop.image((np.dstack([full] * 3) * 255).astype(np.uint8)).astype(np.float64)[..., 0]
     expected = (crop.K @ point)[:2] / point[2]
     assert 0 <= expected[0] < NET[1] and 0 <= expected[1] < NET[0]
-    assert np.allclose(_centroid(img), expected, atol=0.15)
+    assert np.allclose(_centroid(img), expected, atol=0.15 / min(crop.A[0, 0], 1.0))
     # the box fills the configured share of the crop's larger side
     b = crop.box(np.array(box, float))
     assert max((b[2] - b[0]) / NET[1], (b[3] - b[1]) / NET[0]) == pytest.approx(ZoomConfig().share)
