@@ -115,7 +115,7 @@ def main() -> None:
         "name": args.name, "objects": {str(i): models.by_id(i).name for i in obj_ids},
         "input_size": list(fp32.config.input_size), "weights_dtype": "float16", "size_mb": round(size_mb, 2),
         "held_out": {"data": str(data), "split": args.split, "images": len(test), "score_threshold": thr},
-        "score_threshold": bench_thr, "score_threshold_rule": f"keeps the right class for {RECALL:.0%} of held-out objects",
+        "score_threshold": bench_thr, "score_threshold_rule": f"keeps the right class for {100 * RECALL:.0f} % of held-out objects",
         "seconds_per_image": res32.seconds_per_image, "seconds_per_image_by_table": times, "tables": tables, "train_config": train_config,
         **json.loads(args.card),
     }
