@@ -77,7 +77,8 @@ def test_dc5_dilation_halves_the_stride_with_the_same_parameters(name):
         stem = body_a.layer3(body_a.layer2(body_a.layer1(body_a.maxpool(body_a.relu(body_a.bn1(body_a.conv1(x)))))))
         shortcut_a = body_a.layer4[0].downsample[0](stem)
         shortcut_b = body_b.layer4[0].downsample[0](stem)
-    torch.testing.assert_close(shortcut_b[..., ::2, ::2], shortcut_a)  # stride 1 sampled at stride 2 = stride 2
+    # stride 1 sampled at 2 = stride 2, to the rounding of the convolution algorithms
+    torch.testing.assert_close(shortcut_b[..., ::2, ::2], shortcut_a, atol=1e-4, rtol=1e-4)
     out = dc5(torch.rand(1, 3, 128, 160))
     assert out.translation.shape == (1, 6, 3)
 
