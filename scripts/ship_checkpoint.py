@@ -105,9 +105,7 @@ def main() -> None:
     if args.compare:
         other = load_model(args.compare).eval()
         other_test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(other.config.input_size))
-        for key, zoom in (("compare", None), ("compare_zoom", ZoomConfig() if args.zoom else None)):
-            if key == "compare_zoom" and zoom is None:
-                continue
+        for key, zoom in [("compare", None)] + ([("compare_zoom", ZoomConfig())] if args.zoom else []):
             res_o = evaluate_model(other, other_test, points, diameters, thr, zoom=zoom)
             print(f"\n{args.compare}{' with the zoom-in pass' if zoom else ''}, same images:\n" + table_to_markdown(res_o.rows))
             tables[key] = _rows(res_o.rows)
