@@ -50,7 +50,7 @@ class T6DConfig:
     # camera_size (H, W) [px] (set by t6d.train from the dataset); () = YCB-Video's 640 x 480
     # camera (sim.camera.YCBV_INTRINSICS), which every dataset of this project used before the
     # fields existed. Poses of images from another camera are transferred to it
-    # (t6d.camera_transfer), compared at the network's input (network_camera).
+    # (t6d.camera_transfer.transfer_to_frame), the two compared at the network's input.
     camera_K: tuple[float, ...] = ()
     camera_size: tuple[int, ...] = ()
     extra: dict[str, Any] = field(default_factory=dict)  # free-form notes; not compared on load
@@ -106,7 +106,6 @@ class T6DConfig:
         from sim.camera import YCBV_INTRINSICS
 
         return tuple(self.camera_size) or (YCBV_INTRINSICS.height, YCBV_INTRINSICS.width)
-
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
