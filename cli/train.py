@@ -21,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="paper: the paper's recipe (ResNet-50, 78K iterations, batch 32); cpu: a small model "
                              "that learns in about an hour on 2 cores")
     parser.add_argument("--config", help="JSON file of TrainConfig fields, applied over the preset")
-    parser.add_argument("--train-split", help="default train_synt")
+    parser.add_argument("--train-split", help="default train_synt; several, comma-separated (train_synt,train_clutter), "
+                                              "train on all their images")
     parser.add_argument("--val-split", help="held-out split to validate on")
     parser.add_argument("--val-scenes", type=non_negative_int, help="hold out this many of the last training scenes instead")
     parser.add_argument("--objects", help="comma-separated BOP object ids (default: all in the dataset)")

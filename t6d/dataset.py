@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from sim.bop import BopDataset, bbox_xywh_to_xyxy
+from sim.units import mm_to_m
 from t6d.errors import T6DError
 from t6d.models.matcher import Target
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
@@ -45,6 +46,8 @@ class _Item:
     R: np.ndarray  # [M, 3, 3]
     t: np.ndarray  # [M, 3] m
     mask_paths: tuple[Path, ...] = ()  # visible-mask PNG of each kept object
+    depth_path: Path | None = None
+    depth_scale: float = 1.0  # depth PNG units -> mm (scene_camera.json)
 
 
 @dataclass(frozen=True)
@@ -115,6 +118,9 @@ class BopPoseDataset(Dataset):
         images: only these (scene_id, im_id), e.g. from ``read_keyframes`` / ``read_bop19_targets``.
         seed: augmentation randomness is drawn from (seed, epoch, index): reproducible whatever
             the number of loader workers; call ``set_epoch`` to vary it.
+        model_bounds: [C, 2, 3] each class's model-frame bounding box (min, max) [m]; when given,
+            every Target carries ``coords``, the dense object coordinates of the image
+            (:meth:`object_coordinates`) for the training-only coordinate loss.
         zoom, zoom_probability: with this probability an item is instead a zoomed crop
             (``t6d.zoom.crop_around``, jittered) around one of its objects, resampled to
             ``input_size``: the zoom-in pass's training images. Its targets are the objects' boxes
@@ -124,34 +130,45 @@ class BopPoseDataset(Dataset):
             and crops. This is a geometric augmentation that keeps the camera model consistent.
     """
 
-    def __init__(self, root: str | Path, split: str, obj_ids: tuple[int, ...], min_visib_fract: float = 0.1,
-                 input_size: tuple[int, int] | None = None, augment: Photometric | None = None,
-                 images: set[tuple[int, int]] | None = None, seed: int = 0, zoom: ZoomConfig | None = None,
-                 zoom_probability: float = 0.0):
+    def __init__(self, root: str | Path, split: str | tuple[str, ...], obj_ids: tuple[int, ...],
+                 min_visib_fract: float = 0.1, input_size: tuple[int, int] | None = None,
+                 augment: Photometric | None = None, images: set[tuple[int, int]] | None = None, seed: int = 0,
+                 zoom: ZoomConfig | None = None, zoom_probability: float = 0.0,
+                 model_bounds: np.ndarray | None = None):
+        if zoom_probability and model_bounds is not None:
+            raise DatasetError("dense object coordinates are not made for zoomed crops: use one or the other")
         if zoom_probability and (zoom is None or not input_size):
             raise DatasetError("zoomed crops need a ZoomConfig and an input_size (the crops are made at it)")
         if not 0.0 <= zoom_probability <= 1.0:
             raise DatasetError(f"zoom_probability must lie in [0, 1], found {zoom_probability}")
         self.zoom, self.zoom_probability = zoom, float(zoom_probability)
         self.root = Path(root)
-        self.split = split
+        self.splits = (split,) if isinstance(split, str) else tuple(split)  # items in this order
         self.obj_ids = tuple(obj_ids)
+        if model_bounds is not None:
+            model_bounds = np.asarray(model_bounds, dtype=np.float64)
+            if model_bounds.shape != (len(self.obj_ids), 2, 3) or not (model_bounds[:, 1] > model_bounds[:, 0]).all():
+                raise DatasetError(f"model_bounds must be [{len(self.obj_ids)}, 2, 3] (min, max per class), "
+                                   f"found {model_bounds.shape}")
+        self.model_bounds = model_bounds
         self.input_size = tuple(input_size) if input_size else None
         self.augment = augment
         self.seed = seed
         self.epoch = 0
-        bop = BopDataset(self.root, split)
-        camera = bop.camera()  # every image of a BOP dataset has camera.json's size
-        size = (camera.height, camera.width)
         label_of = {obj_id: i for i, obj_id in enumerate(self.obj_ids)}
         items = []
-        for scene_id in bop.scene_ids:
-            for im_id in bop.image_ids(scene_id):
-                if images is not None and (scene_id, im_id) not in images:
-                    continue
-                items.append(self._item(bop.image(scene_id, im_id), size, label_of, min_visib_fract))
+        for name in self.splits:
+            bop = BopDataset(self.root, name)
+            camera = bop.camera()  # every image of a BOP dataset has camera.json's size
+            size = (camera.height, camera.width)
+            for scene_id in bop.scene_ids:
+                for im_id in bop.image_ids(scene_id):
+                    if images is not None and (scene_id, im_id) not in images:
+                        continue
+                    items.append(self._item(bop.image(scene_id, im_id), size, label_of, min_visib_fract))
         if not items:
-            raise DatasetError(f"{bop.split_dir}: no images" + (" from the given image list" if images else ""))
+            where = ", ".join(str(self.root / name) for name in self.splits)
+            raise DatasetError(f"{where}: no images" + (" from the given image list" if images else ""))
         self.items = items
         self.image_size = size
 
@@ -180,7 +197,7 @@ class BopPoseDataset(Dataset):
         return _Item(image.scene_id, image.im_id, image.rgb_path, image.K,
                      np.asarray(labels, dtype=np.int64), np.clip(np.asarray(boxes, dtype=np.float32).reshape(-1, 4), 0, 1),
                      np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3),
-                     tuple(masks))
+                     tuple(masks), image.depth_path, image.depth_scale)
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)
@@ -204,7 +221,9 @@ class BopPoseDataset(Dataset):
         if self.input_size and tuple(x.shape[-2:]) != self.input_size:
             x = F.interpolate(x[None], size=self.input_size, mode="bilinear", antialias=True, align_corners=False)[0]
         x = (x - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[:, None, None]
-        target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t))
+        coords = torch.from_numpy(self.object_coordinates(index)) if self.model_bounds is not None else None
+        target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t),
+                        coords)
         return x, target, (item.scene_id, item.im_id)
 
     def rgb(self, index: int) -> np.ndarray:
@@ -248,6 +267,54 @@ class BopPoseDataset(Dataset):
         return (crop.image(image), np.asarray(labels, dtype=np.int64), np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
                 np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3))
 
+
+    def coordinate_size(self) -> tuple[int, int]:
+        """(H, W) of the dense object coordinates: a quarter of the network's input."""
+        h, w = self.input_size or self.image_size
+        return h // 4, w // 4
+
+    def object_coordinates(self, index: int) -> np.ndarray:
+        """[4, H/4, W/4] float32 dense object coordinates of item ``index`` at a quarter of the
+        network's input (``coordinate_size``): channels 0-2 the model-frame point seen at each
+        cell, normalised to its class's ``model_bounds`` (0 at the box's min, 1 at its max: NOCS);
+        channel 3 the weight, 1 where one object covers more than half of the cell.
+
+        Each visible pixel (the BOP ``mask_visib``, where the depth PNG has a value) is lifted
+        with its depth and K into the camera frame (OpenCV, pixel centres at integers) and
+        taken into the object's model frame, X_obj = R^T (X_cam - t); cells average the points
+        of each object on its own."""
+        item = self.items[index]
+        h, w = self.coordinate_size()
+        out = np.zeros((4, h, w), dtype=np.float32)
+        if not len(item.labels):
+            return out
+        units = cv2.imread(str(item.depth_path), cv2.IMREAD_ANYDEPTH)
+        if units is None:
+            raise DatasetError(f"{item.depth_path}: cannot read depth image")
+        if units.shape != self.image_size:
+            raise DatasetError(f"{item.depth_path}: depth is {units.shape[1]}x{units.shape[0]}, camera.json says "
+                               f"{self.image_size[1]}x{self.image_size[0]}")
+        depth = mm_to_m(units.astype(np.float64) * item.depth_scale)
+        K_inv = np.linalg.inv(item.K)
+        for label, R, t, path in zip(item.labels, item.R, item.t, item.mask_paths):
+            mask = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+            if mask is None:
+                raise DatasetError(f"{path}: cannot read mask")
+            v, u = np.nonzero((mask > 127) & (depth > 0))
+            if not len(u):
+                continue
+            X_cam = (np.stack([u, v, np.ones_like(u)], axis=1) @ K_inv.T) * depth[v, u][:, None]
+            X_obj = (X_cam - t.astype(np.float64)) @ R.astype(np.float64)  # rows: R^T (X - t)
+            lo, hi = self.model_bounds[label]
+            nocs = np.zeros((*self.image_size, 4), dtype=np.float32)
+            nocs[v, u, :3] = np.clip((X_obj - lo) / (hi - lo), 0.0, 1.0)
+            nocs[v, u, 3] = 1.0
+            cells = cv2.resize(nocs, (w, h), interpolation=cv2.INTER_AREA)  # per-cell means
+            share = cells[..., 3]
+            covered = share > 0.5
+            out[:3, covered] = (cells[covered, :3] / share[covered, None]).T
+            out[3, covered] = 1.0
+        return out
 
     def label_map(self, index: int) -> torch.Tensor:
         """[H, W] int64 class map of item ``index`` at the network's input size: 0 = background,

@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 import torch.distributed as dist
+from torch import nn
 from torch.utils.data import DataLoader, Sampler
 
 from t6d.checkpoint import load_detr_checkpoint, load_torchvision_resnet, save_model
@@ -38,6 +39,7 @@ from t6d.errors import CheckpointError, T6DError
 from t6d.evaluate import evaluate_model
 from t6d.models import T6DConfig, T6DDirect, build_model
 from t6d.models.config import dataclass_from_dict
+from t6d.models.coordinates import CoordinateHead, WithCoordinates, coordinate_loss
 from t6d.models.criterion import LossNormalizers, SetCriterion, build_criterion
 from t6d.object_models import ObjectModels
 from t6d.zoom import ZoomConfig
@@ -51,7 +53,7 @@ FINAL_MODEL = "model.safetensors"  # the trained weights + config, for eval / be
 @dataclass(frozen=True)
 class TrainConfig:
     data: str = ""  # BOP dataset root
-    train_split: str = "train_synt"
+    train_split: str = "train_synt"  # or several, comma-separated ("train_synt,train_clutter"), of ``data``
     val_split: str = ""  # a held-out split; "" holds out the last ``val_scenes`` training scenes
     val_scenes: int = 0
     obj_ids: tuple[int, ...] = ()  # classes; () = every object in the dataset's models/
@@ -72,6 +74,9 @@ class TrainConfig:
     # term's gradient into the trunk.
     weight_rot: float | None = None
     weight_trans: float | None = None
+    # weight of the training-only dense object-coordinate loss (t6d.models.coordinates; not in the
+    # paper, 0 = off): it makes a trunk trained from scratch see the object's orientation.
+    weight_coords: float = 0.0
     multi_stage: bool = False  # train only the pose heads, the rest frozen (ablation)
     init_detr: str = ""  # DETR checkpoint to start from
     init_imagenet: str = ""  # torchvision ResNet state dict for the backbone
@@ -92,6 +97,14 @@ class TrainConfig:
     val_every: int = 1000
     val_images: int = 100  # at most this many validation images per validation
     score_threshold: float = 0.1
+
+    @property
+    def train_splits(self) -> tuple[str, ...]:
+        """``train_split`` as the tuple of split names it lists."""
+        splits = tuple(s.strip() for s in self.train_split.split(","))
+        if not all(splits):
+            raise T6DError(f"train_split {self.train_split!r}: expected split names separated by commas")
+        return splits
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -165,9 +178,12 @@ class MicroBatchSampler(Sampler):
 
 
 # -- building blocks ----------------------------------------------------------------------
-def param_groups(model: T6DDirect, config: TrainConfig) -> list[dict]:
+def param_groups(model: T6DDirect, config: TrainConfig, extra: nn.Module | None = None) -> list[dict]:
+    """The backbone at ``lr_backbone``, the rest (and ``extra``'s parameters: a training-only
+    head) at ``lr``."""
     trainable = [(n, p) for n, p in model.named_parameters() if p.requires_grad]
-    return [{"params": [p for n, p in trainable if not n.startswith("backbone")], "lr": config.lr},
+    heads = list(extra.parameters()) if extra is not None else []
+    return [{"params": [p for n, p in trainable if not n.startswith("backbone")] + heads, "lr": config.lr},
             {"params": [p for n, p in trainable if n.startswith("backbone")], "lr": config.lr_backbone}]
 
 
@@ -216,6 +232,7 @@ class _Run:
     val_set: BopPoseDataset | None
     model_points: dict[int, np.ndarray]
     diameters: dict[int, float]
+    coordinate_head: CoordinateHead | None = None  # the training-only dense coordinate task
 
 
 def setup(config: TrainConfig, device: torch.device) -> _Run:
@@ -232,9 +249,13 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     model_config = T6DConfig.from_dict({**config.model, "num_classes": len(obj_ids), "obj_ids": obj_ids})
     input_size = model_config.input_size or None
     augment = Photometric() if config.augment else None
-    train_set = BopPoseDataset(config.data, config.train_split, obj_ids, config.min_visib_fract, input_size,
+    if not config.weight_coords >= 0:
+        raise T6DError(f"weight_coords must be >= 0, found {config.weight_coords}")
+    # each class's model-frame bounding box, which normalises its dense coordinates
+    bounds = np.stack([library.by_id(i).mesh.bounds for i in obj_ids]) if config.weight_coords else None
+    train_set = BopPoseDataset(config.data, config.train_splits, obj_ids, config.min_visib_fract, input_size,
                                augment, seed=config.seed, zoom=ZoomConfig(**config.zoom) if config.zoom_probability else None,
-                               zoom_probability=config.zoom_probability)
+                               zoom_probability=config.zoom_probability, model_bounds=bounds)
     if not model_config.camera_K:  # the camera the model learns (t6d.camera_transfer)
         K = train_set.items[0].K
         model_config = dataclasses.replace(model_config, camera_K=(K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
@@ -243,6 +264,8 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     if config.val_split:
         val_set = BopPoseDataset(config.data, config.val_split, obj_ids, 0.0, input_size)
     elif config.val_scenes:
+        if len(config.train_splits) > 1:
+            raise T6DError("val_scenes holds out scenes of one training split; give a val_split instead")
         scenes = sorted({it.scene_id for it in train_set.items})
         if config.val_scenes >= len(scenes):
             raise T6DError(f"val_scenes = {config.val_scenes} leaves no training scene of {len(scenes)}")
@@ -269,8 +292,12 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     # Class label i is obj_ids[i] for the model and the dataset: the criterion's registry in that order too.
     criterion = build_criterion(ObjectModels.from_library(library, obj_ids), config.pose_loss, config.pose_cost,
                                 config.eos_coef, config.weight_rot, config.weight_trans)
+    head = None
+    if config.weight_coords:
+        head = CoordinateHead(model_config.hidden_dim, model_config.feature_stride).to(device)
+        criterion.weight_dict["loss_coords"] = float(config.weight_coords)
     return _Run(config, model_config, model.to(device), criterion.to(device), train_set, val_set,
-                {o.obj_id: o.points for o in library}, {o.obj_id: o.diameter for o in library})
+                {o.obj_id: o.points for o in library}, {o.obj_id: o.diameter for o in library}, head)
 
 
 # -- the loop -------------------------------------------------------------------------------
@@ -305,7 +332,9 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
             out.mkdir(parents=True, exist_ok=True)
         pretrain_backbone(model, run.train_set, config.pretrain_iterations, config.micro_batch, config.pretrain_lr,
                           config.seed, out / "pretrain.csv" if rank == 0 else None, dev)
-    optimizer = torch.optim.AdamW(param_groups(model, config), lr=config.lr, weight_decay=config.weight_decay)
+    head = run.coordinate_head
+    trained = WithCoordinates(model, head) if head is not None else model  # what the optimiser and DDP see
+    optimizer = torch.optim.AdamW(param_groups(model, config, head), lr=config.lr, weight_decay=config.weight_decay)
     scheduler = torch.optim.lr_scheduler.MultiStepLR(optimizer, milestones=[config.lr_drop], gamma=0.1)
     start = 0
     state_path = out / TRAIN_STATE
@@ -318,6 +347,8 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
                     if state["train_config"].get(k) != v}
             raise CheckpointError(f"{state_path}: saved with another training configuration: {diff}")
         model.load_state_dict(state["model"])
+        if head is not None:
+            head.load_state_dict(state["coordinate_head"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         set_rng_state(state["rng"])
@@ -327,7 +358,7 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
         (out / "train_config.json").write_text(json.dumps(config.to_dict(), indent=2))
         for name in ("losses.csv", "val.csv"):
             _drop_rows_after(out / name, start)  # a killed run logged past its last checkpoint
-    ddp = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
+    ddp = torch.nn.parallel.DistributedDataParallel(trained) if world > 1 else trained
 
     stream = BatchStream(len(run.train_set), config.batch_size, config.seed)
     micro_per_rank = -(-(config.batch_size // world) // config.micro_batch)
@@ -346,7 +377,7 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
         bar = tqdm(total=config.iterations, initial=start, desc="train", unit="it", dynamic_ncols=True)
     try:
         for it in range(start, stop):
-            model.train()
+            trained.train()
             norm = batch_normalizers(criterion, run.train_set, stream.batch(it), run.model_config.num_queries)
             optimizer.zero_grad(set_to_none=True)
             totals: dict[str, float] = {}
@@ -357,7 +388,13 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
                 sync = m == micro_per_rank - 1 or world == 1
                 context = ddp.no_sync() if not sync else contextlib.nullcontext()
                 with context:
-                    losses = criterion(ddp(images), targets, norm)
+                    if head is None:
+                        losses = criterion(ddp(images), targets, norm)
+                    else:
+                        outputs, coords = ddp(images)
+                        losses = criterion(outputs, targets, norm)
+                        losses["loss_coords"] = coordinate_loss(coords, torch.stack([t.coords for t in targets]),
+                                                                norm.num_images)
                     loss = criterion.weighted_total(losses)
                     # DDP averages gradients over processes; each process's loss is its share of
                     # the global batch's, so scale back to a sum.
@@ -370,7 +407,7 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
                 dist.all_reduce(vec)
                 totals = dict(zip(sorted(totals), vec.tolist()))
             if config.clip_max_norm > 0:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), config.clip_max_norm)
+                torch.nn.utils.clip_grad_norm_(trained.parameters(), config.clip_max_norm)
             optimizer.step()
             scheduler.step()
             done = it + 1
@@ -391,6 +428,7 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
                     validate(run, done, out)
                 if done % config.checkpoint_every == 0 or done == stop:
                     _atomic_save({"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                                  **({"coordinate_head": head.state_dict()} if head is not None else {}),
                                   "scheduler": scheduler.state_dict(), "iteration": done, "rng": rng_state(),
                                   "train_config": config.to_dict(), "model_config": run.model_config.to_dict()},
                                  state_path)

@@ -9,6 +9,7 @@ import torch
 from sim.bop import BopDataset
 from t6d.dataset import BopPoseDataset, DatasetError, Photometric, collate, read_bop19_targets, read_keyframes
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
+from t6d.zoom import ZoomConfig
 
 from conftest import TINY_BOP_OBJ_IDS
 
@@ -104,3 +105,61 @@ def test_bad_lists_and_folders_are_named_in_the_error(tiny_bop_dataset, tmp_path
         BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, images={(99, 99)})
     with pytest.raises(Exception, match="does not exist"):
         BopPoseDataset(tmp_path, "train_synt", TINY_BOP_OBJ_IDS)
+
+
+def _model_bounds(obj_ids):
+    from sim.objects import ObjectLibrary
+
+    library = ObjectLibrary.standins()
+    return np.stack([library.by_id(i).mesh.bounds for i in obj_ids])
+
+
+def test_dense_object_coordinates_lift_each_cell_back_onto_its_pixels(tiny_bop_dataset):
+    """The coordinate targets, taken back through the ground-truth pose and K, land on the
+    cell they were made for: the model-frame point of a cell is the mean of its pixels' points."""
+    root, split = tiny_bop_dataset
+    bounds = _model_bounds(TINY_BOP_OBJ_IDS)
+    ds = BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, min_visib_fract=0.0, model_bounds=bounds)
+    assert ds.coordinate_size() == (30, 40)  # a quarter of the 120 x 160 files
+    errors, cells = [], 0
+    for index in range(len(ds)):
+        item, coords = ds.items[index], ds.object_coordinates(index)
+        assert coords.shape == (4, 30, 40) and ((coords >= 0) & (coords <= 1)).all()
+        assert torch.equal(ds[index][1].coords, torch.from_numpy(coords))
+        v, u = np.nonzero(coords[3])
+        cells += len(u)
+        for k, label in enumerate(item.labels):
+            mask = ds.label_map(index).numpy()  # which object each pixel shows
+            lo, hi = bounds[label]
+            X = coords[:3, v, u].T * (hi - lo) + lo
+            mine = [np.mean(mask[4 * y:4 * y + 4, 4 * x:4 * x + 4] == label + 1) > 0.5 for y, x in zip(v, u)]
+            X_cam = X[mine] @ item.R[k].T + item.t[k]
+            p = X_cam @ item.K.T
+            centre = np.stack([4 * u[mine] + 1.5, 4 * v[mine] + 1.5], axis=1)  # the cell's centre [px]
+            errors.extend(np.linalg.norm(p[:, :2] / p[:, 2:] - centre, axis=1))
+    assert cells > 100
+    errors = np.asarray(errors)
+    assert len(errors) == cells  # every weighted cell belongs to one object
+    assert np.median(errors) < 0.1 and errors.max() < 1.5  # a cell is 4 px; a partly covered cell's mean moves
+
+
+def test_several_splits_make_one_dataset_in_order(tiny_bop_dataset, tmp_path):
+    from t6d.errors import T6DError
+    from t6d.train import TrainConfig
+
+    root, split = tiny_bop_dataset
+    for name in ("camera.json", "models", split):
+        (tmp_path / name).symlink_to(root / name)
+    (tmp_path / "train_clutter").symlink_to(root / split)
+    one = BopPoseDataset(tmp_path, split, TINY_BOP_OBJ_IDS)
+    both = BopPoseDataset(tmp_path, TrainConfig(train_split="train_synt, train_clutter").train_splits, TINY_BOP_OBJ_IDS)
+    assert both.splits == ("train_synt", "train_clutter") and len(both) == 2 * len(one)
+    assert [it.rgb_path.resolve() for it in both.items] == [it.rgb_path.resolve() for it in one.items] * 2
+    assert [it.rgb_path.parts[-4] for it in both.items] == [split] * len(one) + ["train_clutter"] * len(one)
+    with pytest.raises(T6DError, match="split names separated by commas"):
+        TrainConfig(train_split="train_synt,").train_splits
+    with pytest.raises(DatasetError, match="one or the other"):
+        BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, input_size=(120, 160), zoom=ZoomConfig(),
+                       zoom_probability=0.5, model_bounds=_model_bounds(TINY_BOP_OBJ_IDS))
+    with pytest.raises(DatasetError, match="model_bounds must be"):
+        BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, model_bounds=np.zeros((2, 2, 3)))

@@ -139,3 +139,39 @@ def test_criterion_model_points_follow_the_class_labels_of_an_unsorted_object_li
         obj = library.by_id(obj_id)
         assert torch.allclose(run.criterion.points[label].double(), torch.from_numpy(obj.points), atol=1e-6), obj_id
         assert bool(run.criterion.symmetric[label]) == obj.symmetric
+
+
+def test_the_coordinate_task_trains_beside_the_network_and_leaves_its_checkpoint_as_it_was(tiny_bop_dataset, tmp_path):
+    """``weight_coords``: the dense coordinate loss is logged and weighted, accumulates over
+    micro-batches like the other terms, resumes exactly, and its head is not in model.safetensors."""
+    from safetensors import safe_open
+
+    root, _ = tiny_bop_dataset
+    big = tiny_train_config(root, iterations=2, micro_batch=4, augment=False, weight_coords=2.0)
+    train(big, tmp_path / "big", progress=False)
+    train(replace(big, micro_batch=1), tmp_path / "accumulated", progress=False)
+    a, b = read_losses(tmp_path / "big" / "losses.csv"), read_losses(tmp_path / "accumulated" / "losses.csv")
+    for ra, rb in zip(a, b):
+        assert ra["loss_coords"] > 0.05  # a fresh head is far from the coordinates
+        assert ra["loss_coords"] == pytest.approx(rb["loss_coords"], rel=1e-5)
+        assert ra["loss"] == pytest.approx(rb["loss"], rel=1e-5)
+    plain = tiny_train_config(root, iterations=2, micro_batch=4, augment=False)
+    train(plain, tmp_path / "plain", progress=False)
+    p = read_losses(tmp_path / "plain" / "losses.csv")[0]
+    assert "loss_coords" not in p
+    # the first step's loss is the plain one plus the weighted coordinate term
+    assert a[0]["loss"] == pytest.approx(p["loss"] + 2.0 * a[0]["loss_coords"], rel=1e-5)
+    keys = [set(safe_open(str(tmp_path / name / "model.safetensors"), "pt").keys()) for name in ("big", "plain")]
+    assert keys[0] == keys[1]
+
+    config = replace(big, iterations=4, checkpoint_every=2)
+    train(config, tmp_path / "straight", progress=False)
+    train(config, tmp_path / "resumed", progress=False, stop_at=2)
+    train(config, tmp_path / "resumed", progress=False, resume=True)
+    straight, resumed = (read_losses(tmp_path / name / "losses.csv") for name in ("straight", "resumed"))
+    assert [r["iteration"] for r in resumed] == [1, 2, 3, 4]
+    for ra, rb in zip(straight, resumed):
+        assert ra["loss_coords"] == pytest.approx(rb["loss_coords"], rel=1e-6, abs=1e-7)
+        assert ra["loss"] == pytest.approx(rb["loss"], rel=1e-6, abs=1e-7)
+    with pytest.raises(Exception, match="weight_coords must be >= 0"):
+        train(replace(big, weight_coords=-1.0), tmp_path / "bad", progress=False)

@@ -90,6 +90,11 @@ class T6DConfig:
         object.__setattr__(self, "camera_size", camera_size)
 
     @property
+    def feature_stride(self) -> int:
+        """Input pixels per cell of the feature map the decoder reads: 32, 16 with DC5."""
+        return 16 if self.dilation else 32
+
+    @property
     def camera_matrix(self) -> np.ndarray:
         """(3, 3) intrinsics [px] of the training images at their file size ``camera_image_size``
         (``camera_K``, else YCB-Video's)."""

@@ -71,6 +71,7 @@ class LossNormalizers:
 
     num_boxes: float
     ce_weight: float
+    num_images: float = 1.0  # images of the batch (per-image terms: the coordinate loss)
 
 
 class SetCriterion(nn.Module):
@@ -111,7 +112,7 @@ class SetCriterion(nn.Module):
         processes, the NLL a weighted mean over this batch's queries."""
         if normalizers is None:
             normalizers = LossNormalizers(self._num_boxes(targets, outputs.logits.device),
-                                          self.normalizers(targets, outputs.logits.shape[1]).ce_weight)
+                                          self.normalizers(targets, outputs.logits.shape[1]).ce_weight, len(targets))
         losses = self._layer_losses(outputs, targets, normalizers)
         for i, aux in enumerate(outputs.aux):
             losses.update({f"{k}_{i}": v for k, v in self._layer_losses(aux, targets, normalizers).items()})
@@ -125,7 +126,7 @@ class SetCriterion(nn.Module):
         """The same from the number of ground-truth objects of each image alone."""
         eos = self.empty_weight[-1].item()
         ce_weight = sum(m + eos * (num_queries - m) for m in (min(c, num_queries) for c in counts))
-        return LossNormalizers(float(max(sum(counts), 1)), float(ce_weight))
+        return LossNormalizers(float(max(sum(counts), 1)), float(ce_weight), float(max(len(counts), 1)))
 
     def weighted_total(self, losses: dict[str, Tensor]) -> Tensor:
         """Sum of every term times its weight (auxiliary terms weighted as their base term)."""

@@ -20,15 +20,19 @@ from t6d.models.t6d_direct import T6DOutput
 @dataclass
 class Target:
     """Ground truth of one image. labels [M] (class labels, 0-based); boxes [M, 4] cxcywh in
-    [0, 1]; rotation [M, 3, 3] R_cam_obj; translation [M, 3] t_cam_obj [m]."""
+    [0, 1]; rotation [M, 3, 3] R_cam_obj; translation [M, 3] t_cam_obj [m]; coords: None, or
+    the image's dense object coordinates [4, H/4, W/4] for the training-only coordinate loss
+    (``t6d.dataset.BopPoseDataset.object_coordinates``)."""
 
     labels: Tensor
     boxes: Tensor
     rotation: Tensor
     translation: Tensor
+    coords: Tensor | None = None
 
     def to(self, device) -> Target:
-        return Target(*(x.to(device) for x in (self.labels, self.boxes, self.rotation, self.translation)))
+        return Target(*(x.to(device) for x in (self.labels, self.boxes, self.rotation, self.translation)),
+                      None if self.coords is None else self.coords.to(device))
 
 
 class HungarianMatcher(nn.Module):

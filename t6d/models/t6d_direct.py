@@ -41,6 +41,9 @@ class T6DOutput:
     rotation: Tensor  # [B, N, 3, 3] egocentric R_cam_obj
     rotation_6d: Tensor  # [B, N, 6] the head's raw output (allocentric if so configured)
     aux: list[T6DOutput] = field(default_factory=list)
+    # the last layer's only: the projected feature map the decoder reads, [B, d, h, w] (the
+    # training-only coordinate head's input, t6d.models.coordinates)
+    memory: Tensor | None = None
 
 
 class MLP(nn.Module):
@@ -83,7 +86,8 @@ class T6DDirect(nn.Module):
         if mask is None:
             mask = torch.zeros(images.shape[0], *images.shape[-2:], dtype=torch.bool, device=images.device)
         features, feature_mask, pos = self.backbone(images, mask)
-        hs = self.transformer(self.input_proj(features), feature_mask, self.query_embed.weight, pos)[0]
+        memory = self.input_proj(features)
+        hs = self.transformer(memory, feature_mask, self.query_embed.weight, pos)[0]
         # hs: [L_dec, B, N, d]
         logits = self.class_embed(hs)
         boxes = self.bbox_embed(hs).sigmoid()
@@ -95,6 +99,7 @@ class T6DDirect(nn.Module):
         layers = [T6DOutput(*(x[i] for x in (logits, boxes, translation, rotation, rotation_6d)))
                   for i in range(hs.shape[0])]
         out = layers[-1]
+        out.memory = memory
         if self.config.aux_loss:
             out.aux = layers[:-1]
         return out
