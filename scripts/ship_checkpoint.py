@@ -32,6 +32,7 @@ from t6d.dataset import BopPoseDataset
 from t6d.evaluate import evaluate_model, ground_truth, predict_dataset, recall_score_threshold, summarise
 from t6d.pose_table import table_to_markdown
 from t6d.shipped import SHIPPED_NAME, WEIGHTS_DIR
+from t6d.train import TrainConfig
 from t6d.zoom import ZoomConfig
 
 METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d")
@@ -55,6 +56,8 @@ def main() -> None:
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--zoom", action="store_true",
                    help="also score the zoom-in pass (t6d+zoom) of this model and of --compare on the same images")
+    p.add_argument("--clutter", help="a second held-out BOP dataset root (its --split), e.g. clutter scenes: scored as "
+                                      "its own tables for this model, --compare and the mean-pose baseline")
     p.add_argument("--card", default="{}", help="JSON object merged into the card (commands, seeds, times)")
     args = p.parse_args()
     torch.set_num_threads(args.threads)
@@ -90,7 +93,8 @@ def main() -> None:
         target = WEIGHTS_DIR / f"{args.name}.safetensors"
         target.write_bytes(half_path.read_bytes())
 
-    train_set = BopPoseDataset(data, train_config["train_split"], obj_ids, train_config["min_visib_fract"])
+    train_set = BopPoseDataset(data, TrainConfig.from_dict(train_config).train_splits, obj_ids,
+                               train_config["min_visib_fract"])
     baseline = MeanPoseBaseline.fit(ground_truth(train_set))
     gts = ground_truth(test)
     _, base_rows = summarise(gts, baseline.estimates(gts), points, diameters)
@@ -102,17 +106,33 @@ def main() -> None:
         print(f"\nfp16 weights with the zoom-in pass (t6d+zoom), same images, {1000 * res_z.seconds_per_image:.0f} ms/image:\n"
               + table_to_markdown(res_z.rows))
         tables["fp16_zoom"], times["fp16_zoom"] = _rows(res_z.rows), res_z.seconds_per_image
-    if args.compare:
-        other = load_model(args.compare).eval()
+    other = load_model(args.compare).eval() if args.compare else None
+    if other is not None:
         other_test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(other.config.input_size))
         for key, zoom in [("compare", None)] + ([("compare_zoom", ZoomConfig())] if args.zoom else []):
             res_o = evaluate_model(other, other_test, points, diameters, thr, zoom=zoom)
             print(f"\n{args.compare}{' with the zoom-in pass' if zoom else ''}, same images:\n" + table_to_markdown(res_o.rows))
             tables[key] = _rows(res_o.rows)
+    held_out = {"data": str(data), "split": args.split, "images": len(test), "score_threshold": thr}
+    if args.clutter:
+        clutter_models = ObjectLibrary.load(args.clutter)
+        c_points = {o.obj_id: o.points for o in clutter_models}
+        c_diameters = {o.obj_id: o.diameter for o in clutter_models}
+        for key, model in (("clutter_fp16", fp16), ("clutter_compare", other)):
+            if model is None:
+                continue
+            c_test = BopPoseDataset(args.clutter, args.split, obj_ids, 0.0, tuple(model.config.input_size))
+            res_c = evaluate_model(model, c_test, c_points, c_diameters, thr)
+            print(f"\n{key}, {len(c_test)} images of {args.clutter}:\n" + table_to_markdown(res_c.rows))
+            tables[key] = _rows(res_c.rows)
+        c_gts = ground_truth(c_test)
+        _, c_base = summarise(c_gts, baseline.estimates(c_gts), c_points, c_diameters)
+        tables["clutter_baseline"] = _rows(c_base)
+        held_out["clutter"] = {"data": str(args.clutter), "split": args.split, "images": len(c_test)}
     card = {
         "name": args.name, "objects": {str(i): models.by_id(i).name for i in obj_ids},
         "input_size": list(fp32.config.input_size), "weights_dtype": "float16", "size_mb": round(size_mb, 2),
-        "held_out": {"data": str(data), "split": args.split, "images": len(test), "score_threshold": thr},
+        "held_out": held_out,
         "score_threshold": bench_thr, "score_threshold_rule": f"keeps the right class for {100 * RECALL:.0f} % of held-out objects",
         "seconds_per_image": res32.seconds_per_image, "seconds_per_image_by_table": times, "tables": tables, "train_config": train_config,
         **json.loads(args.card),
