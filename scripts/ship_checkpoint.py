@@ -5,7 +5,9 @@
    detections) and, optionally, a previous model (e.g. the cpu3 run), all on the same images.
 2. Writes the weights in float16 (half the size; the package limit is 25 MB), reloads them and
    scores them again: the fp16 / fp32 difference of every metric, per object, is printed (the
-   baseline of this comparison is the fp32 model). Refuses to ship when one moves > 0.5 points.
+   baseline of this comparison is the fp32 model). Refuses to ship when an AUC moves > 0.5 points,
+   or the 0.1d accuracy of an object by more than one of its instances (a pose whose error lies
+   within fp16's rounding of the threshold flips either way: 100 / N points).
 3. Writes ``t6d/weights/<name>.safetensors`` and the card data ``<name>.json`` (objects, how the
    data and the model were made, the measured table, and ``score_threshold``: the class
    probability that keeps a detection of the right class for 90 % of the held-out objects, which
@@ -83,10 +85,14 @@ def main() -> None:
         fp16 = load_model(half_path).eval()
         res16 = evaluate_model(fp16, test, points, diameters, thr)
         a, b = _rows(res32.rows), _rows(res16.rows)
-        worst = max(abs(b[k][m] - a[k][m]) for k in a for m in METRICS)
-        print(f"\nfp16 weights: {size_mb:.1f} MB; largest metric change vs fp32 (baseline): {worst:.2f} points")
-        if worst > 0.5:
-            raise SystemExit("fp16 changes a metric by more than 0.5 points: not shipped")
+        worst = max(abs(b[k][m] - a[k][m]) for k in a for m in METRICS[:2])
+        flips = {r.name: abs(b[r.name]["acc_add_s_01d"] - a[r.name]["acc_add_s_01d"]) * r.n_instances / 100
+                 for r in res32.rows if r.obj_id is not None}
+        print(f"\nfp16 weights: {size_mb:.1f} MB; largest AUC change vs fp32 (baseline): {worst:.2f} points; "
+              f"0.1d accuracy: {max(flips.values()):.0f} instance(s) of an object changed side")
+        if worst > 0.5 or max(flips.values()) > 1 + 1e-6:
+            raise SystemExit("fp16 changes an AUC by more than 0.5 points or an object's 0.1d accuracy by more than "
+                             "one instance: not shipped")
         if size_mb > 25:
             raise SystemExit(f"{size_mb:.1f} MB > 25 MB: not shipped")
         WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)

@@ -267,7 +267,6 @@ class BopPoseDataset(Dataset):
         return (crop.image(image), np.asarray(labels, dtype=np.int64), np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
                 np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3))
 
-
     def coordinate_size(self) -> tuple[int, int]:
         """(H, W) of the dense object coordinates: a quarter of the network's input."""
         h, w = self.input_size or self.image_size
