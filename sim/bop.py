@@ -79,6 +79,15 @@ def _imread(path: Path, flags: int) -> np.ndarray:
     return image
 
 
+def read_depth(path: Path, depth_scale: float) -> np.ndarray:
+    """A BOP depth PNG -> (H, W) float32 depth [m] (0 = no measurement); ``depth_scale`` is
+    scene_camera.json's: PNG units x depth_scale = mm."""
+    import cv2
+
+    units = _imread(Path(path), cv2.IMREAD_ANYDEPTH)
+    return mm_to_m(units.astype(np.float64) * depth_scale).astype(np.float32)  # units -> [mm] -> [m]
+
+
 # -- writer ----------------------------------------------------------------------------------
 def write_camera_json(root: Path, intr: Intrinsics, depth_scale: float = DEPTH_SCALE_MM) -> None:
     """``DIR/camera.json``: fx, fy, cx, cy [px], width, height [px], depth_scale [mm/unit]."""
@@ -234,10 +243,7 @@ class BopImage:
 
     def depth(self) -> np.ndarray:
         """(H, W) float32 depth [m] (0 = no measurement)."""
-        import cv2
-
-        units = _imread(self.depth_path, cv2.IMREAD_ANYDEPTH)
-        return mm_to_m(units.astype(np.float64) * self.depth_scale).astype(np.float32)  # units -> [mm] -> [m]
+        return read_depth(self.depth_path, self.depth_scale)
 
 
 class BopDataset:

@@ -23,8 +23,7 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import Dataset
 
-from sim.bop import BopDataset, bbox_xywh_to_xyxy
-from sim.units import mm_to_m
+from sim.bop import BopDataset, bbox_xywh_to_xyxy, read_depth
 from t6d.errors import T6DError
 from t6d.models.matcher import Target
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
@@ -287,19 +286,13 @@ class BopPoseDataset(Dataset):
         out = np.zeros((4, h, w), dtype=np.float32)
         if not len(item.labels):
             return out
-        units = cv2.imread(str(item.depth_path), cv2.IMREAD_ANYDEPTH)
-        if units is None:
-            raise DatasetError(f"{item.depth_path}: cannot read depth image")
-        if units.shape != self.image_size:
-            raise DatasetError(f"{item.depth_path}: depth is {units.shape[1]}x{units.shape[0]}, camera.json says "
+        depth = read_depth(item.depth_path, item.depth_scale).astype(np.float64)
+        if depth.shape != self.image_size:
+            raise DatasetError(f"{item.depth_path}: depth is {depth.shape[1]}x{depth.shape[0]}, camera.json says "
                                f"{self.image_size[1]}x{self.image_size[0]}")
-        depth = mm_to_m(units.astype(np.float64) * item.depth_scale)
         K_inv = np.linalg.inv(item.K)
         for label, R, t, path in zip(item.labels, item.R, item.t, item.mask_paths):
-            mask = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-            if mask is None:
-                raise DatasetError(f"{path}: cannot read mask")
-            v, u = np.nonzero((mask > 127) & (depth > 0))
+            v, u = np.nonzero(self._visible(path) & (depth > 0))
             if not len(u):
                 continue
             X_cam = (np.stack([u, v, np.ones_like(u)], axis=1) @ K_inv.T) * depth[v, u][:, None]
@@ -315,19 +308,23 @@ class BopPoseDataset(Dataset):
             out[3, covered] = 1.0
         return out
 
+    def _visible(self, path: Path) -> np.ndarray:
+        """A BOP ``mask_visib`` PNG -> (H, W) bool, checked against the images' size."""
+        mask = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        if mask is None:
+            raise DatasetError(f"{path}: cannot read mask")
+        if mask.shape != self.image_size:
+            raise DatasetError(f"{path}: mask is {mask.shape[1]}x{mask.shape[0]}, the image "
+                               f"{self.image_size[1]}x{self.image_size[0]}")
+        return mask > 127
+
     def label_map(self, index: int) -> torch.Tensor:
         """[H, W] int64 class map of item ``index`` at the network's input size: 0 = background,
         1 + label where an object is visible (from the BOP ``mask_visib`` files)."""
         item = self.items[index]
         out = np.zeros(self.image_size, dtype=np.int64)
         for label, path in zip(item.labels, item.mask_paths):
-            mask = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-            if mask is None:
-                raise DatasetError(f"{path}: cannot read mask")
-            if mask.shape != self.image_size:
-                raise DatasetError(f"{path}: mask is {mask.shape[1]}x{mask.shape[0]}, the image "
-                                   f"{self.image_size[1]}x{self.image_size[0]}")
-            out[mask > 127] = int(label) + 1
+            out[self._visible(path)] = int(label) + 1
         if self.input_size and self.input_size != self.image_size:
             out = cv2.resize(out.astype(np.uint8), self.input_size[::-1], interpolation=cv2.INTER_NEAREST).astype(np.int64)
         return torch.from_numpy(out)

@@ -128,8 +128,8 @@ def test_dense_object_coordinates_lift_each_cell_back_onto_its_pixels(tiny_bop_d
         assert torch.equal(ds[index][1].coords, torch.from_numpy(coords))
         v, u = np.nonzero(coords[3])
         cells += len(u)
+        mask = ds.label_map(index).numpy()  # which object each pixel shows
         for k, label in enumerate(item.labels):
-            mask = ds.label_map(index).numpy()  # which object each pixel shows
             lo, hi = bounds[label]
             X = coords[:3, v, u].T * (hi - lo) + lo
             mine = [np.mean(mask[4 * y:4 * y + 4, 4 * x:4 * x + 4] == label + 1) > 0.5 for y, x in zip(v, u)]
