@@ -120,19 +120,16 @@ def main() -> None:
             print(f"\n{args.compare}{' with the zoom-in pass' if zoom else ''}, same images:\n" + table_to_markdown(res_o.rows))
             tables[key] = _rows(res_o.rows)
     held_out = {"data": str(data), "split": args.split, "images": len(test), "score_threshold": thr}
-    if args.clutter:
-        clutter_models = ObjectLibrary.load(args.clutter)
-        c_points = {o.obj_id: o.points for o in clutter_models}
-        c_diameters = {o.obj_id: o.diameter for o in clutter_models}
+    if args.clutter:  # scored with the training data's models of the same objects
         for key, model in (("clutter_fp16", fp16), ("clutter_compare", other)):
             if model is None:
                 continue
             c_test = BopPoseDataset(args.clutter, args.split, obj_ids, 0.0, tuple(model.config.input_size))
-            res_c = evaluate_model(model, c_test, c_points, c_diameters, thr)
+            res_c = evaluate_model(model, c_test, points, diameters, thr)
             print(f"\n{key}, {len(c_test)} images of {args.clutter}:\n" + table_to_markdown(res_c.rows))
             tables[key] = _rows(res_c.rows)
         c_gts = ground_truth(c_test)
-        _, c_base = summarise(c_gts, baseline.estimates(c_gts), c_points, c_diameters)
+        _, c_base = summarise(c_gts, baseline.estimates(c_gts), points, diameters)
         tables["clutter_baseline"] = _rows(c_base)
         held_out["clutter"] = {"data": str(args.clutter), "split": args.split, "images": len(c_test)}
     card = {
