@@ -236,6 +236,11 @@ def run(args: argparse.Namespace) -> int:
                     score_threshold = shipped_score_threshold()
                 print(f"t6d: the shipped checkpoint {checkpoint}, score threshold {score_threshold:g}"
                       + (" (its card's)" if args.score_threshold is None else ""))
+            if any(p.zoom for p in parsed):  # refused before any episode, as the estimator would
+                from t6d.checkpoint import read_config
+                from t6d.estimators.network import zoom_crops_for
+
+                zoom_crops_for(read_config(checkpoint))
         # The oracle is the reference every other estimator is read against: always on the same seeds.
         estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
                                      score_threshold=score_threshold, names=tuple(names),

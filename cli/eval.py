@@ -43,7 +43,6 @@ def run(args: argparse.Namespace) -> int:
     from t6d.evaluate import evaluate_model
     from t6d.metrics import symmetric_obj_ids
     from t6d.pose_table import save_bop_results, table_to_csv, table_to_markdown
-    from t6d.zoom import ZoomConfig
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -60,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
         points = {o.obj_id: o.points for o in library}
         diameters = {o.obj_id: o.diameter for o in library}
         result = evaluate_model(model, dataset, points, diameters, args.score_threshold,
-                                symmetric_ids=symmetric_obj_ids(args.symmetry), zoom=ZoomConfig() if args.zoom else None)
+                                symmetric_ids=symmetric_obj_ids(args.symmetry), zoom=args.zoom)
     except (T6DError, SimError, ValueError, KeyError) as e:
         print(f"t6d eval: {e}", file=sys.stderr)
         return 2

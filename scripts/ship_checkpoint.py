@@ -35,7 +35,6 @@ from t6d.evaluate import evaluate_model, ground_truth, predict_dataset, recall_s
 from t6d.pose_table import table_to_markdown
 from t6d.shipped import SHIPPED_NAME, WEIGHTS_DIR
 from t6d.train import TrainConfig
-from t6d.zoom import ZoomConfig
 
 METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d")
 # The benchmark's default threshold for the shipped model keeps a detection of the right class for
@@ -57,7 +56,8 @@ def main() -> None:
     p.add_argument("--name", default=SHIPPED_NAME)
     p.add_argument("--threads", type=int, default=2)
     p.add_argument("--zoom", action="store_true",
-                   help="also score the zoom-in pass (t6d+zoom) of this model and of --compare on the same images")
+                   help="also score the zoom-in pass (t6d+zoom) of this model, and of --compare when it was trained on crops, "
+                        "on the same images (the model must have been trained on crops)")
     p.add_argument("--clutter", help="a second held-out BOP dataset root (its --split), e.g. clutter scenes: scored as "
                                       "its own tables for this model, --compare and the mean-pose baseline")
     p.add_argument("--card", default="{}", help="JSON object merged into the card (commands, seeds, times)")
@@ -108,14 +108,16 @@ def main() -> None:
     tables = {"fp32": a, "fp16": b, "baseline": _rows(base_rows)}
     times = {"fp32": res32.seconds_per_image}
     if args.zoom:
-        res_z = evaluate_model(fp16, test, points, diameters, thr, zoom=ZoomConfig())
+        res_z = evaluate_model(fp16, test, points, diameters, thr, zoom=True)
         print(f"\nfp16 weights with the zoom-in pass (t6d+zoom), same images, {1000 * res_z.seconds_per_image:.0f} ms/image:\n"
               + table_to_markdown(res_z.rows))
         tables["fp16_zoom"], times["fp16_zoom"] = _rows(res_z.rows), res_z.seconds_per_image
     other = load_model(args.compare).eval() if args.compare else None
     if other is not None:
         other_test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(other.config.input_size))
-        for key, zoom in [("compare", None)] + ([("compare_zoom", ZoomConfig())] if args.zoom else []):
+        # the zoom-in pass of --compare too, when it was trained on crops (T6DEstimator refuses it otherwise)
+        zoomed = args.zoom and bool(other.config.zoom_crops)
+        for key, zoom in [("compare", False)] + ([("compare_zoom", True)] if zoomed else []):
             res_o = evaluate_model(other, other_test, points, diameters, thr, zoom=zoom)
             print(f"\n{args.compare}{' with the zoom-in pass' if zoom else ''}, same images:\n" + table_to_markdown(res_o.rows))
             tables[key] = _rows(res_o.rows)

@@ -109,10 +109,11 @@ def recall_score_threshold(gts: list[GtPose], estimates: Iterable[PoseEstimate],
 
 def evaluate_model(model: T6DDirect, dataset: BopPoseDataset, model_points: dict[int, np.ndarray],
                    diameters: dict[int, float], score_threshold: float = 0.1, batch_size: int = 1,
-                   symmetric_ids=POSECNN_SYMMETRIC_OBJ_IDS, zoom: ZoomConfig | None = None) -> EvalResult:
-    """``zoom``: with the zoom-in pass, through the estimator (:class:`T6DEstimator`, the
-    benchmark's path, one image at a time at its file size; ``batch_size`` unused)."""
-    if zoom is not None:
+                   symmetric_ids=POSECNN_SYMMETRIC_OBJ_IDS, zoom: ZoomConfig | bool | None = None) -> EvalResult:
+    """``zoom``: with the zoom-in pass (True: the crops the model was trained on), through the
+    estimator (:class:`T6DEstimator`, the benchmark's path, one image at a time at its file size;
+    ``batch_size`` unused)."""
+    if zoom:
         from t6d.estimators.network import T6DEstimator
 
         estimator = T6DEstimator(model, device=str(next(model.parameters()).device), score_threshold=score_threshold,

@@ -253,13 +253,16 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
         raise T6DError(f"weight_coords must be >= 0, found {config.weight_coords}")
     # each class's model-frame bounding box, which normalises its dense coordinates
     bounds = np.stack([library.by_id(i).mesh.bounds for i in obj_ids]) if config.weight_coords else None
+    zoom = ZoomConfig(**config.zoom) if config.zoom_probability else None
     train_set = BopPoseDataset(config.data, config.train_splits, obj_ids, config.min_visib_fract, input_size,
-                               augment, seed=config.seed, zoom=ZoomConfig(**config.zoom) if config.zoom_probability else None,
+                               augment, seed=config.seed, zoom=zoom,
                                zoom_probability=config.zoom_probability, model_bounds=bounds)
     if not model_config.camera_K:  # the camera the model learns (t6d.camera_transfer)
         K = train_set.items[0].K
         model_config = dataclasses.replace(model_config, camera_K=(K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
                                            camera_size=tuple(train_set.image_size))
+    # what the zoom-in pass may ask of the model: the crops of this run, or none (t6d.models.config)
+    model_config = dataclasses.replace(model_config, zoom_crops=dataclasses.asdict(zoom) if zoom else {})
     val_set = None
     if config.val_split:
         val_set = BopPoseDataset(config.data, config.val_split, obj_ids, 0.0, input_size)

@@ -51,10 +51,12 @@ def random_target(n_objects: int, num_classes: int, seed: int) -> Target:
 
 class FakeNetwork:
     """A stand-in for ``T6DDirect`` behind ``T6DEstimator``: a config with a 120 x 160 input and
-    one class (BOP id 4), and ``predict`` answering ``answer(images)`` (a list per image)."""
+    one class (BOP id 4), trained on ``zoom_crops`` (``t6d.zoom.ZoomConfig`` fields), and
+    ``predict`` answering ``answer(images)`` (a list per image)."""
 
-    def __init__(self, answer):
-        self.config = T6DConfig(num_classes=1, obj_ids=(4,), input_size=(120, 160), backbone="resnet18")
+    def __init__(self, answer, zoom_crops: dict | None = None):
+        self.config = T6DConfig(num_classes=1, obj_ids=(4,), input_size=(120, 160), backbone="resnet18",
+                                zoom_crops={} if zoom_crops is None else zoom_crops)
         self.answer = answer
 
     def to(self, device):

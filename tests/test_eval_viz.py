@@ -1,5 +1,6 @@
 """``t6d eval`` and ``t6d viz`` on a tiny trained model and dataset."""
 
+import dataclasses
 import json
 
 import cv2
@@ -12,6 +13,7 @@ from t6d.checkpoint import save_model
 from cli.main import main
 from t6d.models import build_model
 from t6d.pose_table import load_bop_results
+from t6d.zoom import ZoomConfig
 
 from conftest import TINY_BOP_OBJ_IDS
 from model_helpers import tiny_config
@@ -47,7 +49,8 @@ def test_eval_zoom_runs_the_estimators_zoom_pass_on_each_full_size_image(tiny_bo
 
     root, split = tiny_bop_dataset
     torch.manual_seed(1)
-    model = build_model(tiny_config(obj_ids=TINY_BOP_OBJ_IDS, input_size=(96, 128)))
+    model = build_model(tiny_config(obj_ids=TINY_BOP_OBJ_IDS, input_size=(96, 128),
+                                    zoom_crops=dataclasses.asdict(ZoomConfig())))
     checkpoint = save_model(model, tmp_path / "model.safetensors")
     rows = {}
     for name, flags in (("zoom", ["--zoom"]), ("one", [])):
@@ -65,6 +68,19 @@ def test_eval_zoom_runs_the_estimators_zoom_pass_on_each_full_size_image(tiny_bo
         assert (z.obj_id, z.score) == (d.obj_id, pytest.approx(d.score, abs=1e-6)) and o.obj_id == d.obj_id
         np.testing.assert_allclose(z.T_cam_obj.t, d.T_cam_obj.t, atol=1e-4)
     assert max(np.abs(z.T_cam_obj.t - o.T_cam_obj.t).max() for z, o in zip(zoomed, one)) > 1e-3
+
+
+def test_eval_zoom_refuses_a_checkpoint_never_trained_on_crops(tiny_bop_dataset, tmp_path, capsys):
+    """A checkpoint saved without zoom crops (its config's ``zoom_crops`` empty, as ``t6d train``
+    writes it with ``zoom_probability`` 0) gets one line from ``t6d eval --zoom`` and no output."""
+    root, split = tiny_bop_dataset
+    checkpoint = save_model(build_model(tiny_config(obj_ids=TINY_BOP_OBJ_IDS, input_size=(96, 128))),
+                            tmp_path / "model.safetensors")
+    assert main(["eval", "--checkpoint", str(checkpoint), "--data", str(root), "--split", split, "--zoom",
+                 "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("t6d eval: the zoom-in pass (t6d+zoom) needs a model trained on zoom crops")
+    assert not (tmp_path / "out").exists()
 
 
 def test_eval_zoom_needs_a_model_with_an_input_size(tiny_bop_dataset, tiny_checkpoint, capsys):

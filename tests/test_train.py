@@ -175,3 +175,23 @@ def test_the_coordinate_task_trains_beside_the_network_and_leaves_its_checkpoint
         assert ra["loss"] == pytest.approx(rb["loss"], rel=1e-6, abs=1e-7)
     with pytest.raises(Exception, match="weight_coords must be >= 0"):
         train(replace(big, weight_coords=-1.0), tmp_path / "bad", progress=False)
+
+
+def test_a_checkpoint_records_the_zoom_crops_it_was_trained_on_and_no_crops_without_them(tiny_bop_dataset, tmp_path):
+    """``t6d.train`` writes the run's crops (``zoom_probability`` > 0) into the model's config,
+    which ``t6d+zoom`` then crops as; a run without crops writes none, even from a config that
+    claims some (a continuation without crops drifts from them)."""
+    from dataclasses import asdict
+
+    from t6d.checkpoint import read_config
+    from t6d.zoom import ZoomConfig
+
+    root, _ = tiny_bop_dataset
+    model = dict(TINY_MODEL, input_size=[96, 128])
+    zoomed = tiny_train_config(root, iterations=1, micro_batch=4, model=model, zoom_probability=0.5,
+                               zoom={"share": 0.5})
+    train(zoomed, tmp_path / "zoomed", progress=False)
+    assert read_config(tmp_path / "zoomed" / "model.safetensors").zoom_crops == asdict(ZoomConfig(share=0.5))
+    plain = replace(zoomed, zoom_probability=0.0, model=dict(model, zoom_crops=asdict(ZoomConfig())))
+    train(plain, tmp_path / "plain", progress=False)
+    assert read_config(tmp_path / "plain" / "model.safetensors").zoom_crops == {}

@@ -1,5 +1,7 @@
 """The zoom-in pass's virtual camera (t6d.zoom): crops, their intrinsics, and poses through them."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -105,9 +107,9 @@ def test_zoomed_training_items_are_crops_whose_targets_the_network_answers_in_it
     assert checked >= 3
 
 
-def _fake_network(crop_pose):
-    """A stand-in network: the first pass finds one object; on a crop it answers ``crop_pose``
-    (or nothing)."""
+def _fake_network(crop_pose, zoom_crops: dict | None = None):
+    """A stand-in network trained on ``zoom_crops`` (default: ``ZoomConfig()``'s): the first pass
+    finds one object; on a crop it answers ``crop_pose`` (or nothing)."""
     from model_helpers import FakeNetwork
     from t6d.detection import Detection
 
@@ -118,7 +120,7 @@ def _fake_network(crop_pose):
         return [[Detection(4, 0.7, crop_pose, np.zeros(4))] if crop_pose is not None else []
                 for _ in range(images.shape[0])]
 
-    return FakeNetwork(answer)
+    return FakeNetwork(answer, dataclasses.asdict(ZoomConfig()) if zoom_crops is None else zoom_crops)
 
 
 def test_the_zoom_pass_takes_each_pose_from_its_crop_in_the_crops_camera():
@@ -136,6 +138,33 @@ def test_the_zoom_pass_takes_each_pose_from_its_crop_in_the_crops_camera():
     assert np.allclose(d.t, [0.0, 0.0, 0.8])  # nothing in the crop: the first pass's pose
 
 
+def test_the_zoom_pass_makes_the_crops_the_model_was_trained_on_and_refuses_a_model_never_trained_on_any():
+    """``zoom=True`` crops as the checkpoint's ``zoom_crops`` record (here share 0.4, not the
+    default 0.6); an explicit ``ZoomConfig`` is used as given; a model trained without crops (the
+    record empty) is refused with one line, as ``t6d+zoom`` in the benchmark."""
+    from t6d.errors import T6DError
+    from t6d.estimators import T6DEstimator, make_estimator
+
+    rgb = np.zeros((480, 640, 3), np.uint8)
+    box = np.array([300.0, 220.0, 340.0, 260.0])
+    P = Pose(Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_matrix(), [0.01, -0.02, 0.5])
+    K_net = scaled_intrinsics(K, (480, 640), NET)
+    trained = dataclasses.asdict(ZoomConfig(share=0.4))
+    for zoom, share in ((True, 0.4), (ZoomConfig(share=0.8), 0.8)):
+        est = T6DEstimator(_fake_network(P, trained), zoom=zoom, num_threads=None)
+        assert est.zoom.share == share
+        (d,) = est.estimate(rgb, None, K)
+        expected = transfer_pose(P, K_net, crop_around(box, K, NET, ZoomConfig(share=share)).K)
+        assert np.allclose(d.T_cam_obj.as_matrix(), expected.as_matrix())
+    assert np.isclose(crop_around(box, K, NET, ZoomConfig(share=0.4)).A[0, 0], 0.4 * 120 / 40)
+    for zoom in (True, ZoomConfig()):
+        with pytest.raises(T6DError, match=r"needs a model trained on zoom crops .*: use t6d$"):
+            T6DEstimator(_fake_network(P, {}), zoom=zoom, num_threads=None)
+    with pytest.raises(T6DError, match="needs a model trained on zoom crops"):
+        make_estimator("t6d+zoom", model=_fake_network(P, {}), num_threads=None)
+    assert T6DEstimator(_fake_network(P, {}), zoom=False, num_threads=None).zoom is None
+
+
 def test_t6d_plus_zoom_is_a_name_of_the_grammar_and_a_label_of_the_benchmark():
     from benchmark.grid import estimator_specs
     from t6d.estimators import parse_estimator_name
@@ -147,3 +176,25 @@ def test_t6d_plus_zoom_is_a_name_of_the_grammar_and_a_label_of_the_benchmark():
     specs = estimator_specs((), checkpoint="c.safetensors", names=("t6d", "t6d+zoom", "t6d+zoom+depth"))
     assert [s.label for s in specs] == ["oracle", "t6d", "t6d+zoom", "t6d+zoom+depth"]
     assert specs[2].name == "t6d+zoom" and specs[3].name == "t6d+zoom+depth"
+
+
+def test_bench_refuses_t6d_plus_zoom_with_a_checkpoint_never_trained_on_crops_before_any_episode(tmp_path, capsys):
+    """``t6d bench --estimator oracle,t6d+zoom`` with such a checkpoint: one line, exit 2, and no
+    records (the refusal used to come from the worker, after the oracle's episodes were written)."""
+    import torch
+
+    from cli.main import main
+    from t6d.checkpoint import save_model
+    from t6d.models import build_model
+    from model_helpers import tiny_config
+
+    torch.manual_seed(0)
+    checkpoint = save_model(build_model(tiny_config(num_classes=1, obj_ids=(4,), input_size=(120, 160))),
+                            tmp_path / "tiny.safetensors")
+    out = tmp_path / "bench"
+    assert main(["bench", "--estimator", "oracle,t6d+zoom", "--objects", "4", "--seeds", "1", "--workers", "1",
+                 "--no-progress", "--checkpoint", str(checkpoint), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["t6d bench: the zoom-in pass (t6d+zoom) needs a model trained on zoom crops (t6d train with "
+                   "zoom_probability > 0); this one was not (its config's zoom_crops is empty): use t6d"]
+    assert not (out / "records.jsonl").exists()

@@ -4,13 +4,35 @@ every object's class, box and pose ``T_cam_obj`` in the OpenCV camera frame, met
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from t6d.camera_transfer import scaled_intrinsics, transfer_pose, transfer_to_frame
 from t6d.detection import Detection
+from t6d.errors import T6DError
 from t6d.estimators.base import Estimator, check_inputs
 from t6d.zoom import ZoomConfig, crop_around
+
+if TYPE_CHECKING:
+    from t6d.models import T6DConfig
+
+
+def zoom_crops_for(config: T6DConfig, zoom: ZoomConfig | bool = True) -> ZoomConfig:
+    """The crops of the zoom-in pass of a model of ``config`` (``T6DConfig``): ``zoom`` itself, or
+    (True) those the model was trained on (``config.zoom_crops``). ``T6DError`` for a model with
+    no ``input_size`` or never trained on crops: it answers a crop with no pose."""
+    if not config.input_size:
+        raise T6DError("the zoom-in pass needs a model with an input_size (its crops are made at it)")
+    if not config.zoom_crops:
+        raise T6DError("the zoom-in pass (t6d+zoom) needs a model trained on zoom crops (t6d train with "
+                       "zoom_probability > 0); this one was not (its config's zoom_crops is empty): use t6d")
+    if zoom is not True:
+        return zoom
+    try:
+        return ZoomConfig(**config.zoom_crops)
+    except (TypeError, ValueError) as e:
+        raise T6DError(f"the model's zoom_crops {config.zoom_crops} are not a t6d.zoom.ZoomConfig ({e})") from e
 
 
 class T6DEstimator(Estimator):
@@ -22,11 +44,13 @@ class T6DEstimator(Estimator):
         score_threshold: detections below this class probability are dropped.
         num_threads: torch intra-op threads (keep it low when a renderer shares the CPU);
             None leaves torch's setting alone.
-        zoom: the zoom-in pass (``t6d.zoom``; True = its default ``ZoomConfig``): the network run
-            a second time, in one batch, on a crop around each detection resampled to its input
-            (the object spanning ``zoom.share`` of it), each crop's pose taken in the crop's
-            virtual camera and mapped back to the image's (``t6d.camera_transfer``); the score
-            and box stay the first pass's. Needs a model with an ``input_size``.
+        zoom: the zoom-in pass (``t6d.zoom``; True = the crops the model was trained on, its
+            config's ``zoom_crops``; a ``ZoomConfig`` = other crops): the network run a second
+            time, in one batch, on a crop around each detection resampled to its input (the
+            object spanning ``zoom.share`` of it), each crop's pose taken in the crop's virtual
+            camera and mapped back to the image's (``t6d.camera_transfer``); the score and box
+            stay the first pass's. Needs a model with an ``input_size`` that was trained on crops
+            (a ``T6DError`` otherwise: a network that never saw a crop answers it with no pose).
     """
 
     def __init__(self, model, device: str = "cpu", score_threshold: float = 0.5,
@@ -42,9 +66,7 @@ class T6DEstimator(Estimator):
         self.model = model.to(device).eval()
         self.device = device
         self.score_threshold = float(score_threshold)
-        self.zoom = ZoomConfig() if zoom is True else (zoom or None)
-        if self.zoom is not None and not self.model.config.input_size:
-            raise ValueError("the zoom-in pass needs a model with an input_size (its crops are made at it)")
+        self.zoom = zoom_crops_for(self.model.config, zoom) if zoom else None
 
     def estimate(self, rgb, depth, K) -> list[Detection]:
         """Detections of the network; for an image of another camera than its training one

@@ -53,6 +53,10 @@ class T6DConfig:
     # (t6d.camera_transfer.transfer_to_frame), the two compared at the network's input.
     camera_K: tuple[float, ...] = ()
     camera_size: tuple[int, ...] = ()
+    # The zoom-in crops the network was trained on (t6d.zoom.ZoomConfig's fields; set by t6d.train:
+    # {} when its last run trained with zoom_probability 0). A model that never saw a crop answers
+    # a crop with no pose, so the zoom-in pass (t6d+zoom) refuses it and makes its crops as trained.
+    zoom_crops: dict[str, float] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)  # free-form notes; not compared on load
 
     def __post_init__(self) -> None:
@@ -88,6 +92,8 @@ class T6DConfig:
         if bool(camera) != bool(camera_size):
             raise ValueError("camera_K and camera_size go together: both () or both set")
         object.__setattr__(self, "camera_size", camera_size)
+        if not isinstance(self.zoom_crops, dict) or not all(isinstance(v, (int, float)) for v in self.zoom_crops.values()):
+            raise ValueError(f"zoom_crops must be a dict of numbers (t6d.zoom.ZoomConfig's fields), found {self.zoom_crops!r}")
 
     @property
     def feature_stride(self) -> int:
