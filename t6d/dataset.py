@@ -209,21 +209,37 @@ class BopPoseDataset(Dataset):
         training sampler does, so that a batch does not depend on loader workers or resumes)."""
         index, epoch = key if isinstance(key, tuple) else (key, self.epoch)
         item = self.items[index]
+        image, rng = self._augmented(index, epoch)
+        labels, boxes, R, t = item.labels, item.boxes, item.R, item.t
+        if self.zoom_probability and len(labels) and rng.random() < self.zoom_probability:
+            image, labels, boxes, R, t = self._zoomed(item, image, rng)
+        coords = torch.from_numpy(self.object_coordinates(index)) if self.model_bounds is not None else None
+        target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t),
+                        coords)
+        return self._network_input(image), target, (item.scene_id, item.im_id)
+
+    def full_image(self, index: int, epoch: int = 0) -> torch.Tensor:
+        """Item ``index``'s whole image as the network takes it, [3, H, W] normalised at the input
+        size, with the photometric augmentation of ``(index, epoch)``, never a zoom crop and
+        without targets: what :meth:`label_map` describes (backbone pretraining). It equals
+        ``self[(index, epoch)][0]`` whenever that item is not zoomed."""
+        return self._network_input(self._augmented(index, epoch)[0])
+
+    def _augmented(self, index: int, epoch: int) -> tuple[np.ndarray, np.random.Generator]:
+        """The image [H, W, 3] float32 in [0, 1] with the augmentation drawn from (seed, epoch,
+        index), and that generator (a zoom crop draws from it next)."""
         image = self.rgb(index).astype(np.float32) / 255.0
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, epoch, index]))
         if self.augment is not None:
             image = self.augment.apply(image, rng)
-        labels, boxes, R, t = item.labels, item.boxes, item.R, item.t
-        if self.zoom_probability and len(labels) and rng.random() < self.zoom_probability:
-            image, labels, boxes, R, t = self._zoomed(item, image, rng)
+        return image, rng
+
+    def _network_input(self, image: np.ndarray) -> torch.Tensor:
+        """[H, W, 3] float in [0, 1] -> [3, h, w] resized to the input size, ImageNet-normalised."""
         x = torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)
         if self.input_size and tuple(x.shape[-2:]) != self.input_size:
             x = F.interpolate(x[None], size=self.input_size, mode="bilinear", antialias=True, align_corners=False)[0]
-        x = (x - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[:, None, None]
-        coords = torch.from_numpy(self.object_coordinates(index)) if self.model_bounds is not None else None
-        target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t),
-                        coords)
-        return x, target, (item.scene_id, item.im_id)
+        return (x - torch.tensor(IMAGENET_MEAN)[:, None, None]) / torch.tensor(IMAGENET_STD)[:, None, None]
 
     def rgb(self, index: int) -> np.ndarray:
         """Item ``index``'s image as read, (H, W, 3) uint8 RGB at the file's size (camera.json's)."""

@@ -57,7 +57,7 @@ def pretrain_backbone(model: T6DDirect, dataset: BopPoseDataset, iterations: int
         for step in range(iterations):
             tic = time.perf_counter()
             index = rng.choice(len(dataset), size=min(batch_size, len(dataset)), replace=False)
-            images = torch.stack([dataset[(int(i), step)][0] for i in index]).to(device)
+            images = torch.stack([dataset.full_image(int(i), step) for i in index]).to(device)
             labels = torch.stack([dataset.label_map(int(i)) for i in index]).to(device)
             features = body(images)
             target = soft_cell_targets(labels, model.config.num_classes, tuple(features.shape[-2:]))

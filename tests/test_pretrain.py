@@ -51,3 +51,22 @@ def test_pretraining_trains_the_backbone_only_and_lowers_the_loss(tiny_bop_datas
     changed = {k for k in before if not torch.equal(before[k], after[k])}
     assert changed and all(k.startswith("backbone.") for k in changed)
     assert any(k.startswith("backbone.0.body.conv1") for k in changed)  # from scratch: the whole trunk trains
+
+
+def test_pretraining_reads_the_whole_augmented_image_that_its_label_map_describes(tiny_bop_dataset):
+    """``full_image`` is the training item's image when the item is not zoomed (the same
+    augmentation draw), and the whole image, never a zoom crop, when it is: the label map
+    pretraining scores it against is the whole image's."""
+    from t6d.dataset import Photometric
+    from t6d.zoom import ZoomConfig
+
+    root, split = tiny_bop_dataset
+    kw = dict(min_visib_fract=0.0, input_size=(60, 80), augment=Photometric(), seed=4)
+    plain = BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, **kw)
+    zoomed = BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, zoom=ZoomConfig(), zoom_probability=1.0, **kw)
+    for i, epoch in ((0, 0), (1, 3)):
+        assert torch.equal(plain.full_image(i, epoch), plain[(i, epoch)][0])
+        assert torch.equal(zoomed.full_image(i, epoch), plain[(i, epoch)][0])
+        assert not torch.equal(zoomed[(i, epoch)][0], plain[(i, epoch)][0])  # the training item is a crop
+    assert not torch.equal(plain.full_image(0, 0), plain.full_image(0, 1))  # each epoch its own draw
+    assert plain.full_image(0).shape == (3, 60, 80) == (3, *plain.label_map(0).shape)
