@@ -31,6 +31,8 @@ from sim.objects import ObjectLibrary
 from t6d.baseline import MeanPoseBaseline
 from t6d.checkpoint import load_model, save_model
 from t6d.dataset import BopPoseDataset
+from t6d.errors import T6DError
+from t6d.estimators.network import zoom_crops_for
 from t6d.evaluate import evaluate_model, ground_truth, predict_dataset, recall_score_threshold, summarise
 from t6d.pose_table import table_to_markdown
 from t6d.shipped import SHIPPED_NAME, WEIGHTS_DIR
@@ -67,6 +69,11 @@ def main() -> None:
     train_config = json.loads((run / "train_config.json").read_text())
     obj_ids = tuple(train_config["obj_ids"])
     fp32 = load_model(run / "model.safetensors").eval()
+    if args.zoom:  # refused here, not after the weights below are written
+        try:
+            zoom_crops_for(fp32.config)
+        except T6DError as e:
+            raise SystemExit(f"--zoom: {e}") from e
     test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(fp32.config.input_size))
     models = ObjectLibrary.load(data)
     points = {o.obj_id: o.points for o in models}
