@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -64,8 +65,17 @@ def main() -> None:
                                       "its own tables for this model, --compare and the mean-pose baseline")
     p.add_argument("--card", default="{}", help="JSON object merged into the card (commands, seeds, times)")
     args = p.parse_args()
+    try:
+        extra_card = json.loads(args.card)
+    except json.JSONDecodeError as e:
+        raise SystemExit(f"--card: not a JSON object ({e})") from e
+    if not isinstance(extra_card, dict):
+        raise SystemExit("--card: not a JSON object")
     torch.set_num_threads(args.threads)
     run, data = Path(args.run), Path(args.data)
+    for needed in (run / "train_config.json", run / "model.safetensors", data / "models"):
+        if not needed.exists():
+            raise SystemExit(f"--run / --data: {needed} does not exist")
     train_config = json.loads((run / "train_config.json").read_text())
     obj_ids = tuple(train_config["obj_ids"])
     fp32 = load_model(run / "model.safetensors").eval()
@@ -102,9 +112,7 @@ def main() -> None:
                              "one instance: not shipped")
         if size_mb > 25:
             raise SystemExit(f"{size_mb:.1f} MB > 25 MB: not shipped")
-        WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
-        target = WEIGHTS_DIR / f"{args.name}.safetensors"
-        target.write_bytes(half_path.read_bytes())
+        half_bytes = half_path.read_bytes()  # written beside its card at the end, once every table is scored
 
     train_set = BopPoseDataset(data, TrainConfig.from_dict(train_config).train_splits, obj_ids,
                                train_config["min_visib_fract"])
@@ -147,9 +155,15 @@ def main() -> None:
         "held_out": held_out,
         "score_threshold": bench_thr, "score_threshold_rule": f"keeps the right class for {100 * RECALL:.0f} % of held-out objects",
         "seconds_per_image": res32.seconds_per_image, "seconds_per_image_by_table": times, "tables": tables, "train_config": train_config,
-        **json.loads(args.card),
+        **extra_card,
     }
-    (WEIGHTS_DIR / f"{args.name}.json").write_text(json.dumps(card, indent=1, default=list) + "\n")
+    target, card_path = WEIGHTS_DIR / f"{args.name}.safetensors", WEIGHTS_DIR / f"{args.name}.json"
+    WEIGHTS_DIR.mkdir(parents=True, exist_ok=True)
+    staged = {target: half_bytes, card_path: (json.dumps(card, indent=1, default=list) + "\n").encode()}
+    for path, data_bytes in staged.items():  # both staged first, then swapped in: never new weights beside an old card
+        path.with_name(path.name + ".new").write_bytes(data_bytes)
+    for path in staged:
+        os.replace(path.with_name(path.name + ".new"), path)
     print(f"\nshipped {target} ({size_mb:.1f} MB) and {WEIGHTS_DIR / (args.name + '.json')}")
 
 
