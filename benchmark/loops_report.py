@@ -12,7 +12,7 @@ import numpy as np
 
 from benchmark.grid import DEFAULT_REPLAN_HZ
 from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE
-from benchmark.stats import group_by, wilson_interval, wilson_yerr
+from benchmark.stats import group_by, median_or_none, number_or_dash, wilson_interval, wilson_yerr
 
 
 def loop_of(r: dict) -> str:
@@ -48,11 +48,6 @@ def labelled_by_loop(records: list[dict]) -> list[dict]:
              "base_estimator": r.get("base_estimator", r["estimator"])} for r in records]
 
 
-def _median(values) -> float | None:
-    v = [x for x in values if x is not None]
-    return float(np.median(v)) if v else None
-
-
 def loops_summary(records: list[dict]) -> dict | None:
     """Per estimator (its own label), motion and loop: episodes, success (95 % Wilson interval),
     median time to grasp [s], mean estimates and re-plans, grasp switches, latency [ms], the
@@ -68,12 +63,12 @@ def loops_summary(records: list[dict]) -> dict | None:
         wall = float(np.sum([r.get("wall_time", 0.0) for r in rs]))
         rows.append({"estimator": base, "motion": motion, "speed": float(rs[0].get("motion_speed") or 0.0),
                      "loop": loop, "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
-                     "median_time_to_grasp": _median(r.get("time_to_grasp") for r in rs),
+                     "median_time_to_grasp": median_or_none(r.get("time_to_grasp") for r in rs),
                      "mean_estimates": float(np.mean([r.get("n_estimates", 1) for r in rs])),
                      "mean_replans": float(np.mean([r.get("n_replans", 0) for r in rs])),
                      "grasp_switches": int(sum(r.get("grasp_switches", 0) for r in rs)),
-                     "latency_ms": _median(r.get("latency_ms") for r in rs),
-                     "median_last_trans_err_mm": _median(r.get("last_trans_err_mm") for r in rs),
+                     "latency_ms": median_or_none(r.get("latency_ms") for r in rs),
+                     "median_last_trans_err_mm": median_or_none(r.get("last_trans_err_mm") for r in rs),
                      "render_share": float(np.sum([r.get("render_time", 0.0) for r in rs]) / wall) if wall else None,
                      "mean_wall_time": wall / n})
     return {"rows": rows}
@@ -81,10 +76,6 @@ def loops_summary(records: list[dict]) -> dict | None:
 
 def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.1f}"
-
-
-def _num(x, fmt: str = "{:.2f}") -> str:
-    return "-" if x is None else fmt.format(x)
 
 
 def loops_markdown(records: list[dict]) -> list[str]:
@@ -99,9 +90,9 @@ def loops_markdown(records: list[dict]) -> list[str]:
     for row in summary["rows"]:
         lo, hi = row["success_ci95"]
         lines.append(f"| {row['estimator']} | {row['motion']} | {row['loop']} | {_pct(row['success_rate'])} "
-                     f"({row['episodes']}) [{_pct(lo)}, {_pct(hi)}] | {_num(row['median_time_to_grasp'])} | "
+                     f"({row['episodes']}) [{_pct(lo)}, {_pct(hi)}] | {number_or_dash(row['median_time_to_grasp'])} | "
                      f"{row['mean_estimates']:.1f} | {row['mean_replans']:.1f} | {row['grasp_switches']} | "
-                     f"{_num(row['latency_ms'], '{:.1f}')} | {_num(row['median_last_trans_err_mm'], '{:.1f}')} | "
+                     f"{number_or_dash(row['latency_ms'], '{:.1f}')} | {number_or_dash(row['median_last_trans_err_mm'], '{:.1f}')} | "
                      f"{_pct(row['render_share'])} |")
     lines += ["", "(episodes in parentheses, 95 % Wilson interval in brackets; time to grasp: sim time from the "
                   "first image to the fingers closed, median; estimates, re-plans: means per attempt; the last "

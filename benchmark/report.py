@@ -6,7 +6,9 @@ record (one grasp attempt) holds at least: ``estimator`` (label), ``obj_id``, ``
 ``seed``, ``symmetric``, ``add``, ``adds``, ``add_s`` (ADD-S for symmetric objects, else ADD)
 [m] (None when the estimator gave no pose), ``rot_err_deg``, ``trans_err_mm``, ``outcome``,
 ``success``, ``wall_time`` [s]; and ``robot`` and ``gripper`` (``robotiq_2f85 (Menagerie)`` or
-``builtin_parallel_jaw``), which the summary (per estimator) and the report repeat.
+``builtin_parallel_jaw``), which the summary (per estimator) and the report repeat. ``trans_ray_mm``
+and ``trans_lateral_mm`` (the translation error along / across the camera ray [mm]) feed the
+median pose errors where a record has them.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
                                      scenes_summary)
-from benchmark.stats import group_by, success_in_bins, wilson_interval, wilson_yerr
+from benchmark.stats import group_by, median_or_none, number_or_dash, success_in_bins, wilson_interval, wilson_yerr
 from benchmark.study.markdown import study_markdown
 from benchmark.study.plots import study_plots
 from benchmark.study.summary import study_summary
@@ -32,6 +34,20 @@ from t6d.metrics import vocap_auc, vocap_curve
 
 def _err(value) -> float:
     return math.inf if value is None else float(value)
+
+
+def median_pose_errors(records: list[dict]) -> dict:
+    """Median pose errors over the records that have a pose: ``median_ray_mm`` (the magnitude of
+    the translation error along the camera ray through the true origin) and ``median_lateral_mm``
+    (across it) [mm], ``median_rot_err_deg`` (the geodesic rotation error, not reduced by the
+    object's symmetries) [deg]; ``with_pose``: how many records had one. A median is None when
+    no record has that error (no pose at all, or records written before the field existed)."""
+    def median(key):
+        return median_or_none(abs(float(r[key])) for r in records
+                              if r.get(key) is not None and math.isfinite(float(r[key])))
+
+    return {"with_pose": sum(r.get("rot_err_deg") is not None for r in records), "median_ray_mm": median("trans_ray_mm"),
+            "median_lateral_mm": median("trans_lateral_mm"), "median_rot_err_deg": median("rot_err_deg")}
 
 
 def summarise(records: list[dict]) -> dict:
@@ -50,7 +66,8 @@ def summarise(records: list[dict]) -> dict:
             ok = sum(r["success"] for r in ors)
             per_object[name] = {"obj_id": obj_id, "episodes": len(ors), "success_rate": ok / len(ors),
                                 "auc_adds": vocap_auc([_err(r["adds"]) for r in ors]),
-                                "auc_add_s": vocap_auc([_err(r["add_s"]) for r in ors])}
+                                "auc_add_s": vocap_auc([_err(r["add_s"]) for r in ors]),
+                                "pose_errors": median_pose_errors(ors)}
         summary[label] = {
             "robot": _joined(r.get("robot", "2f85") for r in rs), "gripper": _joined(record_gripper(r) for r in rs),
             "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
@@ -59,6 +76,7 @@ def summarise(records: list[dict]) -> dict:
             "auc_add_s": vocap_auc([_err(r["add_s"]) for r in rs]),
             "mean_wall_time": float(np.mean([r["wall_time"] for r in rs])),
             "median_estimate_time": float(np.median([r.get("estimate_time", 0.0) for r in rs])),
+            "pose_errors": median_pose_errors(rs),
             "per_object": per_object,
         }
     return summary
@@ -89,6 +107,13 @@ def _object_table(objects, summary: dict, cell, total) -> list[str]:
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines.append("| **all** | " + " | ".join(total(summary[l]) for l in labels) + " |")
     return lines
+
+
+def _errors_cell(errors: dict) -> str:
+    """``ray / lateral mm, rotation deg`` of :func:`median_pose_errors`."""
+    ray, lateral, rot = (number_or_dash(errors[key], "{:.0f}")
+                         for key in ("median_ray_mm", "median_lateral_mm", "median_rot_err_deg"))
+    return f"{ray} / {lateral} mm, {rot} deg"
 
 
 def _scene_sentence(records: list[dict]) -> str:
@@ -122,6 +147,11 @@ def markdown_report(records: list[dict], summary: dict) -> str:
               "## Pose accuracy per object: AUC of ADD-S / AUC of ADD(-S) [%]", ""]
     lines += _object_table(objects, summary, lambda po: f"{_pct(po['auc_adds'])} / {_pct(po['auc_add_s'])}",
                            lambda s: f"{_pct(s['auc_adds'])} / {_pct(s['auc_add_s'])}")
+    lines += ["", "## Median pose errors per object: along the ray / across it [mm], rotation [deg]", ""]
+    lines += _object_table(objects, summary, lambda po: _errors_cell(po["pose_errors"]),
+                           lambda s: f"**{_errors_cell(s['pose_errors'])}**")
+    lines += ["", "(over the episodes with a pose; along the ray: the magnitude of the translation error along the "
+                  "camera ray through the true origin; rotation: geodesic, not reduced by symmetries)"]
     lines += ["", "## Outcomes", "", "| Estimator | " + " | ".join(OUTCOMES) + " |", "|---|" + "---:|" * len(OUTCOMES)]
     for label, s in summary.items():
         lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in OUTCOMES) + " |")
@@ -137,10 +167,12 @@ def markdown_report(records: list[dict], summary: dict) -> str:
 def terminal_table(summary: dict) -> str:
     grippers = _joined(s.get("gripper", "") for s in summary.values())
     rows = [f"gripper: {grippers}", f"{'estimator':28s} {'episodes':>8s} {'success':>8s} {'AUC ADD-S':>10s} "
-                                    f"{'AUC ADD(-S)':>12s} {'estimate ms':>12s}"]
+                                    f"{'AUC ADD(-S)':>12s} {'estimate ms':>12s} {'ray mm':>7s} {'rot deg':>8s}"]
     for label, s in summary.items():
+        ray, rot = (number_or_dash(s["pose_errors"][key], "{:.0f}") for key in ("median_ray_mm", "median_rot_err_deg"))
         rows.append(f"{label:28s} {s['episodes']:8d} {_pct(s['success_rate']):>7s}% "
-                    f"{_pct(s['auc_adds']):>9s}% {_pct(s['auc_add_s']):>11s}% {1000 * s['median_estimate_time']:12.1f}")
+                    f"{_pct(s['auc_adds']):>9s}% {_pct(s['auc_add_s']):>11s}% {1000 * s['median_estimate_time']:12.1f} "
+                    f"{ray:>7s} {rot:>8s}")
     return "\n".join(rows)
 
 

@@ -9,6 +9,17 @@ from collections import defaultdict
 import numpy as np
 
 
+def median_or_none(values) -> float | None:
+    """The median of the values that are not None; None when there are none."""
+    v = [x for x in values if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def number_or_dash(x, fmt: str = "{:.2f}") -> str:
+    """``x`` formatted for a report's table cell; "-" for None."""
+    return "-" if x is None else fmt.format(x)
+
+
 def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, float]:
     """95 % Wilson score interval of a binomial proportion (Wilson, JASA 1927)."""
     if n == 0:

@@ -93,6 +93,32 @@ def test_missing_poses_count_as_failures_in_the_auc(tmp_path):
     assert all(v["auc_adds"] == 0.0 and v["outcomes"] == {"no_detection": 2} for v in s.values())
 
 
+def test_the_summary_and_report_give_median_pose_errors_over_the_episodes_with_a_pose(tmp_path):
+    from benchmark.report import terminal_table
+
+    records = run_grid(grid(seeds=3), tmp_path, fake_episode, progress=False)
+    oracle = {(r["obj_id"], r["seed"]): r for r in records if r["estimator"] == "oracle"}
+    errors = {(1, 0): (-30.0, 4.0, 10.0), (1, 1): (10.0, 2.0, 170.0), (1, 2): (20.0, 8.0, 40.0),
+              (2, 0): (5.0, 1.0, 1.0), (2, 1): (-6.0, 3.0, 2.0), (2, 2): (7.0, 5.0, 3.0)}
+    for key, (ray, lateral, rot) in errors.items():
+        oracle[key].update(trans_ray_mm=ray, trans_lateral_mm=lateral, rot_err_deg=rot)
+    oracle[1, 2].update(add=None, adds=None, add_s=None, trans_ray_mm=None, trans_lateral_mm=None, rot_err_deg=None,
+                        outcome="no_detection", success=False)  # obj1 seed 2 gave no pose
+    summary = write_report(records, tmp_path)
+    errors = summary["oracle"]["pose_errors"]
+    # |along the ray| of the five with a pose: 30, 10, 5, 6, 7 -> 7; across: 4, 2, 1, 3, 5 -> 3; rotation 1..170 -> 3
+    assert errors == {"with_pose": 5, "median_ray_mm": 7.0, "median_lateral_mm": 3.0, "median_rot_err_deg": 3.0}
+    assert summary["oracle"]["per_object"]["obj1"]["pose_errors"] == {
+        "with_pose": 2, "median_ray_mm": 20.0, "median_lateral_mm": 3.0, "median_rot_err_deg": 90.0}
+    # the fake's noisy estimators record no split of the translation error: no median, not 0
+    assert summary["noise t10mm r0deg"]["pose_errors"]["median_ray_mm"] is None
+    report = (tmp_path / "report.md").read_text()
+    assert "## Median pose errors per object" in report and "| obj1 | 20 / 3 mm, 90 deg |" in report
+    assert "| **all** | **7 / 3 mm, 3 deg** | **- / - mm, 0 deg** |" in report
+    header, oracle_row = terminal_table(summary).splitlines()[1:3]
+    assert header.split()[-4:] == ["ray", "mm", "rot", "deg"] and oracle_row.split()[-2:] == ["7", "3"]
+
+
 @pytest.mark.slow
 def test_t6d_bench_runs_real_grasps_and_writes_the_report(tmp_path, capsys):
     from cli.main import main
