@@ -23,12 +23,13 @@ import numpy as np
 from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
                                      scenes_summary)
-from benchmark.stats import group_by, median_or_none, number_or_dash, success_in_bins, wilson_interval, wilson_yerr
+from benchmark.stats import group_by, number_or_dash, success_in_bins, wilson_interval, wilson_yerr
 from benchmark.study.markdown import study_markdown
 from benchmark.study.plots import study_plots
 from benchmark.study.summary import study_summary
 from envs.outcome import OUTCOMES
 from sim.units import m_to_mm
+from t6d.metrics import median_pose_errors as metric_medians
 from t6d.metrics import vocap_auc, vocap_curve
 
 
@@ -37,17 +38,15 @@ def _err(value) -> float:
 
 
 def median_pose_errors(records: list[dict]) -> dict:
-    """Median pose errors over the records that have a pose: ``median_ray_mm`` (the magnitude of
-    the translation error along the camera ray through the true origin) and ``median_lateral_mm``
-    (across it) [mm], ``median_rot_err_deg`` (the geodesic rotation error, not reduced by the
-    object's symmetries) [deg]; ``with_pose``: how many records had one. A median is None when
-    no record has that error (no pose at all, or records written before the field existed)."""
-    def median(key):
-        return median_or_none(abs(float(r[key])) for r in records
-                              if r.get(key) is not None and math.isfinite(float(r[key])))
-
-    return {"with_pose": sum(r.get("rot_err_deg") is not None for r in records), "median_ray_mm": median("trans_ray_mm"),
-            "median_lateral_mm": median("trans_lateral_mm"), "median_rot_err_deg": median("rot_err_deg")}
+    """``t6d.metrics.median_pose_errors`` of the records: ``median_ray_mm`` (the magnitude of the
+    translation error along the camera ray through the true origin) and ``median_lateral_mm``
+    (across it) [mm], ``median_rot_err_deg`` (geodesic, not reduced by the object's symmetries)
+    [deg], over the records with a pose (None when none has that error: no pose at all, or records
+    written before the field existed); ``with_pose``: how many records had one."""
+    medians = metric_medians([r.get("trans_ray_mm") for r in records], [r.get("trans_lateral_mm") for r in records],
+                             [r.get("rot_err_deg") for r in records])
+    return {"with_pose": medians["with_pose"], "median_ray_mm": medians["ray"], "median_lateral_mm": medians["lateral"],
+            "median_rot_err_deg": medians["rot_deg"]}
 
 
 def summarise(records: list[dict]) -> dict:

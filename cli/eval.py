@@ -1,8 +1,9 @@
 """``t6d eval``: score a trained T6D-Direct on a BOP split as the paper does.
 
-Prints and writes the per-object table (AUC of ADD-S, AUC of ADD(-S), ADD(-S) 0.1d), writes
-the predictions as a BOP results CSV (``t6d-direct_<dataset>-<split>.csv``, for bop_toolkit),
-and reports the inference time per image.
+Prints and writes the per-object table (AUC of ADD-S, AUC of ADD(-S), ADD(-S) 0.1d) and the
+median errors of the estimates it scored (along the camera ray and across it [mm], rotation
+[deg]), writes the predictions as a BOP results CSV (``t6d-direct_<dataset>-<split>.csv``, for
+bop_toolkit), and reports the inference time per image.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zoom", action="store_true",
                         help="with the zoom-in pass (t6d+zoom: each detection's pose from a crop around it, "
                              "t6d.zoom), run as the benchmark runs it, one full-size image at a time")
-    parser.add_argument("--out", help="folder for table.md, table.csv, the BOP CSV and summary.json")
+    parser.add_argument("--out", help="folder for table.md, table.csv, median_errors.md, the BOP CSV and summary.json")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--threads", type=int)
 
@@ -42,7 +43,8 @@ def run(args: argparse.Namespace) -> int:
     from t6d.errors import T6DError
     from t6d.evaluate import evaluate_model
     from t6d.metrics import symmetric_obj_ids
-    from t6d.pose_table import save_bop_results, table_to_csv, table_to_markdown
+    from t6d.pose_table import (median_errors, median_errors_to_markdown, save_bop_results, table_to_csv,
+                                table_to_markdown)
 
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -58,25 +60,31 @@ def run(args: argparse.Namespace) -> int:
         library = ObjectLibrary.load(args.models_dir or args.data)
         points = {o.obj_id: o.points for o in library}
         diameters = {o.obj_id: o.diameter for o in library}
-        result = evaluate_model(model, dataset, points, diameters, args.score_threshold,
-                                symmetric_ids=symmetric_obj_ids(args.symmetry), zoom=args.zoom)
+        symmetric = symmetric_obj_ids(args.symmetry)
+        result = evaluate_model(model, dataset, points, diameters, args.score_threshold, symmetric_ids=symmetric,
+                                zoom=args.zoom)
     except (T6DError, SimError, ValueError, KeyError) as e:
         print(f"t6d eval: {e}", file=sys.stderr)
         return 2
     table = table_to_markdown(result.rows)
+    errors = median_errors(result.records)
+    errors_table = median_errors_to_markdown(errors, symmetric)
     print(table)
+    print("Median errors of the picked estimates (detected instances):\n" + errors_table)
     print(f"{len(dataset)} images, inference {1000 * result.seconds_per_image:.1f} ms/image on {args.device}")
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         (out / "table.md").write_text(table + "\n")
         (out / "table.csv").write_text(table_to_csv(result.rows))
+        (out / "median_errors.md").write_text(errors_table)
         dataset_name = Path(args.data).resolve().name
         save_bop_results(out / f"t6d-direct_{dataset_name}-{args.split}.csv", result.estimates)
         mean = result.mean
         (out / "summary.json").write_text(json.dumps({
             "checkpoint": str(args.checkpoint), "data": str(args.data), "split": args.split, "images": len(dataset),
             "auc_adds": mean.auc_adds, "auc_add_s": mean.auc_add_s, "acc_add_s_01d": mean.acc_add_s_01d,
+            "median_errors": {str(key): m for key, m in errors.items()},
             "seconds_per_image": result.seconds_per_image, "device": args.device, "zoom": args.zoom}, indent=2))
         print(f"written to {out}")
     return 0

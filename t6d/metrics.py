@@ -357,3 +357,26 @@ def accuracy_below(errors, thresholds) -> float:
         raise ValueError("accuracy_below needs at least one error, found none")
     thresholds = np.broadcast_to(np.asarray(thresholds, dtype=np.float64), errors.shape)
     return float(np.mean(errors < thresholds))  # NaN < th is False: a miss fails.
+
+
+def median_pose_errors(along_ray, lateral, rot_deg) -> dict[str, float | None]:
+    """The median pose errors of a set of estimates, over those that have a pose.
+
+    Args:
+        along_ray: per estimate, the translation error along the camera ray (signed, as
+            :func:`translation_error_split` gives it) [any length unit]; its magnitude counts.
+        lateral: per estimate, the error across the ray [the same unit].
+        rot_deg: per estimate, the rotation error [deg] (:func:`rotation_error_deg`).
+        A value that is None, NaN or inf (a miss, or a record without that field) is left out.
+
+    Returns:
+        ``{"ray": median |along_ray|, "lateral": ..., "rot_deg": ...}``, each None when no value
+        is finite; ``"with_pose"``: how many rotation errors are finite.
+    """
+    def finite(values) -> list[float]:
+        return [float(v) for v in values if v is not None and math.isfinite(float(v))]
+
+    rot = finite(rot_deg)
+    medians = {key: (float(np.median(np.abs(v))) if v else None)
+               for key, v in (("ray", finite(along_ray)), ("lateral", finite(lateral)), ("rot_deg", rot))}
+    return {**medians, "with_pose": len(rot)}

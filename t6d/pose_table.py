@@ -75,8 +75,10 @@ class PoseEstimate:
 class PoseRecord:
     """Errors of the estimate picked for one ground-truth instance; inf errors for a miss.
 
-    ``add``, ``adds`` and ``trans_err`` in [m], ``rot_err_deg`` in [deg]; ``score`` is NaN
-    for a miss.
+    ``add``, ``adds`` and ``trans_err`` in [m], ``rot_err_deg`` in [deg]; ``trans_ray`` (signed,
+    along the camera ray through the true origin, > 0 = too far) and ``trans_lateral`` (across
+    it) [m] split ``trans_err`` (``t6d.metrics.translation_error_split``; NaN when not given);
+    ``score`` is NaN for a miss.
     """
 
     scene_id: int
@@ -87,6 +89,8 @@ class PoseRecord:
     adds: float
     rot_err_deg: float
     trans_err: float
+    trans_ray: float = math.nan
+    trans_lateral: float = math.nan
 
     @property
     def detected(self) -> bool:
@@ -103,7 +107,7 @@ class PoseRecord:
     @classmethod
     def miss(cls, gt: GtPose) -> PoseRecord:
         inf = math.inf
-        return cls(gt.scene_id, gt.im_id, gt.obj_id, math.nan, inf, inf, inf, inf)
+        return cls(gt.scene_id, gt.im_id, gt.obj_id, math.nan, inf, inf, inf, inf, inf, inf)
 
 
 def select_posecnn(
@@ -166,7 +170,8 @@ def evaluate_poses(
         errs = metrics.PoseErrors.between(est.T_cam_obj, gt.T_cam_obj, pts)
         records.append(PoseRecord(scene_id=gt.scene_id, im_id=gt.im_id, obj_id=gt.obj_id, score=float(est.score),
                                   add=errs.add, adds=errs.adds, rot_err_deg=errs.rot_err_deg,
-                                  trans_err=errs.trans_err))
+                                  trans_err=errs.trans_err, trans_ray=errs.trans_ray,
+                                  trans_lateral=errs.trans_lateral))
     return records
 
 
@@ -277,6 +282,34 @@ def _row(
         auc_add_s=metrics.vocap_auc(err_add_s),
         acc_add_s_01d=acc,
     )
+
+
+def median_errors(records: Sequence[PoseRecord]) -> dict:
+    """Per object (obj_id, ascending) and over all records (``"all"``), the median errors of the
+    detected instances (``t6d.metrics.median_pose_errors``): ``with_pose`` (detected), of
+    ``instances``; ``median_ray_mm`` (|error along the camera ray|) and ``median_lateral_mm``
+    [mm], ``median_rot_err_deg`` [deg], None when nothing was detected."""
+    def medians(rs):
+        m = metrics.median_pose_errors([r.trans_ray for r in rs], [r.trans_lateral for r in rs],
+                                       [r.rot_err_deg for r in rs])
+        mm = {key: None if m[key] is None else float(m_to_mm(m[key])) for key in ("ray", "lateral")}
+        return {"instances": len(rs), "with_pose": m["with_pose"], "median_ray_mm": mm["ray"],
+                "median_lateral_mm": mm["lateral"], "median_rot_err_deg": m["rot_deg"]}
+
+    table = {obj_id: medians([r for r in records if r.obj_id == obj_id]) for obj_id in sorted({r.obj_id for r in records})}
+    return {**table, "all": medians(list(records))}
+
+
+def median_errors_to_markdown(table: Mapping, symmetric_ids: Iterable[int] = metrics.POSECNN_SYMMETRIC_OBJ_IDS,
+                              names: Mapping[int, str] | None = None) -> str:
+    """:func:`median_errors` as GitHub Markdown, one decimal (mm, deg)."""
+    symmetric_ids = frozenset(symmetric_ids)
+    lines = ["| Object | along the ray [mm] | across it [mm] | rotation [deg] | detected |", "|---|---:|---:|---:|---:|"]
+    for key, m in table.items():
+        name = "ALL" if key == "all" else display_name(key, key in symmetric_ids, names)
+        cells = ["-" if m[k] is None else f"{m[k]:.1f}" for k in ("median_ray_mm", "median_lateral_mm", "median_rot_err_deg")]
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {m['with_pose']} / {m['instances']} |")
+    return "\n".join(lines) + "\n"
 
 
 def _pct(x: float) -> str:

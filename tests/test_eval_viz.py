@@ -32,8 +32,14 @@ def test_eval_writes_the_table_bop_csv_and_timing(tiny_bop_dataset, tiny_checkpo
                  "--score-threshold", "0.0", "--out", str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert "| Object | AUC of ADD-S | AUC of ADD(-S) |" in out and "MEAN" in out and "ms/image" in out
+    assert "| Object | along the ray [mm] | across it [mm] | rotation [deg] | detected |" in out
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["images"] == 6 and 0 <= summary["auc_adds"] <= 1 and summary["seconds_per_image"] > 0
+    every = summary["median_errors"]["all"]  # an untrained model: some objects get no detection of their class
+    assert 0 < every["with_pose"] <= every["instances"] == 18
+    assert every["median_ray_mm"] >= 0 and every["median_lateral_mm"] >= 0 and every["median_rot_err_deg"] >= 0
+    assert set(summary["median_errors"]) == {str(i) for i in TINY_BOP_OBJ_IDS} | {"all"}
+    assert (tmp_path / "median_errors.md").read_text().startswith("| Object | along the ray [mm] |")
     bop_csv = next(tmp_path.glob("t6d-direct_*-train_synt.csv"))
     estimates = load_bop_results(bop_csv)
     assert estimates and {e.obj_id for e in estimates} <= set(TINY_BOP_OBJ_IDS)

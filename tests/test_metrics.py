@@ -285,6 +285,29 @@ def test_a_ground_truth_object_without_detection_is_a_miss_with_infinite_errors(
     assert miss.add == miss.adds == miss.trans_err == miss.rot_err_deg == math.inf
 
 
+def test_records_split_the_translation_error_along_the_ray_and_the_medians_leave_misses_out():
+    from t6d.pose_table import median_errors, median_errors_to_markdown
+
+    pts = {2: cloud(), 5: cloud()}
+    gts = [gt(1, 2), gt(2, 2), gt(3, 2), gt(1, 5)]  # every object on the optical axis at 0.5 m
+    ests = [est(1, 2, 0.8, t=(0.0, 0.003, 0.52)),  # 20 mm too far, 3 mm across
+            est(2, 2, 0.8, t=(0.004, 0.0, 0.46)),  # 40 mm too near, 4 mm across
+            est(1, 5, 0.8, t=(0.0, 0.0, 0.5))]  # exact; image 3's class-2 object is missed
+    records = evaluate_poses(gts, ests, pts)
+    assert records[0].trans_ray == pytest.approx(0.02) and records[0].trans_lateral == pytest.approx(0.003)
+    assert records[1].trans_ray == pytest.approx(-0.04) and records[1].trans_lateral == pytest.approx(0.004)
+    assert records[2].trans_ray == records[2].trans_lateral == math.inf  # the miss
+    table = median_errors(records)
+    assert table[2]["instances"] == 3 and table[2]["with_pose"] == 2
+    assert table[2]["median_ray_mm"] == pytest.approx(30.0) and table[2]["median_lateral_mm"] == pytest.approx(3.5)
+    assert table[2]["median_rot_err_deg"] == pytest.approx(0.0)
+    assert table["all"]["with_pose"] == 3 and table["all"]["median_ray_mm"] == pytest.approx(20.0)
+    nothing = median_errors([PoseRecord.miss(gt(1, 2))])[2]
+    assert nothing["with_pose"] == 0 and nothing["median_ray_mm"] is None
+    markdown = median_errors_to_markdown(table, names={2: "002_master_chef_can", 5: "005_tomato_soup_can"})
+    assert "| master_chef_can | 30.0 | 3.5 | 0.0 | 2 / 3 |" in markdown and "| ALL | 20.0 |" in markdown
+
+
 def test_an_estimate_is_made_from_any_detection_with_obj_id_score_and_pose():
     class Det:  # the shape of an estimator's Detection
         obj_id, score, T_cam_obj = 5, 0.6, Pose(I3, np.array([0.0, 0.0, 0.4]))
