@@ -29,24 +29,18 @@ from benchmark.study.plots import study_plots
 from benchmark.study.summary import study_summary
 from envs.outcome import OUTCOMES
 from sim.units import m_to_mm
-from t6d.metrics import median_pose_errors as metric_medians
-from t6d.metrics import vocap_auc, vocap_curve
+from t6d.metrics import median_pose_errors, vocap_auc, vocap_curve
 
 
 def _err(value) -> float:
     return math.inf if value is None else float(value)
 
 
-def median_pose_errors(records: list[dict]) -> dict:
-    """``t6d.metrics.median_pose_errors`` of the records: ``median_ray_mm`` (the magnitude of the
-    translation error along the camera ray through the true origin) and ``median_lateral_mm``
-    (across it) [mm], ``median_rot_err_deg`` (geodesic, not reduced by the object's symmetries)
-    [deg], over the records with a pose (None when none has that error: no pose at all, or records
-    written before the field existed); ``with_pose``: how many records had one."""
-    medians = metric_medians([r.get("trans_ray_mm") for r in records], [r.get("trans_lateral_mm") for r in records],
-                             [r.get("rot_err_deg") for r in records])
-    return {"with_pose": medians["with_pose"], "median_ray_mm": medians["ray"], "median_lateral_mm": medians["lateral"],
-            "median_rot_err_deg": medians["rot_deg"]}
+def _pose_errors(records: list[dict]) -> dict:
+    """``t6d.metrics.median_pose_errors`` of the records (a median is None when no record has that
+    error: no pose at all, or records written before the field existed)."""
+    return median_pose_errors([r.get("trans_ray_mm") for r in records], [r.get("trans_lateral_mm") for r in records],
+                              [r.get("rot_err_deg") for r in records])
 
 
 def summarise(records: list[dict]) -> dict:
@@ -66,7 +60,7 @@ def summarise(records: list[dict]) -> dict:
             per_object[name] = {"obj_id": obj_id, "episodes": len(ors), "success_rate": ok / len(ors),
                                 "auc_adds": vocap_auc([_err(r["adds"]) for r in ors]),
                                 "auc_add_s": vocap_auc([_err(r["add_s"]) for r in ors]),
-                                "pose_errors": median_pose_errors(ors)}
+                                "pose_errors": _pose_errors(ors)}
         summary[label] = {
             "robot": _joined(r.get("robot", "2f85") for r in rs), "gripper": _joined(record_gripper(r) for r in rs),
             "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
@@ -75,7 +69,7 @@ def summarise(records: list[dict]) -> dict:
             "auc_add_s": vocap_auc([_err(r["add_s"]) for r in rs]),
             "mean_wall_time": float(np.mean([r["wall_time"] for r in rs])),
             "median_estimate_time": float(np.median([r.get("estimate_time", 0.0) for r in rs])),
-            "pose_errors": median_pose_errors(rs),
+            "pose_errors": _pose_errors(rs),
             "per_object": per_object,
         }
     return summary
@@ -109,7 +103,7 @@ def _object_table(objects, summary: dict, cell, total) -> list[str]:
 
 
 def _errors_cell(errors: dict) -> str:
-    """``ray / lateral mm, rotation deg`` of :func:`median_pose_errors`."""
+    """``ray / lateral mm, rotation deg`` of ``t6d.metrics.median_pose_errors``."""
     ray, lateral, rot = (number_or_dash(errors[key], "{:.0f}")
                          for key in ("median_ray_mm", "median_lateral_mm", "median_rot_err_deg"))
     return f"{ray} / {lateral} mm, {rot} deg"

@@ -359,24 +359,25 @@ def accuracy_below(errors, thresholds) -> float:
     return float(np.mean(errors < thresholds))  # NaN < th is False: a miss fails.
 
 
-def median_pose_errors(along_ray, lateral, rot_deg) -> dict[str, float | None]:
+def median_pose_errors(along_ray_mm, lateral_mm, rot_deg) -> dict:
     """The median pose errors of a set of estimates, over those that have a pose.
 
     Args:
-        along_ray: per estimate, the translation error along the camera ray (signed, as
-            :func:`translation_error_split` gives it) [any length unit]; its magnitude counts.
-        lateral: per estimate, the error across the ray [the same unit].
-        rot_deg: per estimate, the rotation error [deg] (:func:`rotation_error_deg`).
+        along_ray_mm: per estimate, the translation error along the camera ray (signed, as
+            :func:`translation_error_split` gives it, in [mm]); its magnitude counts.
+        lateral_mm: per estimate, the error across the ray [mm].
+        rot_deg: per estimate, the rotation error [deg] (:func:`rotation_error_deg`: geodesic,
+            not reduced by the object's symmetries).
         A value that is None, NaN or inf (a miss, or a record without that field) is left out.
 
     Returns:
-        ``{"ray": median |along_ray|, "lateral": ..., "rot_deg": ...}``, each None when no value
-        is finite; ``"with_pose"``: how many rotation errors are finite.
+        ``median_ray_mm`` (median |along_ray_mm|), ``median_lateral_mm``, ``median_rot_err_deg``,
+        each None when no value is finite; ``with_pose``: how many rotation errors are finite.
     """
-    def finite(values) -> list[float]:
-        return [float(v) for v in values if v is not None and math.isfinite(float(v))]
+    def median(values) -> float | None:
+        finite = [abs(float(v)) for v in values if v is not None and math.isfinite(float(v))]
+        return float(np.median(finite)) if finite else None
 
-    rot = finite(rot_deg)
-    medians = {key: (float(np.median(np.abs(v))) if v else None)
-               for key, v in (("ray", finite(along_ray)), ("lateral", finite(lateral)), ("rot_deg", rot))}
-    return {**medians, "with_pose": len(rot)}
+    rot = [v for v in rot_deg if v is not None and math.isfinite(float(v))]
+    return {"with_pose": len(rot), "median_ray_mm": median(along_ray_mm), "median_lateral_mm": median(lateral_mm),
+            "median_rot_err_deg": median(rot)}

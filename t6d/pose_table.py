@@ -290,11 +290,9 @@ def median_errors(records: Sequence[PoseRecord]) -> dict:
     ``instances``; ``median_ray_mm`` (|error along the camera ray|) and ``median_lateral_mm``
     [mm], ``median_rot_err_deg`` [deg], None when nothing was detected."""
     def medians(rs):
-        m = metrics.median_pose_errors([r.trans_ray for r in rs], [r.trans_lateral for r in rs],
-                                       [r.rot_err_deg for r in rs])
-        mm = {key: None if m[key] is None else float(m_to_mm(m[key])) for key in ("ray", "lateral")}
-        return {"instances": len(rs), "with_pose": m["with_pose"], "median_ray_mm": mm["ray"],
-                "median_lateral_mm": mm["lateral"], "median_rot_err_deg": m["rot_deg"]}
+        return {"instances": len(rs), **metrics.median_pose_errors(m_to_mm(np.array([r.trans_ray for r in rs])),
+                                                                   m_to_mm(np.array([r.trans_lateral for r in rs])),
+                                                                   [r.rot_err_deg for r in rs])}
 
     table = {obj_id: medians([r for r in records if r.obj_id == obj_id]) for obj_id in sorted({r.obj_id for r in records})}
     return {**table, "all": medians(list(records))}
