@@ -18,6 +18,8 @@ model = load_model(ckpt)
 ds = BopPoseDataset(data, split, model.config.obj_ids, 0.0, tuple(model.config.input_size))
 est, _ = predict_dataset(model, ds, score_threshold=0.0)
 for gt, e in select_posecnn(ground_truth(ds), est):
+    if e is None:  # no detection of the class in this image: nothing to compare
+        continue
     Rg, Re = gt.T_cam_obj.R, e.T_cam_obj.R
     ro = Rotation.from_matrix(Rg.T @ Re).as_rotvec(degrees=True)
     rc = Rotation.from_matrix(Re @ Rg.T).as_rotvec(degrees=True)
