@@ -374,7 +374,12 @@ def median_pose_errors(along_ray_mm, lateral_mm, rot_deg) -> dict:
         ``median_ray_mm`` (median |along_ray_mm|), ``median_lateral_mm``, ``median_rot_err_deg``,
         each None when no value is finite; ``with_pose``: how many rotation errors are finite.
     """
-    ray, lateral, rot = ([abs(float(v)) for v in values if v is not None and math.isfinite(float(v))]
-                         for values in (along_ray_mm, lateral_mm, rot_deg))
-    return {"with_pose": len(rot), **{key: float(np.median(v)) if v else None for key, v in
-                                      (("median_ray_mm", ray), ("median_lateral_mm", lateral), ("median_rot_err_deg", rot))}}
+    def magnitudes(values) -> list[float]:
+        return [abs(float(v)) for v in values if v is not None and math.isfinite(float(v))]
+
+    def median(values: list[float]) -> float | None:
+        return float(np.median(values)) if values else None
+
+    ray, lateral, rot = magnitudes(along_ray_mm), magnitudes(lateral_mm), magnitudes(rot_deg)
+    return {"with_pose": len(rot), "median_ray_mm": median(ray), "median_lateral_mm": median(lateral),
+            "median_rot_err_deg": median(rot)}
