@@ -77,6 +77,10 @@ class TrainConfig:
     # weight of the training-only dense object-coordinate loss (t6d.models.coordinates; not in the
     # paper, 0 = off): it makes a trunk trained from scratch see the object's orientation.
     weight_coords: float = 0.0
+    # weight of loss_rot6d, the raw 6D rotation output against the true rotation's two columns
+    # (t6d.models.criterion; not in the paper, 0 = off): it has its largest gradient where the
+    # point distance has none, at a rotation turned 180 deg about an axis.
+    weight_rot6d: float = 0.0
     multi_stage: bool = False  # train only the pose heads, the rest frozen (ablation)
     init_detr: str = ""  # DETR checkpoint to start from
     init_imagenet: str = ""  # torchvision ResNet state dict for the backbone
@@ -249,8 +253,9 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     model_config = T6DConfig.from_dict({**config.model, "num_classes": len(obj_ids), "obj_ids": obj_ids})
     input_size = model_config.input_size or None
     augment = Photometric() if config.augment else None
-    if not config.weight_coords >= 0:
-        raise T6DError(f"weight_coords must be >= 0, found {config.weight_coords}")
+    for name in ("weight_coords", "weight_rot6d"):
+        if not getattr(config, name) >= 0:
+            raise T6DError(f"{name} must be >= 0, found {getattr(config, name)}")
     # each class's model-frame bounding box, which normalises its dense coordinates
     bounds = np.stack([library.by_id(i).mesh.bounds for i in obj_ids]) if config.weight_coords else None
     zoom = ZoomConfig(**config.zoom) if config.zoom_probability else None
@@ -294,7 +299,8 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
         freeze_for_multi_stage(model)
     # Class label i is obj_ids[i] for the model and the dataset: the criterion's registry in that order too.
     criterion = build_criterion(ObjectModels.from_library(library, obj_ids), config.pose_loss, config.pose_cost,
-                                config.eos_coef, config.weight_rot, config.weight_trans)
+                                config.eos_coef, config.weight_rot, config.weight_trans, config.weight_rot6d,
+                                model_config.rotation_frame)
     head = None
     if config.weight_coords:
         head = CoordinateHead(model_config.hidden_dim, model_config.feature_stride).to(device)

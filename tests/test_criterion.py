@@ -148,3 +148,67 @@ def test_micro_batches_with_batch_normalizers_add_up_to_the_full_batch_loss():
     parts = [criterion(model(images[s]), targets[s], norm) for s in (slice(0, 1), slice(1, 3), slice(3, 4))]
     for key, value in full.items():
         assert torch.isclose(sum(p[key] for p in parts), value, atol=1e-5), key
+
+
+def test_the_6d_term_is_off_by_default_and_measures_the_raw_output_against_the_true_columns():
+    target = Target(labels=torch.tensor([0, 1, 2]), boxes=torch.tensor([[0.3, 0.3, 0.1, 0.1], [0.5, 0.5, 0.1, 0.1],
+                                                                        [0.7, 0.7, 0.1, 0.1]]),
+                    rotation=torch.from_numpy(Rotation.random(3, random_state=3).as_matrix()).float(),
+                    translation=torch.tensor([[0.1, 0.0, 0.8], [-0.2, 0.1, 1.0], [0.0, 0.2, 0.9]]))
+    outputs = perfect_outputs(target, 5, 3, order=[0, 1, 2])
+    assert "loss_rot6d" not in build_criterion(object_models())(outputs, [target])  # the paper's loss
+    criterion = build_criterion(object_models(), weight_rot6d=2.0)
+    assert criterion.weight_dict["loss_rot6d"] == 2.0
+    assert criterion(outputs, [target])["loss_rot6d"] < 1e-10
+    # raw outputs off the unit columns by a known amount; the symmetric class 1 is left out
+    d6 = outputs.rotation_6d.clone()
+    d6[0, 0] *= 3.0  # |a - r|^2 = 4 |r|^2 = 8 (two unit columns)
+    d6[0, 1] *= -1.0  # symmetric: not counted
+    d6[0, 2, :3] = -d6[0, 2, :3]  # the first column flipped: |2 r1|^2 = 4
+    loss = criterion(T6DOutput(outputs.logits, outputs.boxes, outputs.translation, outputs.rotation, d6), [target])
+    assert loss["loss_rot6d"].item() == pytest.approx((8.0 + 4.0) / 3, rel=1e-5)
+    with pytest.raises(ValueError, match="loss_rot6d"):
+        build_criterion(object_models(), weight_rot6d=float("nan"))
+
+
+def test_the_6d_term_targets_the_allocentric_rotation_of_an_allocentric_head():
+    from t6d.rotation import egocentric_to_allocentric
+
+    target = random_target(2, 3, 5)
+    target = Target(target.labels * 0, target.boxes, target.rotation, target.translation)  # class 0: not symmetric
+    allo = egocentric_to_allocentric(target.rotation, target.translation)
+    outputs = perfect_outputs(target, 4, 3, order=[0, 1])
+    d6 = outputs.rotation_6d.clone()
+    d6[0, :2] = matrix_to_rotation_6d(allo)
+    allocentric_out = T6DOutput(outputs.logits, outputs.boxes, outputs.translation, outputs.rotation, d6)
+    assert build_criterion(object_models(), weight_rot6d=1.0, rotation_frame="allocentric")(
+        allocentric_out, [target])["loss_rot6d"] < 1e-10
+    assert build_criterion(object_models(), weight_rot6d=1.0)(allocentric_out, [target])["loss_rot6d"] > 1e-3
+
+
+def test_at_a_half_turn_the_point_distance_has_no_gradient_and_the_6d_term_its_largest():
+    """Why ``loss_rot6d`` exists: a rotation turned 180 deg about an axis is a maximum of the point
+    distance (its gradient vanishes), while ||a - r||^2 pulls hardest there."""
+    # a cylinder's points, scored point to point (not as a symmetric object)
+    criterion = build_criterion(ObjectModels([1], [cylinder_points()], [False]), weight_rot6d=1.0)
+    R = torch.eye(3)[None]
+    t = torch.tensor([[0.0, 0.0, 1.0]])
+    target = Target(torch.tensor([0]), torch.tensor([[0.5, 0.5, 0.2, 0.2]]), R, t)
+
+    def grads(angle_deg: float):
+        from t6d.rotation import rotation_6d_to_matrix
+
+        d6 = matrix_to_rotation_6d(rot([0, 0, np.deg2rad(angle_deg)])[None]).requires_grad_(True)
+        Rh = rotation_6d_to_matrix(d6)
+        rot_loss = point_distance(criterion.points[[0]], R, None, Rh, None).sum()
+        g_rot = torch.autograd.grad(rot_loss, d6)[0].norm().item()
+        out = perfect_outputs(target, 2, 1, order=[0])
+        out = T6DOutput(out.logits, out.boxes, out.translation, Rh[:, None].expand(1, 2, 3, 3),
+                        d6[:, None].expand(1, 2, 6))
+        g_6d = torch.autograd.grad(criterion(out, [target])["loss_rot6d"], d6)[0].norm().item()
+        return g_rot, g_6d
+
+    rot_90, d6_90 = grads(90.0)
+    rot_180, d6_180 = grads(178.0)
+    assert rot_180 < 0.05 * rot_90  # the point distance is flat at the half turn
+    assert d6_180 > 1.3 * d6_90 > 0  # the 6D term's pull grows with the error

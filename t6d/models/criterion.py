@@ -12,6 +12,12 @@ For the matched pairs (the matcher's assignment) and every decoder layer (auxili
     SLoss mean_x1 min_x2 ||(R x1 + t) - (R^ x2 + t^)|| for symmetric objects (l2 norm, as in
     DeepIM / PoseCNN, unsquared);
   * ``"ploss"`` (ablation row 5): PLoss for every object, symmetric or not.
+Optional, not in the paper (``weight_rot6d`` > 0): ``loss_rot6d`` = ||a - r||^2, the rotation
+head's raw 6D output a (before Gram-Schmidt) against the first two columns r of the true rotation
+(in the head's frame, egocentric or allocentric), for objects that are not symmetric. The point
+distance of a rotation turned 180 deg about an axis is at its maximum there, so its gradient
+vanishes exactly where a network that always answers one side of an object is wrong
+(docs/issue21_rotation_diagnosis.md §14); the squared distance in the 6D space pulls hardest there.
 Box and pose terms are summed over matched objects and divided by the number of ground-truth
 objects in the batch (across processes under torch.distributed), as DETR does.
 Weights: ce 1, bbox 5 (beta), giou 2 (alpha), every pose term lambda_pose = 0.05.
@@ -30,6 +36,7 @@ from t6d.box_ops import box_cxcywh_to_xyxy, generalized_box_iou
 from t6d.models.matcher import HungarianMatcher, Target
 from t6d.models.t6d_direct import T6DOutput
 from t6d.object_models import ObjectModels
+from t6d.rotation import egocentric_to_allocentric, matrix_to_rotation_6d
 
 POSE_LOSSES = ("disentangled", "point_matching", "ploss")
 
@@ -78,9 +85,11 @@ class SetCriterion(nn.Module):
     def __init__(self, object_models: ObjectModels, matcher: HungarianMatcher, eos_coef: float = 0.4,
                  pose_loss: str = "disentangled", weight_ce: float = 1.0, weight_bbox: float = 5.0,
                  weight_giou: float = 2.0, weight_pose: float = 0.05, weight_rot: float | None = None,
-                 weight_trans: float | None = None):
+                 weight_trans: float | None = None, weight_rot6d: float = 0.0, rotation_frame: str = "egocentric"):
         """``weight_pose`` weighs every pose term; ``weight_rot`` / ``weight_trans`` (None: it)
-        weigh ``loss_rot`` / ``loss_trans`` of the disentangled loss on their own."""
+        weigh ``loss_rot`` / ``loss_trans`` of the disentangled loss on their own;
+        ``weight_rot6d`` > 0 adds ``loss_rot6d`` on the raw 6D output, whose targets are in the
+        model's ``rotation_frame``."""
         super().__init__()
         if pose_loss not in POSE_LOSSES:
             raise ValueError(f"pose_loss must be one of {POSE_LOSSES}, found {pose_loss!r}")
@@ -103,6 +112,13 @@ class SetCriterion(nn.Module):
             if not weight >= 0:
                 raise ValueError(f"the weight of {term} must be >= 0, found {weight}")
             self.weight_dict[term] = float(weight)
+        if not weight_rot6d >= 0:
+            raise ValueError(f"the weight of loss_rot6d must be >= 0, found {weight_rot6d}")
+        if rotation_frame not in ("egocentric", "allocentric"):
+            raise ValueError(f"rotation_frame must be 'egocentric' or 'allocentric', found {rotation_frame!r}")
+        self.rotation_frame = rotation_frame
+        if weight_rot6d:
+            self.weight_dict["loss_rot6d"] = float(weight_rot6d)
 
     def forward(self, outputs: T6DOutput, targets: list[Target],
                 normalizers: LossNormalizers | None = None) -> dict[str, Tensor]:
@@ -161,7 +177,15 @@ class SetCriterion(nn.Module):
         R = torch.cat([t.rotation[j] for t, (_, j) in zip(targets, indices)]).to(R_hat.dtype)
         t = torch.cat([t.translation[j] for t, (_, j) in zip(targets, indices)]).to(t_hat.dtype)
         losses.update(self._pose_losses(labels, R, t, R_hat, t_hat, num_boxes))
+        if "loss_rot6d" in self.weight_dict:
+            losses["loss_rot6d"] = self._rot6d_loss(labels, R, t, out.rotation_6d[batch_idx, src_idx], num_boxes)
         return losses
+
+    def _rot6d_loss(self, labels: Tensor, R: Tensor, t: Tensor, d6_hat: Tensor, num_boxes: float) -> Tensor:
+        """Sum over the non-symmetric matched objects of ||a - r||^2 (6D, unitless) / num_boxes."""
+        R_head = egocentric_to_allocentric(R, t) if self.rotation_frame == "allocentric" else R
+        err = (d6_hat - matrix_to_rotation_6d(R_head).to(d6_hat.dtype)).square().sum(-1)
+        return err[~self.symmetric[labels]].sum() / num_boxes
 
     def _pose_losses(self, labels: Tensor, R: Tensor, t: Tensor, R_hat: Tensor, t_hat: Tensor,
                      num_boxes: float) -> dict[str, Tensor]:
@@ -185,9 +209,12 @@ def _sel(x: Tensor | None, mask: Tensor) -> Tensor | None:
 
 def build_criterion(object_models: ObjectModels, pose_loss: str = "disentangled", pose_cost: bool = False,
                     eos_coef: float = 0.4, weight_rot: float | None = None,
-                    weight_trans: float | None = None) -> SetCriterion:
+                    weight_trans: float | None = None, weight_rot6d: float = 0.0,
+                    rotation_frame: str = "egocentric") -> SetCriterion:
     """The paper's criterion and matcher (object matching cost unless ``pose_cost``).
     ``weight_rot`` / ``weight_trans``: the weights of ``loss_rot`` / ``loss_trans`` (the
-    disentangled pose loss, on losses in metres) instead of the paper's lambda_pose = 0.05."""
+    disentangled pose loss, on losses in metres) instead of the paper's lambda_pose = 0.05;
+    ``weight_rot6d``: of ``loss_rot6d`` (0 = off, the paper's), targets in ``rotation_frame``."""
     return SetCriterion(object_models, HungarianMatcher(pose_cost=pose_cost), eos_coef=eos_coef, pose_loss=pose_loss,
-                        weight_rot=weight_rot, weight_trans=weight_trans)
+                        weight_rot=weight_rot, weight_trans=weight_trans, weight_rot6d=weight_rot6d,
+                        rotation_frame=rotation_frame)
