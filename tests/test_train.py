@@ -178,8 +178,8 @@ def test_the_coordinate_task_trains_beside_the_network_and_leaves_its_checkpoint
 
 
 def test_the_6d_rotation_term_is_logged_and_weighted_for_every_decoder_layer(tiny_bop_dataset, tmp_path):
-    """``weight_rot6d``: loss_rot6d (and its auxiliary layers') in losses.csv, the total their
-    weighted sum more than the plain run's; off by default; a negative weight refused."""
+    """``weight_rot6d``: loss_rot6d and its auxiliary layers' copies in losses.csv, the total the
+    plain run's plus their weighted sum; none without it; a negative weight refused."""
     root, _ = tiny_bop_dataset
     plain = tiny_train_config(root, iterations=1, micro_batch=4, augment=False)
     train(plain, tmp_path / "plain", progress=False)
@@ -187,7 +187,7 @@ def test_the_6d_rotation_term_is_logged_and_weighted_for_every_decoder_layer(tin
     p, r = read_losses(tmp_path / "plain" / "losses.csv")[0], read_losses(tmp_path / "rot6d" / "losses.csv")[0]
     assert not any(k.startswith("loss_rot6d") for k in p)
     terms = [k for k in r if k.startswith("loss_rot6d")]
-    assert len(terms) == TINY_MODEL.get("dec_layers", 6) and r["loss_rot6d"] > 0.01  # a fresh head is far off
+    assert len(terms) == TINY_MODEL["dec_layers"] and r["loss_rot6d"] > 0.01  # a fresh head is far off
     assert r["loss"] == pytest.approx(p["loss"] + 3.0 * sum(r[k] for k in terms), rel=1e-5)
     with pytest.raises(Exception, match="weight_rot6d must be >= 0"):
         train(replace(plain, weight_rot6d=-1.0), tmp_path / "bad", progress=False)

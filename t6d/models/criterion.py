@@ -33,6 +33,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from t6d.box_ops import box_cxcywh_to_xyxy, generalized_box_iou
+from t6d.models.config import ROTATION_FRAMES
 from t6d.models.matcher import HungarianMatcher, Target
 from t6d.models.t6d_direct import T6DOutput
 from t6d.object_models import ObjectModels
@@ -114,8 +115,8 @@ class SetCriterion(nn.Module):
             self.weight_dict[term] = float(weight)
         if not weight_rot6d >= 0:
             raise ValueError(f"the weight of loss_rot6d must be >= 0, found {weight_rot6d}")
-        if rotation_frame not in ("egocentric", "allocentric"):
-            raise ValueError(f"rotation_frame must be 'egocentric' or 'allocentric', found {rotation_frame!r}")
+        if rotation_frame not in ROTATION_FRAMES:
+            raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, found {rotation_frame!r}")
         self.rotation_frame = rotation_frame
         if weight_rot6d:
             self.weight_dict["loss_rot6d"] = float(weight_rot6d)
@@ -182,7 +183,8 @@ class SetCriterion(nn.Module):
         return losses
 
     def _rot6d_loss(self, labels: Tensor, R: Tensor, t: Tensor, d6_hat: Tensor, num_boxes: float) -> Tensor:
-        """Sum over the non-symmetric matched objects of ||a - r||^2 (6D, unitless) / num_boxes."""
+        """Sum over the non-symmetric matched objects of ||a - r||^2 (6D, unitless) / num_boxes; an
+        allocentric head's r is the true rotation seen along the true translation's ray."""
         R_head = egocentric_to_allocentric(R, t) if self.rotation_frame == "allocentric" else R
         err = (d6_hat - matrix_to_rotation_6d(R_head).to(d6_hat.dtype)).square().sum(-1)
         return err[~self.symmetric[labels]].sum() / num_boxes
