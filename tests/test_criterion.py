@@ -9,7 +9,7 @@ from t6d.models.criterion import SetCriterion, build_criterion, point_distance, 
 from t6d.models.matcher import HungarianMatcher, Target
 from t6d.models.t6d_direct import T6DOutput
 from t6d.object_models import ObjectModels
-from t6d.rotation import matrix_to_rotation_6d
+from t6d.rotation import egocentric_to_allocentric, matrix_to_rotation_6d, rotation_6d_to_matrix
 
 from model_helpers import cylinder_points, object_models, random_target
 
@@ -172,8 +172,6 @@ def test_the_6d_term_is_off_by_default_and_measures_the_raw_output_against_the_t
 
 
 def test_the_6d_term_targets_the_allocentric_rotation_of_an_allocentric_head():
-    from t6d.rotation import egocentric_to_allocentric
-
     target = random_target(2, 3, 5)
     target = Target(target.labels * 0, target.boxes, target.rotation, target.translation)  # class 0: not symmetric
     allo = egocentric_to_allocentric(target.rotation, target.translation)
@@ -196,8 +194,6 @@ def test_at_a_half_turn_the_point_distance_has_no_gradient_and_the_6d_term_its_l
     target = Target(torch.tensor([0]), torch.tensor([[0.5, 0.5, 0.2, 0.2]]), R, t)
 
     def grads(angle_deg: float):
-        from t6d.rotation import rotation_6d_to_matrix
-
         d6 = matrix_to_rotation_6d(rot([0, 0, np.deg2rad(angle_deg)])[None]).requires_grad_(True)
         Rh = rotation_6d_to_matrix(d6)
         rot_loss = point_distance(criterion.points[[0]], R, None, Rh, None).sum()
