@@ -27,7 +27,7 @@ from sim.bop import BopDataset, bbox_xywh_to_xyxy, read_depth
 from t6d.errors import T6DError
 from t6d.models.matcher import Target
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
-from t6d.zoom import ZoomConfig
+from t6d.zoom import Crop, ZoomConfig, crop_around, network_target
 
 
 class DatasetError(T6DError):
@@ -118,8 +118,9 @@ class BopPoseDataset(Dataset):
         seed: augmentation randomness is drawn from (seed, epoch, index): reproducible whatever
             the number of loader workers; call ``set_epoch`` to vary it.
         model_bounds: [C, 2, 3] each class's model-frame bounding box (min, max) [m]; when given,
-            every Target carries ``coords``, the dense object coordinates of the image
-            (:meth:`object_coordinates`) for the training-only coordinate loss.
+            every Target carries ``coords``, the dense object coordinates of the image, or of
+            the zoomed crop the item became (:meth:`object_coordinates`), for the training-only
+            coordinate loss.
         zoom, zoom_probability: with this probability an item is instead a zoomed crop
             (``t6d.zoom.crop_around``, jittered) around one of its objects, resampled to
             ``input_size``: the zoom-in pass's training images. Its targets are the objects' boxes
@@ -134,8 +135,6 @@ class BopPoseDataset(Dataset):
                  augment: Photometric | None = None, images: set[tuple[int, int]] | None = None, seed: int = 0,
                  zoom: ZoomConfig | None = None, zoom_probability: float = 0.0,
                  model_bounds: np.ndarray | None = None):
-        if zoom_probability and model_bounds is not None:
-            raise DatasetError("dense object coordinates are not made for zoomed crops: use one or the other")
         if zoom_probability and (zoom is None or not input_size):
             raise DatasetError("zoomed crops need a ZoomConfig and an input_size (the crops are made at it)")
         if not 0.0 <= zoom_probability <= 1.0:
@@ -210,10 +209,10 @@ class BopPoseDataset(Dataset):
         index, epoch = key if isinstance(key, tuple) else (key, self.epoch)
         item = self.items[index]
         image, rng = self._augmented(index, epoch)
-        labels, boxes, R, t = item.labels, item.boxes, item.R, item.t
+        labels, boxes, R, t, crop = item.labels, item.boxes, item.R, item.t, None
         if self.zoom_probability and len(labels) and rng.random() < self.zoom_probability:
-            image, labels, boxes, R, t = self._zoomed(item, image, rng)
-        coords = torch.from_numpy(self.object_coordinates(index)) if self.model_bounds is not None else None
+            image, labels, boxes, R, t, crop = self._zoomed(item, image, rng)
+        coords = torch.from_numpy(self.object_coordinates(index, crop)) if self.model_bounds is not None else None
         target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t),
                         coords)
         return self._network_input(image), target, (item.scene_id, item.im_id)
@@ -253,11 +252,10 @@ class BopPoseDataset(Dataset):
         return np.ascontiguousarray(bgr[..., ::-1])
 
     def _zoomed(self, item: _Item, image: np.ndarray, rng: np.random.Generator):
-        """A zoomed crop of ``image`` around one of the item's objects (drawn from ``rng``) and its
-        targets (the constructor's ``zoom``)."""
+        """A zoomed crop of ``image`` around one of the item's objects (drawn from ``rng``), its
+        targets (the constructor's ``zoom``) and the ``t6d.zoom.Crop`` it is."""
         from sim.pose import Pose
         from t6d.camera_transfer import scaled_intrinsics
-        from t6d.zoom import crop_around, network_target
 
         h, w = self.image_size
         scale = np.array([w, h, w, h])
@@ -280,14 +278,14 @@ class BopPoseDataset(Dataset):
             Rs.append(T.R)
             ts.append(T.t)
         return (crop.image(image), np.asarray(labels, dtype=np.int64), np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
-                np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3))
+                np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3), crop)
 
     def coordinate_size(self) -> tuple[int, int]:
         """(H, W) of the dense object coordinates: a quarter of the network's input."""
         h, w = self.input_size or self.image_size
         return h // 4, w // 4
 
-    def object_coordinates(self, index: int) -> np.ndarray:
+    def object_coordinates(self, index: int, crop: Crop | None = None) -> np.ndarray:
         """[4, H/4, W/4] float32 dense object coordinates of item ``index`` at a quarter of the
         network's input (``coordinate_size``): channels 0-2 the model-frame point seen at each
         cell, normalised to its class's ``model_bounds`` (0 at the box's min, 1 at its max: NOCS);
@@ -296,7 +294,10 @@ class BopPoseDataset(Dataset):
         Each visible pixel (the BOP ``mask_visib``, where the depth PNG has a value) is lifted
         with its depth and K into the camera frame (OpenCV, pixel centres at integers) and
         taken into the object's model frame, X_obj = R^T (X_cam - t); cells average the points
-        of each object on its own."""
+        of each object on its own. With ``crop`` (a zoomed item's ``t6d.zoom.Crop``) the cells
+        are the crop's: each object's points are resampled by the crop's map first (bilinearly,
+        points and coverage alike, so a cell still averages the points it shows; outside the
+        image none), as the crop's image is."""
         item = self.items[index]
         h, w = self.coordinate_size()
         out = np.zeros((4, h, w), dtype=np.float32)
@@ -317,6 +318,9 @@ class BopPoseDataset(Dataset):
             nocs = np.zeros((*self.image_size, 4), dtype=np.float32)
             nocs[v, u, :3] = np.clip((X_obj - lo) / (hi - lo), 0.0, 1.0)
             nocs[v, u, 3] = 1.0
+            if crop is not None:
+                nocs = cv2.warpAffine(nocs, crop.A, crop.size[::-1], flags=cv2.INTER_LINEAR,
+                                      borderMode=cv2.BORDER_CONSTANT, borderValue=0)
             cells = cv2.resize(nocs, (w, h), interpolation=cv2.INTER_AREA)  # per-cell means
             share = cells[..., 3]
             covered = share > 0.5

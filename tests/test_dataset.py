@@ -143,6 +143,39 @@ def test_dense_object_coordinates_lift_each_cell_back_onto_its_pixels(tiny_bop_d
     assert np.median(errors) < 0.1 and errors.max() < 1.5  # a cell is 4 px; a partly covered cell's mean moves
 
 
+def test_a_zoomed_crops_coordinates_are_where_the_crops_camera_sees_them(tiny_bop_dataset):
+    """A zoomed item's coordinate targets are the crop's cells: each cell's model-frame point,
+    taken through the ground-truth pose and the crop's virtual camera, lands on that cell of the
+    crop (the crop enlarges, so a cell spans fewer image pixels than a full image's cell)."""
+    from t6d.zoom import crop_around
+
+    root, split = tiny_bop_dataset
+    bounds = _model_bounds(TINY_BOP_OBJ_IDS)
+    size = (120, 160)
+    ds = BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, min_visib_fract=0.0, input_size=size, model_bounds=bounds,
+                        zoom=ZoomConfig(), zoom_probability=1.0, seed=5)
+    errors, zoomed = [], 0
+    for index in range(len(ds)):
+        item = ds.items[index]
+        h, w = ds.image_size
+        cx, cy, bw, bh = item.boxes[0].astype(np.float64) * [w, h, w, h]
+        crop = crop_around(np.array([cx - bw / 2, cy - bh / 2, cx + bw / 2, cy + bh / 2]), item.K, size, ZoomConfig())
+        coords = ds.object_coordinates(index, crop)
+        assert coords.shape == (4, 30, 40) and ((coords >= 0) & (coords <= 1)).all()
+        assert not np.array_equal(coords, ds.object_coordinates(index))  # the crop's cells, not the image's
+        v, u = np.nonzero(coords[3])
+        label, R, t = item.labels[0], item.R[0].astype(np.float64), item.t[0].astype(np.float64)
+        lo, hi = bounds[label]
+        X_cam = (coords[:3, v, u].T * (hi - lo) + lo) @ R.T + t
+        p = X_cam @ crop.K.T
+        centre = np.stack([4 * u + 1.5, 4 * v + 1.5], axis=1)  # the cell's centre in crop pixels
+        err = np.linalg.norm(p[:, :2] / p[:, 2:] - centre, axis=1)
+        errors.extend(err[err < 8])  # the cells of the cropped-around object (others land elsewhere)
+        zoomed += int(ds[index][1].coords[3].sum() > 0)  # a zoomed item carries its coordinates
+    assert len(errors) > 100 and zoomed == len(ds)
+    assert np.median(errors) < 0.3
+
+
 def test_several_splits_make_one_dataset_in_order(tiny_bop_dataset, tmp_path):
     from t6d.errors import T6DError
     from t6d.train import TrainConfig
@@ -158,8 +191,5 @@ def test_several_splits_make_one_dataset_in_order(tiny_bop_dataset, tmp_path):
     assert [it.rgb_path.parts[-4] for it in both.items] == [split] * len(one) + ["train_clutter"] * len(one)
     with pytest.raises(T6DError, match="split names separated by commas"):
         TrainConfig(train_split="train_synt,").train_splits
-    with pytest.raises(DatasetError, match="one or the other"):
-        BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, input_size=(120, 160), zoom=ZoomConfig(),
-                       zoom_probability=0.5, model_bounds=_model_bounds(TINY_BOP_OBJ_IDS))
     with pytest.raises(DatasetError, match="model_bounds must be"):
         BopPoseDataset(root, split, TINY_BOP_OBJ_IDS, model_bounds=np.zeros((2, 2, 3)))

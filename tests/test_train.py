@@ -196,7 +196,8 @@ def test_the_6d_rotation_term_is_logged_and_weighted_for_every_decoder_layer(tin
 def test_a_checkpoint_records_the_zoom_crops_it_was_trained_on_and_no_crops_without_them(tiny_bop_dataset, tmp_path):
     """``t6d.train`` writes the run's crops (``zoom_probability`` > 0) into the model's config,
     which ``t6d+zoom`` then crops as; a run without crops writes none, even from a config that
-    claims some (a continuation without crops drifts from them)."""
+    claims some (a continuation without crops drifts from them). Crops and the dense-coordinate
+    loss train together (a zoomed item's coordinates are its crop's)."""
     from dataclasses import asdict
 
     from t6d.checkpoint import read_config
@@ -205,8 +206,9 @@ def test_a_checkpoint_records_the_zoom_crops_it_was_trained_on_and_no_crops_with
     root, _ = tiny_bop_dataset
     model = dict(TINY_MODEL, input_size=[96, 128])
     zoomed = tiny_train_config(root, iterations=1, micro_batch=4, model=model, zoom_probability=0.5,
-                               zoom={"share": 0.5})
+                               zoom={"share": 0.5}, weight_coords=2.0)
     train(zoomed, tmp_path / "zoomed", progress=False)
+    assert read_losses(tmp_path / "zoomed" / "losses.csv")[0]["loss_coords"] > 0
     assert read_config(tmp_path / "zoomed" / "model.safetensors").zoom_crops == asdict(ZoomConfig(share=0.5))
     plain = replace(zoomed, zoom_probability=0.0, model=dict(model, zoom_crops=asdict(ZoomConfig())))
     train(plain, tmp_path / "plain", progress=False)
