@@ -253,9 +253,8 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     model_config = T6DConfig.from_dict({**config.model, "num_classes": len(obj_ids), "obj_ids": obj_ids})
     input_size = model_config.input_size or None
     augment = Photometric() if config.augment else None
-    for name in ("weight_coords", "weight_rot6d"):
-        if not getattr(config, name) >= 0:
-            raise T6DError(f"{name} must be >= 0, found {getattr(config, name)}")
+    if not config.weight_coords >= 0:
+        raise T6DError(f"weight_coords must be >= 0, found {config.weight_coords}")
     # each class's model-frame bounding box, which normalises its dense coordinates
     bounds = np.stack([library.by_id(i).mesh.bounds for i in obj_ids]) if config.weight_coords else None
     zoom = ZoomConfig(**config.zoom) if config.zoom_probability else None
@@ -298,9 +297,12 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     if config.multi_stage:
         freeze_for_multi_stage(model)
     # Class label i is obj_ids[i] for the model and the dataset: the criterion's registry in that order too.
-    criterion = build_criterion(ObjectModels.from_library(library, obj_ids), config.pose_loss, config.pose_cost,
-                                config.eos_coef, config.weight_rot, config.weight_trans, config.weight_rot6d,
-                                model_config.rotation_frame)
+    try:  # the loss's own checks (its weights, pose_loss, the frame) name the field at fault
+        criterion = build_criterion(ObjectModels.from_library(library, obj_ids), config.pose_loss, config.pose_cost,
+                                    config.eos_coef, config.weight_rot, config.weight_trans, config.weight_rot6d,
+                                    model_config.rotation_frame)
+    except ValueError as e:
+        raise T6DError(f"TrainConfig: {e}") from None
     head = None
     if config.weight_coords:
         head = CoordinateHead(model_config.hidden_dim, model_config.feature_stride).to(device)

@@ -12,6 +12,7 @@ import pytest
 import torch
 
 from t6d.checkpoint import load_model
+from t6d.errors import T6DError
 from t6d.train import BatchStream, TrainConfig, cpu_config, train
 
 from conftest import TINY_BOP_OBJ_IDS
@@ -189,8 +190,9 @@ def test_the_6d_rotation_term_is_logged_and_weighted_for_every_decoder_layer(tin
     terms = [k for k in r if k.startswith("loss_rot6d")]
     assert len(terms) == TINY_MODEL["dec_layers"] and r["loss_rot6d"] > 0.01  # a fresh head is far off
     assert r["loss"] == pytest.approx(p["loss"] + 3.0 * sum(r[k] for k in terms), rel=1e-5)
-    with pytest.raises(Exception, match="weight_rot6d must be >= 0"):
-        train(replace(plain, weight_rot6d=-1.0), tmp_path / "bad", progress=False)
+    for field, term in (("weight_rot6d", "loss_rot6d"), ("weight_rot", "loss_rot"), ("weight_trans", "loss_trans")):
+        with pytest.raises(T6DError, match=f"TrainConfig: the weight of {term} must be >= 0, found -1.0"):
+            train(replace(plain, **{field: -1.0}), tmp_path / "bad", progress=False)
 
 
 def test_a_checkpoint_records_the_zoom_crops_it_was_trained_on_and_no_crops_without_them(tiny_bop_dataset, tmp_path):
