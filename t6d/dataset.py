@@ -24,6 +24,8 @@ import torch.nn.functional as F
 from torch.utils.data import Dataset
 
 from sim.bop import BopDataset, bbox_xywh_to_xyxy, read_depth
+from sim.pose import Pose
+from t6d.camera_transfer import scaled_intrinsics
 from t6d.errors import T6DError
 from t6d.models.matcher import Target
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
@@ -254,9 +256,6 @@ class BopPoseDataset(Dataset):
     def _zoomed(self, item: _Item, image: np.ndarray, rng: np.random.Generator):
         """A zoomed crop of ``image`` around one of the item's objects (drawn from ``rng``), its
         targets (the constructor's ``zoom``) and the ``t6d.zoom.Crop`` it is."""
-        from sim.pose import Pose
-        from t6d.camera_transfer import scaled_intrinsics
-
         h, w = self.image_size
         scale = np.array([w, h, w, h])
         cxcywh = item.boxes.astype(np.float64) * scale

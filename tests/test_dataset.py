@@ -9,7 +9,7 @@ import torch
 from sim.bop import BopDataset
 from t6d.dataset import BopPoseDataset, DatasetError, Photometric, collate, read_bop19_targets, read_keyframes
 from t6d.models.t6d_direct import IMAGENET_MEAN, IMAGENET_STD
-from t6d.zoom import ZoomConfig
+from t6d.zoom import ZoomConfig, crop_around
 
 from conftest import TINY_BOP_OBJ_IDS
 
@@ -147,8 +147,6 @@ def test_a_zoomed_crops_coordinates_are_where_the_crops_camera_sees_them(tiny_bo
     """A zoomed item's coordinate targets are the crop's cells: each cell's model-frame point,
     taken through the ground-truth pose and the crop's virtual camera, lands on that cell of the
     crop (the crop enlarges, so a cell spans fewer image pixels than a full image's cell)."""
-    from t6d.zoom import crop_around
-
     root, split = tiny_bop_dataset
     bounds = _model_bounds(TINY_BOP_OBJ_IDS)
     size = (120, 160)
@@ -171,7 +169,8 @@ def test_a_zoomed_crops_coordinates_are_where_the_crops_camera_sees_them(tiny_bo
         centre = np.stack([4 * u + 1.5, 4 * v + 1.5], axis=1)  # the cell's centre in crop pixels
         err = np.linalg.norm(p[:, :2] / p[:, 2:] - centre, axis=1)
         errors.extend(err[err < 8])  # the cells of the cropped-around object (others land elsewhere)
-        zoomed += int(ds[index][1].coords[3].sum() > 0)  # a zoomed item carries its coordinates
+        # an item that became a crop carries that crop's coordinates, not the image's
+        zoomed += int(not torch.equal(ds[index][1].coords, torch.from_numpy(ds.object_coordinates(index))))
     assert len(errors) > 100 and zoomed == len(ds)
     assert np.median(errors) < 0.3
 
