@@ -81,6 +81,9 @@ class TrainConfig:
     # (t6d.models.criterion; not in the paper, 0 = off): it has its largest gradient where the
     # point distance has none, at a rotation turned 180 deg about an axis.
     weight_rot6d: float = 0.0
+    # weight of loss_depth, the relative depth error |z^ - z| / z (t6d.models.criterion; not in the
+    # paper, 0 = off): the depth alone, apart from loss_trans's 3D distance in metres.
+    weight_depth: float = 0.0
     multi_stage: bool = False  # train only the pose heads, the rest frozen (ablation)
     init_detr: str = ""  # DETR checkpoint to start from
     init_imagenet: str = ""  # torchvision ResNet state dict for the backbone
@@ -300,7 +303,7 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     try:  # the loss's own checks (its weights, pose_loss, the frame) name the field at fault
         criterion = build_criterion(ObjectModels.from_library(library, obj_ids), config.pose_loss, config.pose_cost,
                                     config.eos_coef, config.weight_rot, config.weight_trans, config.weight_rot6d,
-                                    model_config.rotation_frame)
+                                    model_config.rotation_frame, config.weight_depth)
     except ValueError as e:
         raise T6DError(f"TrainConfig: {e}") from None
     head = None

@@ -171,6 +171,33 @@ def test_the_6d_term_is_off_by_default_and_measures_the_raw_output_against_the_t
         build_criterion(object_models(), weight_rot6d=float("nan"))
 
 
+def test_the_depth_term_is_off_by_default_and_is_the_relative_error_of_z_alone_for_every_class():
+    target = Target(labels=torch.tensor([0, 1, 2]), boxes=torch.tensor([[0.3, 0.3, 0.1, 0.1], [0.5, 0.5, 0.1, 0.1],
+                                                                        [0.7, 0.7, 0.1, 0.1]]),
+                    rotation=torch.from_numpy(Rotation.random(3, random_state=4).as_matrix()).float(),
+                    translation=torch.tensor([[0.1, 0.0, 0.5], [-0.2, 0.1, 1.0], [0.0, 0.2, 0.8]]))
+    outputs = perfect_outputs(target, 5, 3, order=[2, 0, 4])
+    assert "loss_depth" not in build_criterion(object_models())(outputs, [target])  # the paper's loss
+    criterion = build_criterion(object_models(), weight_depth=20.0)
+    assert criterion.weight_dict["loss_depth"] == 20.0
+    assert criterion(outputs, [target])["loss_depth"] < 1e-10
+    t = outputs.translation.clone()
+    t[0, 2, 2] = 0.55  # +10 % at 0.5 m
+    t[0, 0, 2] = 0.9  # -10 % at 1.0 m, the symmetric class 1 counted too
+    t[0, 4, 0] += 0.3  # across the ray: loss_trans sees it, the depth term does not
+    loss = criterion(T6DOutput(outputs.logits, outputs.boxes, t, outputs.rotation, outputs.rotation_6d), [target])
+    assert loss["loss_depth"].item() == pytest.approx((0.1 + 0.1 + 0.0) / 3, rel=1e-5)
+    assert loss["loss_trans"].item() == pytest.approx((0.05 + 0.1 + 0.3) / 3, rel=1e-5)
+    # a zoomed crop's virtual camera scales every depth by its zoom: the relative error stays
+    zoomed_target = Target(target.labels, target.boxes, target.rotation, target.translation * torch.tensor([1, 1, 2.5]))
+    zoomed = criterion(T6DOutput(outputs.logits, outputs.boxes, t * torch.tensor([1, 1, 2.5]), outputs.rotation,
+                                 outputs.rotation_6d), [zoomed_target])
+    assert zoomed["loss_depth"].item() == pytest.approx(loss["loss_depth"].item(), rel=1e-5)
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="the weight of loss_depth must be >= 0"):
+            build_criterion(object_models(), weight_depth=bad)
+
+
 def test_the_6d_term_targets_the_allocentric_rotation_of_an_allocentric_head():
     target = random_target(2, 3, 5)
     target = Target(target.labels * 0, target.boxes, target.rotation, target.translation)  # class 0: not symmetric

@@ -178,21 +178,22 @@ def test_the_coordinate_task_trains_beside_the_network_and_leaves_its_checkpoint
         train(replace(big, weight_coords=-1.0), tmp_path / "bad", progress=False)
 
 
-def test_the_6d_rotation_term_is_logged_and_weighted_for_every_decoder_layer(tiny_bop_dataset, tmp_path):
-    """``weight_rot6d``: loss_rot6d and its auxiliary layers' copies in losses.csv, the total the
-    plain run's plus their weighted sum; none without it; a negative weight refused."""
+@pytest.mark.parametrize("field, term", [("weight_rot6d", "loss_rot6d"), ("weight_depth", "loss_depth")])
+def test_an_optional_pose_term_is_logged_and_weighted_for_every_decoder_layer(tiny_bop_dataset, tmp_path, field, term):
+    """``weight_rot6d`` / ``weight_depth``: the term and its auxiliary layers' copies in losses.csv,
+    the total the plain run's plus their weighted sum; none without it; a negative weight refused."""
     root, _ = tiny_bop_dataset
     plain = tiny_train_config(root, iterations=1, micro_batch=4, augment=False)
     train(plain, tmp_path / "plain", progress=False)
-    train(replace(plain, weight_rot6d=3.0), tmp_path / "rot6d", progress=False)
-    p, r = read_losses(tmp_path / "plain" / "losses.csv")[0], read_losses(tmp_path / "rot6d" / "losses.csv")[0]
-    assert not any(k.startswith("loss_rot6d") for k in p)
-    terms = [k for k in r if k.startswith("loss_rot6d")]
-    assert len(terms) == TINY_MODEL["dec_layers"] and r["loss_rot6d"] > 0.01  # a fresh head is far off
+    train(replace(plain, **{field: 3.0}), tmp_path / "with", progress=False)
+    p, r = read_losses(tmp_path / "plain" / "losses.csv")[0], read_losses(tmp_path / "with" / "losses.csv")[0]
+    assert not any(k.startswith(term) for k in p)
+    terms = [k for k in r if k.startswith(term)]
+    assert len(terms) == TINY_MODEL["dec_layers"] and r[term] > 0.01  # a fresh head is far off
     assert r["loss"] == pytest.approx(p["loss"] + 3.0 * sum(r[k] for k in terms), rel=1e-5)
-    for field, term in (("weight_rot6d", "loss_rot6d"), ("weight_rot", "loss_rot"), ("weight_trans", "loss_trans")):
-        with pytest.raises(T6DError, match=f"TrainConfig: the weight of {term} must be >= 0, found -1.0"):
-            train(replace(plain, **{field: -1.0}), tmp_path / "bad", progress=False)
+    for bad_field, bad_term in ((field, term), ("weight_rot", "loss_rot"), ("weight_trans", "loss_trans")):
+        with pytest.raises(T6DError, match=f"TrainConfig: the weight of {bad_term} must be >= 0, found -1.0"):
+            train(replace(plain, **{bad_field: -1.0}), tmp_path / "bad", progress=False)
 
 
 def test_a_checkpoint_records_the_zoom_crops_it_was_trained_on_and_no_crops_without_them(tiny_bop_dataset, tmp_path):

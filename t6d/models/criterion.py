@@ -18,6 +18,12 @@ head's raw 6D output a (before Gram-Schmidt) against the first two columns r of 
 distance of a rotation turned 180 deg about an axis is at its maximum there, so its gradient
 vanishes exactly where a network that always answers one side of an object is wrong
 (docs/issue21_rotation_diagnosis.md §14); the squared distance in the 6D space pulls hardest there.
+Optional, not in the paper (``weight_depth`` > 0): ``loss_depth`` = |z^ - z| / z, the matched
+objects' relative error of the depth (the translation's z, along the optical axis; unitless), for
+every object. ``loss_trans`` spends one gradient on a 3D distance in metres, which the depth shares
+with the position across the ray; this term pulls the depth alone, as much at 0.5 m as a relative
+error at 1 m, and is the same in a zoomed crop's virtual camera (which scales the depth) as in the
+full image's (docs/issue21_rotation_diagnosis.md §17).
 Box and pose terms are summed over matched objects and divided by the number of ground-truth
 objects in the batch (across processes under torch.distributed), as DETR does.
 Weights: ce 1, bbox 5 (beta), giou 2 (alpha), every pose term lambda_pose = 0.05.
@@ -86,11 +92,12 @@ class SetCriterion(nn.Module):
     def __init__(self, object_models: ObjectModels, matcher: HungarianMatcher, eos_coef: float = 0.4,
                  pose_loss: str = "disentangled", weight_ce: float = 1.0, weight_bbox: float = 5.0,
                  weight_giou: float = 2.0, weight_pose: float = 0.05, weight_rot: float | None = None,
-                 weight_trans: float | None = None, weight_rot6d: float = 0.0, rotation_frame: str = "egocentric"):
+                 weight_trans: float | None = None, weight_rot6d: float = 0.0, rotation_frame: str = "egocentric",
+                 weight_depth: float = 0.0):
         """``weight_pose`` weighs every pose term; ``weight_rot`` / ``weight_trans`` (None: it)
         weigh ``loss_rot`` / ``loss_trans`` of the disentangled loss on their own;
         ``weight_rot6d`` > 0 adds ``loss_rot6d`` on the raw 6D output, whose targets are in the
-        model's ``rotation_frame``."""
+        model's ``rotation_frame``; ``weight_depth`` > 0 adds ``loss_depth``, the relative depth error."""
         super().__init__()
         if pose_loss not in POSE_LOSSES:
             raise ValueError(f"pose_loss must be one of {POSE_LOSSES}, found {pose_loss!r}")
@@ -113,13 +120,16 @@ class SetCriterion(nn.Module):
             if not weight >= 0:
                 raise ValueError(f"the weight of {term} must be >= 0, found {weight}")
             self.weight_dict[term] = float(weight)
-        if not weight_rot6d >= 0:
-            raise ValueError(f"the weight of loss_rot6d must be >= 0, found {weight_rot6d}")
+        for term, weight in (("loss_rot6d", weight_rot6d), ("loss_depth", weight_depth)):
+            if not weight >= 0:
+                raise ValueError(f"the weight of {term} must be >= 0, found {weight}")
         if rotation_frame not in ROTATION_FRAMES:
             raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, found {rotation_frame!r}")
         self.rotation_frame = rotation_frame
         if weight_rot6d:
             self.weight_dict["loss_rot6d"] = float(weight_rot6d)
+        if weight_depth:
+            self.weight_dict["loss_depth"] = float(weight_depth)
 
     def forward(self, outputs: T6DOutput, targets: list[Target],
                 normalizers: LossNormalizers | None = None) -> dict[str, Tensor]:
@@ -180,6 +190,9 @@ class SetCriterion(nn.Module):
         losses.update(self._pose_losses(labels, R, t, R_hat, t_hat, num_boxes))
         if "loss_rot6d" in self.weight_dict:
             losses["loss_rot6d"] = self._rot6d_loss(labels, R, t, out.rotation_6d[batch_idx, src_idx], num_boxes)
+        if "loss_depth" in self.weight_dict:
+            # the true depth of an annotated object is in front of the camera (> 0)
+            losses["loss_depth"] = ((t_hat[:, 2] - t[:, 2]).abs() / t[:, 2]).sum() / num_boxes
         return losses
 
     def _rot6d_loss(self, labels: Tensor, R: Tensor, t: Tensor, d6_hat: Tensor, num_boxes: float) -> Tensor:
@@ -212,11 +225,12 @@ def _sel(x: Tensor | None, mask: Tensor) -> Tensor | None:
 def build_criterion(object_models: ObjectModels, pose_loss: str = "disentangled", pose_cost: bool = False,
                     eos_coef: float = 0.4, weight_rot: float | None = None,
                     weight_trans: float | None = None, weight_rot6d: float = 0.0,
-                    rotation_frame: str = "egocentric") -> SetCriterion:
+                    rotation_frame: str = "egocentric", weight_depth: float = 0.0) -> SetCriterion:
     """The paper's criterion and matcher (object matching cost unless ``pose_cost``).
     ``weight_rot`` / ``weight_trans``: the weights of ``loss_rot`` / ``loss_trans`` (the
     disentangled pose loss, on losses in metres) instead of the paper's lambda_pose = 0.05;
-    ``weight_rot6d``: of ``loss_rot6d`` (0 = off, the paper's), targets in ``rotation_frame``."""
+    ``weight_rot6d``: of ``loss_rot6d`` (0 = off, the paper's), targets in ``rotation_frame``;
+    ``weight_depth``: of ``loss_depth``, the relative depth error (0 = off, the paper's)."""
     return SetCriterion(object_models, HungarianMatcher(pose_cost=pose_cost), eos_coef=eos_coef, pose_loss=pose_loss,
                         weight_rot=weight_rot, weight_trans=weight_trans, weight_rot6d=weight_rot6d,
-                        rotation_frame=rotation_frame)
+                        rotation_frame=rotation_frame, weight_depth=weight_depth)
