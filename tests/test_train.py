@@ -6,14 +6,17 @@ import os
 import socket
 import subprocess
 import sys
-from dataclasses import replace
+from dataclasses import asdict, replace
 
 import pytest
 import torch
+from safetensors import safe_open
 
-from t6d.checkpoint import load_model
-from t6d.errors import T6DError
-from t6d.train import BatchStream, TrainConfig, cpu_config, train
+from sim.objects import ObjectLibrary
+from t6d.checkpoint import load_model, read_config
+from t6d.errors import CheckpointError, T6DError
+from t6d.train import BatchStream, TrainConfig, cpu_config, setup, train
+from t6d.zoom import ZoomConfig
 
 from conftest import TINY_BOP_OBJ_IDS
 from model_helpers import TINY_MODEL
@@ -73,8 +76,6 @@ def test_resumed_run_continues_the_loss_curve_exactly(tiny_bop_dataset, tmp_path
 
 
 def test_resume_refuses_another_configuration(tiny_bop_dataset, tmp_path):
-    from t6d.errors import CheckpointError
-
     root, _ = tiny_bop_dataset
     config = tiny_train_config(root, iterations=2)
     train(config, tmp_path, progress=False, stop_at=1)
@@ -127,9 +128,6 @@ def test_criterion_model_points_follow_the_class_labels_of_an_unsorted_object_li
     """Class label i is ``obj_ids[i]`` for the dataset and the model; the criterion must pair label i with
     that object's model points and symmetry flag too (it sorted them by obj_id, so with ``--objects 6,1,3``
     the rotation and point-matching losses of every object were computed on another object's points)."""
-    from sim.objects import ObjectLibrary
-    from t6d.train import setup
-
     root, _ = tiny_bop_dataset
     obj_ids = (TINY_BOP_OBJ_IDS[2], TINY_BOP_OBJ_IDS[0], TINY_BOP_OBJ_IDS[1])  # not sorted
     run = setup(tiny_train_config(root, obj_ids=obj_ids), torch.device("cpu"))
@@ -145,8 +143,6 @@ def test_criterion_model_points_follow_the_class_labels_of_an_unsorted_object_li
 def test_the_coordinate_task_trains_beside_the_network_and_leaves_its_checkpoint_as_it_was(tiny_bop_dataset, tmp_path):
     """``weight_coords``: the dense coordinate loss is logged and weighted, accumulates over
     micro-batches like the other terms, resumes exactly, and its head is not in model.safetensors."""
-    from safetensors import safe_open
-
     root, _ = tiny_bop_dataset
     big = tiny_train_config(root, iterations=2, micro_batch=4, augment=False, weight_coords=2.0)
     train(big, tmp_path / "big", progress=False)
@@ -201,11 +197,6 @@ def test_a_checkpoint_records_the_zoom_crops_it_was_trained_on_and_no_crops_with
     which ``t6d+zoom`` then crops as; a run without crops writes none, even from a config that
     claims some (a continuation without crops drifts from them). Crops and the dense-coordinate
     loss train together (a zoomed item's coordinates are its crop's)."""
-    from dataclasses import asdict
-
-    from t6d.checkpoint import read_config
-    from t6d.zoom import ZoomConfig
-
     root, _ = tiny_bop_dataset
     model = dict(TINY_MODEL, input_size=[96, 128])
     zoomed = tiny_train_config(root, iterations=1, micro_batch=4, model=model, zoom_probability=0.5,
