@@ -107,6 +107,18 @@ def recall_score_threshold(gts: list[GtPose], estimates: Iterable[PoseEstimate],
     return float(np.floor(top[kept - 1] * 1000) / 1000)
 
 
+def absent_class_score_ceiling(gts: list[GtPose], estimates: Iterable[PoseEstimate]) -> float:
+    """The lowest threshold (a multiple of 0.001) above the best score of every detection whose
+    class is not in its image: ``score >= ceiling`` keeps none of these false detections on this
+    data. Estimates should come from a threshold of 0; 0 when there are none."""
+    present: dict[tuple[int, int], set[int]] = {}
+    for g in gts:
+        present.setdefault((g.scene_id, g.im_id), set()).add(g.obj_id)
+    worst = max((float(e.score) for e in estimates if e.obj_id not in present.get((e.scene_id, e.im_id), ())),
+                default=None)
+    return 0.0 if worst is None else float((np.floor(worst * 1000) + 1) / 1000)
+
+
 def evaluate_model(model: T6DDirect, dataset: BopPoseDataset, model_points: dict[int, np.ndarray],
                    diameters: dict[int, float], score_threshold: float = 0.1, batch_size: int = 1,
                    symmetric_ids=POSECNN_SYMMETRIC_OBJ_IDS, zoom: ZoomConfig | bool | None = None) -> EvalResult:

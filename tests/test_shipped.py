@@ -51,13 +51,13 @@ def test_bench_t6d_without_checkpoint_on_standins_is_one_line(tmp_path, monkeypa
 
 def test_the_card_carries_the_benchmark_score_threshold_and_the_rule_that_made_it():
     from sim.pose import Pose
-    from t6d.evaluate import recall_score_threshold
+    from t6d.evaluate import absent_class_score_ceiling, recall_score_threshold
     from t6d.pose_table import GtPose, PoseEstimate
     from t6d.shipped import shipped_score_threshold
 
     assert 0.0 < shipped_score_threshold() < 1.0
     card = shipped_card()
-    assert shipped_score_threshold() == card["score_threshold"] and "90 %" in card["score_threshold_rule"]
+    assert shipped_score_threshold() == card["score_threshold"] and "99 %" in card["score_threshold_rule"]
     # 20 instances whose best right-class score is 0.01 .. 0.20; a wrong class scores 0.9
     T = Pose(np.eye(3), np.array([0.0, 0.0, 1.0]))
     gts = [GtPose(1, i, 5, T) for i in range(20)]
@@ -68,3 +68,8 @@ def test_the_card_carries_the_benchmark_score_threshold_and_the_rule_that_made_i
     assert recall_score_threshold(gts, ests[:10], 0.95) == 0.0  # half the instances have no detection
     with pytest.raises(ValueError):
         recall_score_threshold(gts, ests, 0.0)
+    # the wrong class 6 (not in image 0) scored 0.9: the ceiling is just above it, the right class
+    # 5's detections do not count however low
+    assert absent_class_score_ceiling(gts, ests) == pytest.approx(0.901)
+    assert absent_class_score_ceiling(gts, ests[:20]) == 0.0
+    assert absent_class_score_ceiling(gts, ests[:20] + [PoseEstimate(1, 30, 5, 0.5, T)]) == pytest.approx(0.501)  # no gt there
