@@ -121,8 +121,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "compression at quality Q, or 'off' (the exact render)")
     parser.add_argument("--score-threshold", type=finite_float(0.0), default=None,
                         help="the t6d estimator keeps detections with at least this class probability (default: "
-                             "the shipped checkpoint's card value, which keeps the right class for 90 %% of its "
-                             "held-out objects; 0.5 for a --checkpoint)")
+                             "the shipped checkpoint's card value, made by the rule its score_threshold_rule "
+                             "states; 0.5 for a --checkpoint)")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
     parser.add_argument("--robot", choices=ROBOT_CHOICES, default="2f85",
                         help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK; "

@@ -52,8 +52,8 @@ def shipped_checkpoint_for(objects: dict[int, str], name: str = SHIPPED_NAME) ->
 
 def shipped_score_threshold(name: str = SHIPPED_NAME, default: float = 0.5) -> float:
     """The class-probability threshold the card recommends for this checkpoint (its
-    ``score_threshold``: what keeps the right class for 90 % of held-out objects,
-    ``scripts/ship_checkpoint.py``), or ``default`` when the card has none."""
+    ``score_threshold``, made by ``scripts/ship_checkpoint.py`` by the rule its
+    ``score_threshold_rule`` states), or ``default`` when the card has none."""
     value = shipped_card(name).get("score_threshold")
     return default if value is None else float(value)
 
