@@ -150,16 +150,28 @@ def test_micro_batches_with_batch_normalizers_add_up_to_the_full_batch_loss():
         assert torch.isclose(sum(p[key] for p in parts), value, atol=1e-5), key
 
 
+def three_objects(seed: int, depths: tuple[float, float, float]) -> Target:
+    """Classes 0, 1 (symmetric), 2 in one image, at random rotations and these depths [m]."""
+    return Target(labels=torch.tensor([0, 1, 2]), boxes=torch.tensor([[0.3, 0.3, 0.1, 0.1], [0.5, 0.5, 0.1, 0.1],
+                                                                      [0.7, 0.7, 0.1, 0.1]]),
+                  rotation=torch.from_numpy(Rotation.random(3, random_state=seed).as_matrix()).float(),
+                  translation=torch.tensor([[0.1, 0.0, depths[0]], [-0.2, 0.1, depths[1]], [0.0, 0.2, depths[2]]]))
+
+
+def optional_term_criterion(term: str, outputs: T6DOutput, target: Target, **weight) -> SetCriterion:
+    """The criterion with one optional term weighted on; checks that the paper's criterion has no
+    such term, that the weight is set and that the term is 0 for a perfect prediction."""
+    assert term not in build_criterion(object_models())(outputs, [target])  # the paper's loss
+    criterion = build_criterion(object_models(), **weight)
+    assert criterion.weight_dict[term] == next(iter(weight.values()))
+    assert criterion(outputs, [target])[term] < 1e-10
+    return criterion
+
+
 def test_the_6d_term_is_off_by_default_and_measures_the_raw_output_against_the_true_columns():
-    target = Target(labels=torch.tensor([0, 1, 2]), boxes=torch.tensor([[0.3, 0.3, 0.1, 0.1], [0.5, 0.5, 0.1, 0.1],
-                                                                        [0.7, 0.7, 0.1, 0.1]]),
-                    rotation=torch.from_numpy(Rotation.random(3, random_state=3).as_matrix()).float(),
-                    translation=torch.tensor([[0.1, 0.0, 0.8], [-0.2, 0.1, 1.0], [0.0, 0.2, 0.9]]))
+    target = three_objects(3, (0.8, 1.0, 0.9))
     outputs = perfect_outputs(target, 5, 3, order=[0, 1, 2])
-    assert "loss_rot6d" not in build_criterion(object_models())(outputs, [target])  # the paper's loss
-    criterion = build_criterion(object_models(), weight_rot6d=2.0)
-    assert criterion.weight_dict["loss_rot6d"] == 2.0
-    assert criterion(outputs, [target])["loss_rot6d"] < 1e-10
+    criterion = optional_term_criterion("loss_rot6d", outputs, target, weight_rot6d=2.0)
     # raw outputs off the unit columns by a known amount; the symmetric class 1 is left out
     d6 = outputs.rotation_6d.clone()
     d6[0, 0] *= 3.0  # |a - r|^2 = 4 |r|^2 = 8 (two unit columns)
@@ -172,15 +184,9 @@ def test_the_6d_term_is_off_by_default_and_measures_the_raw_output_against_the_t
 
 
 def test_the_depth_term_is_off_by_default_and_is_the_relative_error_of_z_alone_for_every_class():
-    target = Target(labels=torch.tensor([0, 1, 2]), boxes=torch.tensor([[0.3, 0.3, 0.1, 0.1], [0.5, 0.5, 0.1, 0.1],
-                                                                        [0.7, 0.7, 0.1, 0.1]]),
-                    rotation=torch.from_numpy(Rotation.random(3, random_state=4).as_matrix()).float(),
-                    translation=torch.tensor([[0.1, 0.0, 0.5], [-0.2, 0.1, 1.0], [0.0, 0.2, 0.8]]))
+    target = three_objects(4, (0.5, 1.0, 0.8))
     outputs = perfect_outputs(target, 5, 3, order=[2, 0, 4])
-    assert "loss_depth" not in build_criterion(object_models())(outputs, [target])  # the paper's loss
-    criterion = build_criterion(object_models(), weight_depth=20.0)
-    assert criterion.weight_dict["loss_depth"] == 20.0
-    assert criterion(outputs, [target])["loss_depth"] < 1e-10
+    criterion = optional_term_criterion("loss_depth", outputs, target, weight_depth=20.0)
     t = outputs.translation.clone()
     t[0, 2, 2] = 0.55  # +10 % at 0.5 m
     t[0, 0, 2] = 0.9  # -10 % at 1.0 m, the symmetric class 1 counted too
