@@ -21,9 +21,9 @@ vanishes exactly where a network that always answers one side of an object is wr
 Optional, not in the paper (``weight_depth`` > 0): ``loss_depth`` = |z^ - z| / z, the matched
 objects' relative error of the depth (the translation's z, along the optical axis; unitless), for
 every object. ``loss_trans`` spends one gradient on a 3D distance in metres, which the depth shares
-with the position across the ray; this term pulls the depth alone, as much at 0.5 m as a relative
-error at 1 m, and is the same in a zoomed crop's virtual camera (which scales the depth) as in the
-full image's (docs/issue21_rotation_diagnosis.md §17).
+with the position across the ray; this term pulls the depth alone, weighs a relative error the
+same at 0.5 m as at 1 m, and is the same in a zoomed crop's virtual camera (which scales the depth)
+as in the full image's (docs/issue21_rotation_diagnosis.md §17).
 Box and pose terms are summed over matched objects and divided by the number of ground-truth
 objects in the batch (across processes under torch.distributed), as DETR does.
 Weights: ce 1, bbox 5 (beta), giou 2 (alpha), every pose term lambda_pose = 0.05.
