@@ -124,7 +124,6 @@ def main() -> None:
     train_set = BopPoseDataset(data, TrainConfig.from_dict(train_config).train_splits, obj_ids,
                                train_config["min_visib_fract"])
     baseline = MeanPoseBaseline.fit(ground_truth(train_set))
-    gts = ground_truth(test)
     _, base_rows = summarise(gts, baseline.estimates(gts), points, diameters)
     print("\nMean-pose baseline (ground-truth detections), same images:\n" + table_to_markdown(base_rows))
     tables = {"fp32": a, "fp16": b, "baseline": _rows(base_rows)}

@@ -120,16 +120,14 @@ class SetCriterion(nn.Module):
             if not weight >= 0:
                 raise ValueError(f"the weight of {term} must be >= 0, found {weight}")
             self.weight_dict[term] = float(weight)
-        for term, weight in (("loss_rot6d", weight_rot6d), ("loss_depth", weight_depth)):
+        for term, weight in (("loss_rot6d", weight_rot6d), ("loss_depth", weight_depth)):  # optional: 0 = off
             if not weight >= 0:
                 raise ValueError(f"the weight of {term} must be >= 0, found {weight}")
+            if weight:
+                self.weight_dict[term] = float(weight)
         if rotation_frame not in ROTATION_FRAMES:
             raise ValueError(f"rotation_frame must be one of {ROTATION_FRAMES}, found {rotation_frame!r}")
         self.rotation_frame = rotation_frame
-        if weight_rot6d:
-            self.weight_dict["loss_rot6d"] = float(weight_rot6d)
-        if weight_depth:
-            self.weight_dict["loss_depth"] = float(weight_depth)
 
     def forward(self, outputs: T6DOutput, targets: list[Target],
                 normalizers: LossNormalizers | None = None) -> dict[str, Tensor]:
