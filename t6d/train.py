@@ -31,6 +31,7 @@ import numpy as np
 import torch
 import torch.distributed as dist
 from torch import nn
+from torch.optim.swa_utils import AveragedModel
 from torch.utils.data import DataLoader, Sampler
 
 from t6d.checkpoint import load_detr_checkpoint, load_torchvision_resnet, save_model
@@ -48,6 +49,7 @@ log = logging.getLogger(__name__)
 
 TRAIN_STATE = "train_state.pt"  # everything --resume needs
 FINAL_MODEL = "model.safetensors"  # the trained weights + config, for eval / bench
+LAST_ITERATE_MODEL = "model_last_iterate.safetensors"  # beside it when ema_decay averages the weights
 
 
 @dataclass(frozen=True)
@@ -84,6 +86,12 @@ class TrainConfig:
     # weight of loss_depth, the relative depth error |z^ - z| / z (t6d.models.criterion; not in the
     # paper, 0 = off): the depth alone, apart from loss_trans's 3D distance in metres.
     weight_depth: float = 0.0
+    # weight averaging (not in the paper, 0 = off: the last iterate is the model): the saved
+    # model.safetensors and every validation are the exponential moving average of the weights and
+    # buffers over the run's iterates, weight decay^k for the one k steps old (a horizon of
+    # ~1 / (1 - decay) iterations; see ``ema_update``). The last iterate is saved beside it as
+    # model_last_iterate.safetensors.
+    ema_decay: float = 0.0
     multi_stage: bool = False  # train only the pose heads, the rest frozen (ablation)
     init_detr: str = ""  # DETR checkpoint to start from
     init_imagenet: str = ""  # torchvision ResNet state dict for the backbone
@@ -206,6 +214,27 @@ def batch_normalizers(criterion: SetCriterion, dataset: BopPoseDataset, batch: l
     return criterion.normalizers_from_counts([len(dataset.items[i].labels) for i, _ in batch], num_queries)
 
 
+def ema_update(decay: float):
+    """``torch.optim.swa_utils.AveragedModel``'s ``multi_avg_fn`` for an exponential moving average
+    normalised over the iterates seen so far: after iterates w_1 .. w_t the average is
+    sum_k decay^(t-k) w_k / sum_k decay^(t-k), so neither the weights before the first step nor a
+    zero start weigh on it (Adam's bias correction). Integer buffers (batch norm's counters) take the
+    newest value."""
+
+    @torch.no_grad()
+    def update(averaged: list[torch.Tensor], current: list[torch.Tensor], n_averaged: torch.Tensor) -> None:
+        # AveragedModel copies w_1 and then calls this with n_averaged = t - 1 for iterate w_t
+        t = int(n_averaged) + 1
+        share = (1 - decay) / (1 - decay**t)
+        for a, c in zip(averaged, current, strict=True):
+            if a.is_floating_point():
+                a.lerp_(c, share)
+            else:
+                a.copy_(c)
+
+    return update
+
+
 def rng_state() -> dict[str, Any]:
     state = {"torch": torch.get_rng_state(), "python": random.getstate(), "numpy": np.random.get_state()}
     if torch.cuda.is_available():
@@ -240,6 +269,12 @@ class _Run:
     model_points: dict[int, np.ndarray]
     diameters: dict[int, float]
     coordinate_head: CoordinateHead | None = None  # the training-only dense coordinate task
+    averaged: AveragedModel | None = None  # the weights' moving average (TrainConfig.ema_decay)
+
+    @property
+    def final_model(self) -> T6DDirect:
+        """The model that is validated and saved: the moving average when there is one."""
+        return self.averaged.module if self.averaged is not None else self.model
 
 
 def setup(config: TrainConfig, device: torch.device) -> _Run:
@@ -258,6 +293,8 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     augment = Photometric() if config.augment else None
     if not config.weight_coords >= 0:
         raise T6DError(f"weight_coords must be >= 0, found {config.weight_coords}")
+    if not 0 <= config.ema_decay < 1:
+        raise T6DError(f"TrainConfig: ema_decay must be in [0, 1) (0 = off), found {config.ema_decay}")
     # each class's model-frame bounding box, which normalises its dense coordinates
     bounds = np.stack([library.by_id(i).mesh.bounds for i in obj_ids]) if config.weight_coords else None
     zoom = ZoomConfig(**config.zoom) if config.zoom_probability else None
@@ -310,8 +347,12 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     if config.weight_coords:
         head = CoordinateHead(model_config.hidden_dim, model_config.feature_stride).to(device)
         criterion.weight_dict["loss_coords"] = float(config.weight_coords)
-    return _Run(config, model_config, model.to(device), criterion.to(device), train_set, val_set,
-                {o.obj_id: o.points for o in library}, {o.obj_id: o.diameter for o in library}, head)
+    model = model.to(device)
+    averaged = None
+    if config.ema_decay:
+        averaged = AveragedModel(model, multi_avg_fn=ema_update(config.ema_decay), use_buffers=True)
+    return _Run(config, model_config, model, criterion.to(device), train_set, val_set,
+                {o.obj_id: o.points for o in library}, {o.obj_id: o.diameter for o in library}, head, averaged)
 
 
 # -- the loop -------------------------------------------------------------------------------
@@ -363,6 +404,8 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
         model.load_state_dict(state["model"])
         if head is not None:
             head.load_state_dict(state["coordinate_head"])
+        if run.averaged is not None:
+            run.averaged.load_state_dict(state["averaged_model"])
         optimizer.load_state_dict(state["optimizer"])
         scheduler.load_state_dict(state["scheduler"])
         set_rng_state(state["rng"])
@@ -424,6 +467,8 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
                 torch.nn.utils.clip_grad_norm_(trained.parameters(), config.clip_max_norm)
             optimizer.step()
             scheduler.step()
+            if run.averaged is not None:
+                run.averaged.update_parameters(model)
             done = it + 1
             if rank == 0:
                 row = {"iteration": done, "lr": optimizer.param_groups[0]["lr"],
@@ -443,6 +488,7 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
                 if done % config.checkpoint_every == 0 or done == stop:
                     _atomic_save({"model": model.state_dict(), "optimizer": optimizer.state_dict(),
                                   **({"coordinate_head": head.state_dict()} if head is not None else {}),
+                                  **({"averaged_model": run.averaged.state_dict()} if run.averaged else {}),
                                   "scheduler": scheduler.state_dict(), "iteration": done, "rng": rng_state(),
                                   "train_config": config.to_dict(), "model_config": run.model_config.to_dict()},
                                  state_path)
@@ -455,7 +501,9 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
             log_file.close()
     final = out / FINAL_MODEL
     if rank == 0:
-        save_model(model, final)
+        save_model(run.final_model, final)
+        if run.averaged is not None:
+            save_model(model, out / LAST_ITERATE_MODEL)
     return final
 
 
@@ -470,8 +518,9 @@ def _drop_rows_after(path: Path, iteration: int) -> None:
 
 
 def validate(run: _Run, iteration: int, out: Path) -> dict[str, float]:
-    """Evaluate on the held-out images; appends a row to ``val.csv``."""
-    result = evaluate_model(run.model, run.val_set, run.model_points, run.diameters, run.config.score_threshold)
+    """Evaluate the model that is saved (``run.final_model``) on the held-out images; appends a row
+    to ``val.csv``."""
+    result = evaluate_model(run.final_model, run.val_set, run.model_points, run.diameters, run.config.score_threshold)
     mean = result.mean
     row = {"iteration": iteration, "auc_adds": mean.auc_adds, "auc_add_s": mean.auc_add_s,
            "acc_add_s_01d": mean.acc_add_s_01d, "seconds_per_image": result.seconds_per_image}

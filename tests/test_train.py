@@ -207,3 +207,46 @@ def test_a_checkpoint_records_the_zoom_crops_it_was_trained_on_and_no_crops_with
     plain = replace(zoomed, zoom_probability=0.0, model=dict(model, zoom_crops=asdict(ZoomConfig())))
     train(plain, tmp_path / "plain", progress=False)
     assert read_config(tmp_path / "plain" / "model.safetensors").zoom_crops == {}
+
+
+def _float_state(path):
+    return {k: v.double() if v.is_floating_point() else v for k, v in load_model(path).state_dict().items()}
+
+
+def test_the_saved_model_is_the_normalised_moving_average_of_the_iterates_and_resumes_exactly(tiny_bop_dataset, tmp_path):
+    """``ema_decay``: training itself is unchanged (the last iterate is the plain run's model),
+    model.safetensors is sum_k d^(t-k) w_k / sum_k d^(t-k) over the iterates w_1 .. w_t (integer
+    buffers the newest), a killed and resumed run saves the same average, and a decay outside
+    [0, 1) is refused in one line."""
+    root, _ = tiny_bop_dataset
+    plain = tiny_train_config(root, iterations=3, augment=False, checkpoint_every=1)
+    iterates = []
+    for k in (1, 2, 3):  # w_k: the plain run's model after iteration k
+        train(plain, tmp_path / "plain", progress=False, stop_at=k, resume=k > 1)
+        iterates.append(_float_state(tmp_path / "plain" / "model.safetensors"))
+    decay = 0.5
+    averaged = replace(plain, ema_decay=decay)
+    train(averaged, tmp_path / "ema", progress=False)
+    last = _float_state(tmp_path / "ema" / "model_last_iterate.safetensors")
+    ema = _float_state(tmp_path / "ema" / "model.safetensors")
+    weights = [decay**2, decay, 1.0]
+    moved = 0
+    for key, w3 in iterates[-1].items():
+        assert torch.allclose(last[key], w3, atol=1e-7), key
+        if not w3.is_floating_point():
+            assert torch.equal(ema[key], w3), key
+            continue
+        expected = sum(w * it[key] for w, it in zip(weights, iterates)) / sum(weights)
+        assert torch.allclose(ema[key], expected, atol=1e-6), key
+        moved += not torch.allclose(ema[key], w3, atol=1e-6)
+    assert moved > 10  # the average is not the last iterate
+    assert not (tmp_path / "plain" / "model_last_iterate.safetensors").exists()
+
+    train(averaged, tmp_path / "resumed", progress=False, stop_at=2)
+    train(averaged, tmp_path / "resumed", progress=False, resume=True)
+    resumed = _float_state(tmp_path / "resumed" / "model.safetensors")
+    for key, value in ema.items():
+        assert torch.allclose(resumed[key], value, atol=1e-7), key
+    for bad in (1.0, -0.1, float("nan")):
+        with pytest.raises(T6DError, match=r"TrainConfig: ema_decay must be in \[0, 1\) \(0 = off\)"):
+            train(replace(plain, ema_decay=bad), tmp_path / "bad", progress=False)
