@@ -5,14 +5,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 
+from cli.main import main
+from sim.pose import Pose
+from t6d.checkpoint import load_model
 from t6d.errors import CheckpointError
-from t6d.shipped import shipped_card, shipped_checkpoint_for, shipped_paths
+from t6d.evaluate import absent_class_score_ceiling, recall_score_threshold
+from t6d.pose_table import GtPose, PoseEstimate
+from t6d.shipped import shipped_card, shipped_checkpoint_for, shipped_paths, shipped_score_threshold
 
 
 def test_the_shipped_checkpoint_loads_and_predicts():
-    from t6d.checkpoint import load_model
-
     ckpt, card_path = shipped_paths()
     assert ckpt.is_file() and card_path.is_file(), "the package ships its checkpoint and model card"
     assert ckpt.stat().st_size <= 25 * 2**20
@@ -20,8 +24,6 @@ def test_the_shipped_checkpoint_loads_and_predicts():
     model = load_model(ckpt).eval()
     assert sorted(model.config.obj_ids) == sorted(int(k) for k in card["objects"])
     rgb = np.random.default_rng(0).integers(0, 255, (480, 640, 3), dtype=np.uint8)
-    import torch
-
     with torch.inference_mode():
         (dets,) = model.predict(rgb, 0.0)
     assert len(dets) == model.config.num_queries
@@ -41,8 +43,6 @@ def test_the_shipped_checkpoint_is_refused_for_other_objects(standin_library):
 
 
 def test_bench_t6d_without_checkpoint_on_standins_is_one_line(tmp_path, monkeypatch, capsys):
-    from cli.main import main
-
     monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
     assert main(["bench", "--estimator", "t6d", "--objects", "4", "--seeds", "1", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip()
@@ -50,11 +50,6 @@ def test_bench_t6d_without_checkpoint_on_standins_is_one_line(tmp_path, monkeypa
 
 
 def test_the_card_carries_the_benchmark_score_threshold_and_the_rule_that_made_it():
-    from sim.pose import Pose
-    from t6d.evaluate import absent_class_score_ceiling, recall_score_threshold
-    from t6d.pose_table import GtPose, PoseEstimate
-    from t6d.shipped import shipped_score_threshold
-
     assert 0.0 < shipped_score_threshold() < 1.0
     card = shipped_card()
     assert shipped_score_threshold() == card["score_threshold"] and "99 %" in card["score_threshold_rule"]
