@@ -358,7 +358,9 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
 # -- the loop -------------------------------------------------------------------------------
 def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resume: bool = False,
           progress: bool = True, stop_at: int | None = None) -> Path:
-    """Train into ``out`` (checkpoints, ``losses.csv``, ``val.csv``, ``model.safetensors``).
+    """Train into ``out`` (checkpoints, ``losses.csv``, ``val.csv``, ``model.safetensors``; with
+    ``ema_decay`` the latter is the weights' moving average and ``model_last_iterate.safetensors``
+    the last iterate).
 
     ``stop_at``: leave after this iteration (with a checkpoint), as a killed run would; the
     same call with ``resume=True`` continues it.
@@ -488,7 +490,7 @@ def train(config: TrainConfig, out: str | os.PathLike, device: str = "cpu", resu
                 if done % config.checkpoint_every == 0 or done == stop:
                     _atomic_save({"model": model.state_dict(), "optimizer": optimizer.state_dict(),
                                   **({"coordinate_head": head.state_dict()} if head is not None else {}),
-                                  **({"averaged_model": run.averaged.state_dict()} if run.averaged else {}),
+                                  **({"averaged_model": run.averaged.state_dict()} if run.averaged is not None else {}),
                                   "scheduler": scheduler.state_dict(), "iteration": done, "rng": rng_state(),
                                   "train_config": config.to_dict(), "model_config": run.model_config.to_dict()},
                                  state_path)
