@@ -23,13 +23,13 @@ import numpy as np
 from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
                                      scenes_summary)
-from benchmark.stats import group_by, number_or_dash, success_in_bins, wilson_interval, wilson_yerr
+from benchmark.stats import clustered_median_ci, group_by, number_or_dash, success_in_bins, wilson_interval, wilson_yerr
 from benchmark.study.markdown import study_markdown
 from benchmark.study.plots import study_plots
 from benchmark.study.summary import study_summary
 from envs.outcome import OUTCOMES
 from sim.units import m_to_mm
-from t6d.metrics import median_pose_errors, vocap_auc, vocap_curve
+from t6d.metrics import finite_magnitudes, median_pose_errors, vocap_auc, vocap_curve
 
 
 def _err(value) -> float:
@@ -41,6 +41,13 @@ def _pose_errors(records: list[dict]) -> dict:
     error: no pose at all, or records written before the field existed)."""
     return median_pose_errors([r.get("trans_ray_mm") for r in records], [r.get("trans_lateral_mm") for r in records],
                               [r.get("rot_err_deg") for r in records])
+
+
+def _median_ray_ci95(records: list[dict]) -> tuple[float, float] | None:
+    """95 % interval of the median |error along the ray| [mm] of the records, their seeds resampled
+    (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its scene and camera)."""
+    return clustered_median_ci([finite_magnitudes(r.get("trans_ray_mm") for r in rs)
+                                for rs in group_by(records, "seed").values()])
 
 
 def summarise(records: list[dict]) -> dict:
@@ -70,6 +77,7 @@ def summarise(records: list[dict]) -> dict:
             "mean_wall_time": float(np.mean([r["wall_time"] for r in rs])),
             "median_estimate_time": float(np.median([r.get("estimate_time", 0.0) for r in rs])),
             "pose_errors": _pose_errors(rs),
+            "median_ray_ci95": _median_ray_ci95(rs),
             "per_object": per_object,
         }
     return summary
@@ -102,11 +110,13 @@ def _object_table(objects, summary: dict, cell, total) -> list[str]:
     return lines
 
 
-def _errors_cell(errors: dict) -> str:
-    """``ray / lateral mm, rotation deg`` of ``t6d.metrics.median_pose_errors``."""
+def _errors_cell(errors: dict, ray_ci95: tuple[float, float] | None = None) -> str:
+    """``ray [lo, hi] / lateral mm, rotation deg`` of ``t6d.metrics.median_pose_errors`` (the
+    bracket only with an interval of the median along the ray)."""
     ray, lateral, rot = (number_or_dash(errors[key], "{:.0f}")
                          for key in ("median_ray_mm", "median_lateral_mm", "median_rot_err_deg"))
-    return f"{ray} / {lateral} mm, {rot} deg"
+    interval = f" [{ray_ci95[0]:.0f}, {ray_ci95[1]:.0f}]" if ray_ci95 is not None else ""
+    return f"{ray}{interval} / {lateral} mm, {rot} deg"
 
 
 def _scene_sentence(records: list[dict]) -> str:
@@ -142,9 +152,11 @@ def markdown_report(records: list[dict], summary: dict) -> str:
                            lambda s: f"{_pct(s['auc_adds'])} / {_pct(s['auc_add_s'])}")
     lines += ["", "## Median pose errors per object: along the ray / across it [mm], rotation [deg]", ""]
     lines += _object_table(objects, summary, lambda po: _errors_cell(po["pose_errors"]),
-                           lambda s: f"**{_errors_cell(s['pose_errors'])}**")
+                           lambda s: f"**{_errors_cell(s['pose_errors'], s.get('median_ray_ci95'))}**")
     lines += ["", "(over the episodes with a pose; along the ray: the magnitude of the translation error along the "
-                  "camera ray through the true origin; rotation: geodesic, not reduced by symmetries)"]
+                  "camera ray through the true origin, with the 95 % interval of its overall median in brackets, "
+                  "the seeds resampled, since a seed's episodes share its camera; rotation: geodesic, not reduced "
+                  "by symmetries)"]
     lines += ["", "## Outcomes", "", "| Estimator | " + " | ".join(OUTCOMES) + " |", "|---|" + "---:|" * len(OUTCOMES)]
     for label, s in summary.items():
         lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in OUTCOMES) + " |")

@@ -1,5 +1,6 @@
-"""Statistics of success rates shared by the report and the study: the Wilson interval, success
-in bins of an error, bootstrap multiplicities, and records grouped by their fields."""
+"""Statistics shared by the report and the study: the Wilson interval of a success rate, success
+in bins of an error, bootstrap multiplicities, the seed-resampled interval of a median, and
+records grouped by their fields."""
 
 from __future__ import annotations
 
@@ -64,3 +65,21 @@ def bootstrap_counts(n_scenes: int, n_boot: int, rng: np.random.Generator) -> np
     draws with replacement); applied to every estimator alike."""
     draws = rng.integers(0, n_scenes, size=(n_boot, n_scenes))
     return np.stack([np.bincount(d, minlength=n_scenes) for d in draws]) if n_boot else np.zeros((0, n_scenes), int)
+
+
+def clustered_median_ci(groups, n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[float, float] | None:
+    """Percentile-bootstrap interval (``level``) of the median of all the values of ``groups``,
+    resampling whole groups: a benchmark's seeds, whose episodes share a scene (in a ``single``
+    scene every object of a seed is seen by the same camera, so their errors are not independent
+    draws and resampling episodes would give too narrow an interval). Empty groups are left out;
+    None when no value is left. Deterministic for a given ``seed``."""
+    groups = [np.asarray(g, dtype=np.float64).ravel() for g in groups]
+    groups = [g for g in groups if g.size]
+    if not groups:
+        return None
+    values = np.concatenate(groups)
+    owner = np.repeat(np.arange(len(groups)), [g.size for g in groups])
+    counts = bootstrap_counts(len(groups), n_boot, np.random.default_rng(seed))
+    medians = [np.median(np.repeat(values, c[owner])) for c in counts]
+    tail = 100 * (1 - level) / 2
+    return float(np.percentile(medians, tail)), float(np.percentile(medians, 100 - tail))

@@ -359,6 +359,12 @@ def accuracy_below(errors, thresholds) -> float:
     return float(np.mean(errors < thresholds))  # NaN < th is False: a miss fails.
 
 
+def finite_magnitudes(values) -> list[float]:
+    """|v| of the values that are finite numbers: None, NaN and inf (a miss, or a record without
+    that field) are left out. What :func:`median_pose_errors` takes the medians of."""
+    return [abs(float(v)) for v in values if v is not None and math.isfinite(float(v))]
+
+
 def median_pose_errors(along_ray_mm, lateral_mm, rot_deg) -> dict:
     """The median pose errors of a set of estimates, over those that have a pose.
 
@@ -374,12 +380,9 @@ def median_pose_errors(along_ray_mm, lateral_mm, rot_deg) -> dict:
         ``median_ray_mm`` (median |along_ray_mm|), ``median_lateral_mm``, ``median_rot_err_deg``,
         each None when no value is finite; ``with_pose``: how many rotation errors are finite.
     """
-    def magnitudes(values) -> list[float]:
-        return [abs(float(v)) for v in values if v is not None and math.isfinite(float(v))]
-
     def median(values: list[float]) -> float | None:
         return float(np.median(values)) if values else None
 
-    ray, lateral, rot = magnitudes(along_ray_mm), magnitudes(lateral_mm), magnitudes(rot_deg)
+    ray, lateral, rot = finite_magnitudes(along_ray_mm), finite_magnitudes(lateral_mm), finite_magnitudes(rot_deg)
     return {"with_pose": len(rot), "median_ray_mm": median(ray), "median_lateral_mm": median(lateral),
             "median_rot_err_deg": median(rot)}

@@ -7,7 +7,7 @@ import pytest
 
 from benchmark.grid import TIMING_FIELDS, EstimatorSpec, build_grid, estimator_specs
 from benchmark.report import success_by_error, summarise, write_report
-from benchmark.stats import wilson_interval
+from benchmark.stats import clustered_median_ci, wilson_interval
 from benchmark.runner import RECORDS, read_records, run_grid
 
 from bench_fakes import fake_episode
@@ -48,6 +48,20 @@ def test_records_are_the_same_whatever_the_worker_count(tmp_path):
     one = run_grid(specs, tmp_path / "one", fake_episode, workers=1, progress=False)
     two = run_grid(specs, tmp_path / "two", fake_episode, workers=2, progress=False)
     assert strip(one) == strip(two)
+
+
+def test_the_median_interval_resamples_whole_seeds():
+    # Each seed's five objects share one camera: here their errors are equal within a seed, so the
+    # data hold 20 independent values, not 100. Resampling seeds gives the interval of the median of
+    # 20 draws from 0..19 mm; resampling the 100 episodes alone would give one about half as wide.
+    by_seed = [[float(s)] * 5 for s in range(20)]
+    lo, hi = clustered_median_ci(by_seed)
+    assert lo <= 9.5 <= hi and lo <= 6.5 and hi >= 12.5
+    episodes = clustered_median_ci([[v] for g in by_seed for v in g])
+    assert (hi - lo) > 1.5 * (episodes[1] - episodes[0])
+    assert clustered_median_ci(by_seed) == (lo, hi)  # deterministic
+    assert clustered_median_ci([[4.0, 4.0], [4.0]]) == (4.0, 4.0)
+    assert clustered_median_ci([[], []]) is None and clustered_median_ci([]) is None
 
 
 def test_wilson_interval_known_values():
@@ -114,7 +128,12 @@ def test_the_summary_and_report_give_median_pose_errors_over_the_episodes_with_a
     assert summary["noise t10mm r0deg"]["pose_errors"]["median_ray_mm"] is None
     report = (tmp_path / "report.md").read_text()
     assert "## Median pose errors per object" in report and "| obj1 | 20 / 3 mm, 90 deg |" in report
-    assert "| **all** | **7 / 3 mm, 3 deg** | **- / - mm, 0 deg** |" in report
+    # the overall median along the ray carries its interval, the seeds resampled: seed 0's |30|, 5; seed 1's 10, 6;
+    # seed 2's 7 (obj1 gave no pose there)
+    lo, hi = summary["oracle"]["median_ray_ci95"]
+    assert (lo, hi) == clustered_median_ci([[30.0, 5.0], [10.0, 6.0], [7.0]]) and lo <= 7.0 <= hi and lo < hi
+    assert summary["noise t10mm r0deg"]["median_ray_ci95"] is None  # no split of the error recorded: no interval
+    assert f"| **all** | **7 [{lo:.0f}, {hi:.0f}] / 3 mm, 3 deg** | **- / - mm, 0 deg** |" in report
     header, oracle_row = terminal_table(summary).splitlines()[1:3]
     assert header.split()[-4:] == ["ray", "mm", "rot", "deg"] and oracle_row.split()[-2:] == ["7", "3"]
 
