@@ -45,7 +45,7 @@ def _pose_errors(records: list[dict]) -> dict:
 
 def _median_ray_ci95(records: list[dict]) -> tuple[float, float] | None:
     """95 % interval of the median |error along the ray| [mm] of the records, their seeds resampled
-    (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its scene and camera)."""
+    (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its viewpoint draw)."""
     return clustered_median_ci([finite_magnitudes(r.get("trans_ray_mm") for r in rs)
                                 for rs in group_by(records, "seed").values()])
 
@@ -155,7 +155,7 @@ def markdown_report(records: list[dict], summary: dict) -> str:
                            lambda s: f"**{_errors_cell(s['pose_errors'], s.get('median_ray_ci95'))}**")
     lines += ["", "(over the episodes with a pose; along the ray: the magnitude of the translation error along the "
                   "camera ray through the true origin, with the 95 % interval of its overall median in brackets, "
-                  "the seeds resampled, since a seed's episodes share its camera; rotation: geodesic, not reduced "
+                  "the seeds resampled, since a seed's episodes share its viewpoint draw; rotation: geodesic, not reduced "
                   "by symmetries)"]
     lines += ["", "## Outcomes", "", "| Estimator | " + " | ".join(OUTCOMES) + " |", "|---|" + "---:|" * len(OUTCOMES)]
     for label, s in summary.items():

@@ -51,7 +51,7 @@ def test_records_are_the_same_whatever_the_worker_count(tmp_path):
 
 
 def test_the_median_interval_resamples_whole_seeds():
-    # Each seed's five objects share one camera: here their errors are equal within a seed, so the
+    # Each seed's five objects share one viewpoint draw: here their errors are equal within a seed, so the
     # data hold 20 independent values, not 100. Resampling seeds gives the interval of the median of
     # 20 draws from 0..19 mm; resampling the 100 episodes alone would give one about half as wide.
     by_seed = [[float(s)] * 5 for s in range(20)]
