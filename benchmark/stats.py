@@ -70,9 +70,10 @@ def bootstrap_counts(n_scenes: int, n_boot: int, rng: np.random.Generator) -> np
 def clustered_median_ci(groups, n_boot: int = 2000, seed: int = 0, level: float = 0.95) -> tuple[float, float] | None:
     """Percentile-bootstrap interval (``level``) of the median of all the values of ``groups``,
     resampling whole groups: a benchmark's seeds, whose episodes share the seed's draws (in a
-    ``single`` scene every object of a seed is seen from the same distance, elevation and azimuth,
-    so their errors are not independent and resampling episodes would give too narrow an interval). Empty groups are left out;
-    None when no value is left. Deterministic for a given ``seed``."""
+    ``single`` scene every object of a seed is seen from the same distance, elevation and
+    azimuth, so their errors are not independent, and resampling episodes would give too narrow
+    an interval). Empty groups are left out; None when no value is left. Deterministic for a
+    given ``seed`` (and the groups' order)."""
     groups = [np.asarray(g, dtype=np.float64).ravel() for g in groups]
     groups = [g for g in groups if g.size]
     if not groups:
