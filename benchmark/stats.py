@@ -1,6 +1,6 @@
 """Statistics shared by the report and the study: the Wilson interval of a success rate, success
-in bins of an error, bootstrap multiplicities, the seed-resampled interval of a median, and
-records grouped by their fields."""
+in bins of an error, bootstrap multiplicities and the percentile interval of their replicates,
+the seed-resampled interval of a median, and records grouped by their fields."""
 
 from __future__ import annotations
 
@@ -81,6 +81,14 @@ def clustered_median_ci(groups, n_boot: int = 2000, seed: int = 0, level: float 
     values = np.concatenate(groups)
     owner = np.repeat(np.arange(len(groups)), [g.size for g in groups])
     counts = bootstrap_counts(len(groups), n_boot, np.random.default_rng(seed))
-    medians = [np.median(np.repeat(values, c[owner])) for c in counts]
-    tail = 100 * (1 - level) / 2
-    return float(np.percentile(medians, tail)), float(np.percentile(medians, 100 - tail))
+    return percentile_interval([np.median(np.repeat(values, c[owner])) for c in counts], level)
+
+
+def percentile_interval(values, level: float = 0.95) -> tuple[float, float] | None:
+    """The central ``level`` percentile interval of bootstrap replicates (the 2.5 and 97.5
+    percentiles at 0.95); None values are left out, None when none is left."""
+    v = np.array([x for x in values if x is not None], dtype=np.float64)
+    if v.size == 0:
+        return None
+    lo, hi = np.percentile(v, [50 - 50 * level, 50 + 50 * level])
+    return float(lo), float(hi)

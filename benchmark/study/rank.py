@@ -43,7 +43,7 @@ from collections import defaultdict
 import numpy as np
 from scipy.stats import kendalltau
 
-from benchmark.stats import bootstrap_counts, group_by
+from benchmark.stats import bootstrap_counts, group_by, percentile_interval
 from benchmark.study.records import family_of, level_of, objects_of
 from sim.units import mm_to_m
 from t6d.metrics import accuracy_below, vocap_auc
@@ -117,8 +117,8 @@ def _taus(per_estimator: list[dict]) -> dict:
 
 
 def _interval(values) -> list[float] | None:
-    v = np.array([x for x in values if x is not None], dtype=np.float64)
-    return None if v.size == 0 else [float(np.percentile(v, 2.5)), float(np.percentile(v, 97.5))]
+    interval = percentile_interval(values)
+    return None if interval is None else list(interval)
 
 
 def _estimator_order(item):
