@@ -45,9 +45,10 @@ def _pose_errors(records: list[dict]) -> dict:
 
 def _median_ray_ci95(records: list[dict]) -> tuple[float, float] | None:
     """95 % interval of the median |error along the ray| [mm] of the records, their seeds resampled
-    (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its viewpoint draw)."""
+    (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its viewpoint draw), in
+    seed order: the same records give the same interval in whatever order the workers wrote them."""
     return clustered_median_ci([finite_magnitudes(r.get("trans_ray_mm") for r in rs)
-                                for rs in group_by(records, "seed").values()])
+                                for _, rs in sorted(group_by(records, "seed").items())])
 
 
 def summarise(records: list[dict]) -> dict:

@@ -3,6 +3,7 @@ grasp episode on a stand-in (the Ray backend: tests/test_ray_backend.py)."""
 
 import json
 
+import numpy as np
 import pytest
 
 from benchmark.grid import TIMING_FIELDS, EstimatorSpec, build_grid, estimator_specs
@@ -62,6 +63,18 @@ def test_the_median_interval_resamples_whole_seeds():
     assert clustered_median_ci(by_seed) == (lo, hi)  # deterministic
     assert clustered_median_ci([[4.0, 4.0], [4.0]]) == (4.0, 4.0)
     assert clustered_median_ci([[], []]) is None and clustered_median_ci([]) is None
+
+
+def test_the_reported_median_interval_does_not_depend_on_the_records_order():
+    # Workers finish in any order, and records.jsonl holds them so: the report resamples the seeds
+    # in seed order, so the same records give the same interval.
+    errors = np.random.default_rng(5).normal(0.0, 30.0, size=(20, 2))  # [mm] per seed and object
+    records = [{"estimator": "e", "obj_id": o, "object": f"obj{o}", "seed": seed, "success": True, "adds": 0.01,
+                "add_s": 0.01, "outcome": "success", "wall_time": 1.0, "trans_ray_mm": float(errors[seed, o - 1])}
+               for seed in range(20) for o in (1, 2)]
+    shuffled = [records[i] for i in np.random.default_rng(3).permutation(len(records))]
+    interval = summarise(records)["e"]["median_ray_ci95"]
+    assert interval is not None and summarise(shuffled)["e"]["median_ray_ci95"] == interval
 
 
 def test_wilson_interval_known_values():
