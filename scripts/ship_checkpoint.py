@@ -95,23 +95,24 @@ def main() -> None:
     thr = train_config.get("score_threshold", 0.1)
 
     t0 = time.perf_counter()
-    res32 = evaluate_model(fp32, test, points, diameters, thr)
-    gts, all_estimates = ground_truth(test), predict_dataset(fp32, test, 0.0)[0]
+    # one pass at threshold 0: the threshold rule needs every detection, the table those at `thr`
+    gts, (all_estimates, seconds_per_image) = ground_truth(test), predict_dataset(fp32, test, 0.0)
+    _, rows32 = summarise(gts, [e for e in all_estimates if e.score >= thr], points, diameters)
     by_recall, ceiling = recall_score_threshold(gts, all_estimates, recall=RECALL), absent_class_score_ceiling(gts, all_estimates)
     bench_thr = max(by_recall, ceiling)
     print(f"score threshold: {bench_thr} (keeping a detection of the right class for {RECALL:.0%} of held-out objects: "
           f"{by_recall}; above every detection of an absent class: {ceiling})")
     print(f"fp32 model, {len(test)} held-out images ({time.perf_counter() - t0:.0f} s):\n"
-          + table_to_markdown(res32.rows))
+          + table_to_markdown(rows32))
     with tempfile.TemporaryDirectory() as tmp:
         half_path = save_model(fp32, Path(tmp) / "half.safetensors", dtype=torch.float16)
         size_mb = half_path.stat().st_size / 2**20
         fp16 = load_model(half_path).eval()
         res16 = evaluate_model(fp16, test, points, diameters, thr)
-        a, b = _rows(res32.rows), _rows(res16.rows)
+        a, b = _rows(rows32), _rows(res16.rows)
         worst = max(abs(b[k][m] - a[k][m]) for k in a for m in METRICS[:2])
         flips = {r.name: abs(b[r.name]["acc_add_s_01d"] - a[r.name]["acc_add_s_01d"]) * r.n_instances / 100
-                 for r in res32.rows if r.obj_id is not None}
+                 for r in rows32 if r.obj_id is not None}
         print(f"\nfp16 weights: {size_mb:.1f} MB; largest AUC change vs fp32 (baseline): {worst:.2f} points; "
               f"0.1d accuracy: {max(flips.values()):.0f} instance(s) of an object changed side")
         if worst > 0.5 or max(flips.values()) > 1 + 1e-6:
@@ -127,7 +128,7 @@ def main() -> None:
     _, base_rows = summarise(gts, baseline.estimates(gts), points, diameters)
     print("\nMean-pose baseline (ground-truth detections), same images:\n" + table_to_markdown(base_rows))
     tables = {"fp32": a, "fp16": b, "baseline": _rows(base_rows)}
-    times = {"fp32": res32.seconds_per_image}
+    times = {"fp32": seconds_per_image}
     if args.zoom:
         res_z = evaluate_model(fp16, test, points, diameters, thr, zoom=True)
         print(f"\nfp16 weights with the zoom-in pass (t6d+zoom), same images, {1000 * res_z.seconds_per_image:.0f} ms/image:\n"
@@ -162,7 +163,7 @@ def main() -> None:
         "score_threshold": bench_thr,
         "score_threshold_rule": f"keeps the right class for {100 * RECALL:.0f} % of held-out objects ({by_recall}), "
                                 f"raised above every held-out detection of a class absent from its image ({ceiling})",
-        "seconds_per_image": res32.seconds_per_image, "seconds_per_image_by_table": times, "tables": tables, "train_config": train_config,
+        "seconds_per_image": seconds_per_image, "seconds_per_image_by_table": times, "tables": tables, "train_config": train_config,
         **extra_card,
     }
     target, card_path = WEIGHTS_DIR / f"{args.name}.safetensors", WEIGHTS_DIR / f"{args.name}.json"
