@@ -229,6 +229,24 @@ def test_bootstrap_resamples_scenes_jointly_for_all_estimators():
     assert out["tau"]["acc_add_s_01d"]["tau"] is None  # no diameters given
 
 
+def test_the_overall_interval_resamples_seeds_with_all_their_objects():
+    # Four objects whose records are equal seed by seed (one viewpoint per seed, as in a single
+    # scene): the seeds are the 12 independent units, so the overall interval is the interval of
+    # one object alone. Resampling the 48 scenes one by one would narrow it (and draw otherwise).
+    rng = np.random.default_rng(5)
+    one = []
+    for seed in range(12):
+        for e in range(4):
+            err = 0.01 * (1 + e) * rng.uniform(0.5, 1.5)
+            one.append(rec(bool(rng.random() < 0.8 - 0.15 * e), seed=seed, estimator=f"est{e}", add_s=err))
+    four = [{**r, "obj_id": o, "object": f"obj{o}"} for o in (1, 2, 3, 4) for r in one]
+    alone = rank_correlation(one, n_boot=300, seed=2, per_object=False)["overall"]["tau"]["auc_add_s"]
+    pooled = rank_correlation(four, n_boot=300, seed=2, per_object=False)["overall"]["tau"]["auc_add_s"]
+    assert pooled["tau"] == pytest.approx(alone["tau"])
+    assert alone["ci95"][1] - alone["ci95"][0] > 0.2  # a real interval, not a point
+    assert pooled["ci95"] == pytest.approx(alone["ci95"]) and pooled["n_boot_valid"] == alone["n_boot_valid"]
+
+
 def test_pad_metric_misses_count_and_no_grasp_scenes_are_left_out():
     records = [rec(True, seed=0, estimator="a", pad=5.0), rec(True, seed=1, estimator="a", pad=None),
                rec(False, seed=2, estimator="a", add_s=None, pad=None)]

@@ -1,4 +1,4 @@
-"""Whether a pose metric ranks estimators as grasp success does: Kendall's tau-b with a scene bootstrap.
+"""Whether a pose metric ranks estimators as grasp success does: Kendall's tau-b with a seed bootstrap.
 
 **Rank correlation** (:func:`rank_correlation`), over all estimator labels of a run (oracle, every
 noise family and level, learned and plug-in ones, refined or not): per estimator the success
@@ -22,11 +22,15 @@ Only the scenes every estimator of the scope ran enter (:func:`complete_scenes`;
 counts the others), so all are ranked on the same scenes.
 Kendall's tau-b (``scipy.stats.kendalltau``) between each metric's values and the success rates
 across the estimators that have the metric; None when fewer than two estimators have it or a
-ranking is constant (tau undefined). Bootstrap over episodes: the scenes (``obj_id``, ``seed``)
-are resampled with replacement *jointly for all estimators* (a scene is the same for every
-estimator), every estimator's records of the drawn scenes (with multiplicity) recomputed, tau
-recomputed; 95 % percentile interval over the replicates where tau is defined
-(``n_boot_valid``). Per object the scenes are that object's seeds. The best metric is the one with
+ranking is constant (tau undefined). Bootstrap over seeds: the seeds are resampled with
+replacement *jointly for all estimators* (a scene (``obj_id``, ``seed``) is the same for every
+estimator), each drawn seed bringing all its objects' scenes, every estimator's records of the
+drawn scenes (with multiplicity) recomputed, tau recomputed; 95 % percentile interval over the
+replicates where tau is defined (``n_boot_valid``). The seed, not the scene, is the unit because
+the scenes of one seed are not independent: in a ``single`` scene every object of a seed is seen
+from the same camera draw, and in clutter they share one pile (resampling scenes one by one gave
+too narrow an interval, ``benchmark.stats.clustered_median_ci`` says the same of a median). Per
+object the scenes are that object's seeds, so there the two are one. The best metric is the one with
 the highest tau; for every other metric the summary says whether the two intervals overlap, and
 gives the paired bootstrap interval of ``tau_best - tau_other`` (same replicates) and the fraction
 of replicates where the best is higher. (Resampling adds ties and noise, so the percentile
@@ -144,12 +148,15 @@ def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Gene
     records, dropped = complete_scenes(records)
     scenes = sorted({(r["obj_id"], r["seed"]) for r in records})
     index = {s: i for i, s in enumerate(scenes)}
+    seeds = sorted({seed for _, seed in scenes})
+    seed_of_scene = np.array([seeds.index(seed) for _, seed in scenes], dtype=np.intp)
     groups = sorted(group_by(records, "estimator").items(), key=_estimator_order)
     estimators = {label: _Estimator(rs, index, diameters) for (label,), rs in groups}
     point = {label: e.metrics() for label, e in estimators.items()}
     taus = _taus(list(point.values()))
     boot = {metric: [] for metric in METRICS}
-    for counts in bootstrap_counts(len(scenes), n_boot, rng):
+    for seed_counts in bootstrap_counts(len(seeds), n_boot, rng):
+        counts = seed_counts[seed_of_scene]  # each scene as often as its seed was drawn
         for metric, (tau, _) in _taus([e.metrics(counts) for e in estimators.values()]).items():
             boot[metric].append(tau)
     tau_table = {metric: {"name": METRIC_NAMES[metric], "tau": taus[metric][0], "ci95": _interval(boot[metric]),
@@ -186,7 +193,7 @@ def _best(tau_table: dict, boot: dict) -> dict:
 def rank_correlation(records: list[dict], n_boot: int = 1000, seed: int = 0, *, diameters: dict | None = None,
                      per_object: bool = True) -> dict:
     """Kendall's tau-b between each pose metric's ranking of the estimators and their ranking by
-    grasp success, with scene-bootstrap intervals; overall and per object (module docstring).
+    grasp success, with seed-bootstrap intervals; overall and per object (module docstring).
 
     Args:
         records: benchmark records of one run.
