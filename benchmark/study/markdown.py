@@ -98,7 +98,8 @@ def study_markdown(study: dict) -> list[str]:
     rank = study["rank_correlation"]
     lines += ["", "## Which pose metric predicts grasp success: Kendall's tau-b across estimators", "",
               "Ranking of the estimators by each pose metric vs. by grasp success; 95 % intervals from "
-              f"{rank['n_boot']} bootstrap resamples of the scenes (object, seed), joint for all estimators.", "",
+              f"{rank['n_boot']} bootstrap resamples of the seeds, each with all its objects (the scenes of a seed share "
+              "its draws), joint for all estimators.", "",
               "| Scope | estimators | " + " | ".join(METRIC_NAMES[m] for m in METRICS) + " | best |",
               "|---|---:|" + "---:|" * len(METRICS) + "---|"]
     scopes = [("**all**", rank["overall"])] + list(rank["per_object"].items())
