@@ -148,8 +148,8 @@ def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Gene
     records, dropped = complete_scenes(records)
     scenes = sorted({(r["obj_id"], r["seed"]) for r in records})
     index = {s: i for i, s in enumerate(scenes)}
-    seeds = sorted({seed for _, seed in scenes})
-    seed_of_scene = np.array([seeds.index(seed) for _, seed in scenes], dtype=np.intp)
+    seeds = {seed: i for i, seed in enumerate(sorted({seed for _, seed in scenes}))}
+    seed_of_scene = np.array([seeds[seed] for _, seed in scenes], dtype=np.intp)
     groups = sorted(group_by(records, "estimator").items(), key=_estimator_order)
     estimators = {label: _Estimator(rs, index, diameters) for (label,), rs in groups}
     point = {label: e.metrics() for label, e in estimators.items()}
