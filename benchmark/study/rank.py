@@ -72,10 +72,11 @@ def _m(v) -> float:
 
 
 class _Estimator:
-    """One estimator's records in a scope as arrays, with the scene index of each."""
+    """One estimator's records in a scope as arrays, with the index of each one's seed (the
+    bootstrap's unit)."""
 
-    def __init__(self, rs: list[dict], scene_index: dict, diameters) -> None:
-        self.scene = np.array([scene_index[(r["obj_id"], r["seed"])] for r in rs], dtype=np.intp)
+    def __init__(self, rs: list[dict], seed_index: dict, diameters) -> None:
+        self.seed = np.array([seed_index[r["seed"]] for r in rs], dtype=np.intp)
         self.success = np.array([bool(r["success"]) for r in rs], dtype=np.float64)
         self.adds = np.array([_m(r.get("adds")) for r in rs])
         self.add_s = np.array([_m(r.get("add_s")) for r in rs])
@@ -87,8 +88,8 @@ class _Estimator:
         self.pad = mm_to_m([_m(r.get("pad_err_mm")) for r in rs])
 
     def metrics(self, counts: np.ndarray | None = None) -> dict:
-        """Success rate and pose metrics of the records, each repeated ``counts[scene]`` times."""
-        w = np.ones(len(self.scene), dtype=np.intp) if counts is None else counts[self.scene]
+        """Success rate and pose metrics of the records, each repeated ``counts[seed]`` times (its seed's multiplicity)."""
+        w = np.ones(len(self.seed), dtype=np.intp) if counts is None else counts[self.seed]
         n = int(w.sum())
         if n == 0:
             return {"episodes": 0, "success_rate": None, **dict.fromkeys(METRICS)}
@@ -147,16 +148,13 @@ def complete_scenes(records: list[dict]) -> tuple[list[dict], int]:
 def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Generator) -> dict:
     records, dropped = complete_scenes(records)
     scenes = sorted({(r["obj_id"], r["seed"]) for r in records})
-    index = {s: i for i, s in enumerate(scenes)}
     seeds = {seed: i for i, seed in enumerate(sorted({seed for _, seed in scenes}))}
-    seed_of_scene = np.array([seeds[seed] for _, seed in scenes], dtype=np.intp)
     groups = sorted(group_by(records, "estimator").items(), key=_estimator_order)
-    estimators = {label: _Estimator(rs, index, diameters) for (label,), rs in groups}
+    estimators = {label: _Estimator(rs, seeds, diameters) for (label,), rs in groups}
     point = {label: e.metrics() for label, e in estimators.items()}
     taus = _taus(list(point.values()))
     boot = {metric: [] for metric in METRICS}
-    for seed_counts in bootstrap_counts(len(seeds), n_boot, rng):
-        counts = seed_counts[seed_of_scene]  # each scene as often as its seed was drawn
+    for counts in bootstrap_counts(len(seeds), n_boot, rng):  # each record as often as its seed was drawn
         for metric, (tau, _) in _taus([e.metrics(counts) for e in estimators.values()]).items():
             boot[metric].append(tau)
     tau_table = {metric: {"name": METRIC_NAMES[metric], "tau": taus[metric][0], "ci95": _interval(boot[metric]),
