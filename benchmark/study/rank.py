@@ -147,8 +147,8 @@ def complete_scenes(records: list[dict]) -> tuple[list[dict], int]:
 
 def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Generator) -> dict:
     records, dropped = complete_scenes(records)
-    scenes = sorted({(r["obj_id"], r["seed"]) for r in records})
-    seeds = {seed: i for i, seed in enumerate(sorted({seed for _, seed in scenes}))}
+    n_scenes = len({(r["obj_id"], r["seed"]) for r in records})
+    seeds = {seed: i for i, seed in enumerate(sorted({r["seed"] for r in records}))}
     groups = sorted(group_by(records, "estimator").items(), key=_estimator_order)
     estimators = {label: _Estimator(rs, seeds, diameters) for (label,), rs in groups}
     point = {label: e.metrics() for label, e in estimators.items()}
@@ -160,7 +160,7 @@ def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Gene
     tau_table = {metric: {"name": METRIC_NAMES[metric], "tau": taus[metric][0], "ci95": _interval(boot[metric]),
                           "n_estimators": taus[metric][1], "n_boot_valid": sum(t is not None for t in boot[metric])}
                  for metric in METRICS}
-    return {"scenes": len(scenes), "scenes_dropped": dropped, "records": len(records), "estimators": point,
+    return {"scenes": n_scenes, "scenes_dropped": dropped, "records": len(records), "estimators": point,
             "tau": tau_table,
             "best": _best(tau_table, boot)}
 
