@@ -10,6 +10,8 @@
 - ``save_model`` / ``load_model``: this model's weights with its configuration as JSON,
   as safetensors (``.safetensors``, config in the metadata) or torch (anything else,
   ``{"model": state_dict, "config": dict}``).
+- ``average_models``: the uniform "soup" of checkpoints of one configuration (Wortsman et al.
+  2022), e.g. runs fine-tuned from the same weights on different images.
 Every loader returns a ``LoadReport`` of what was loaded, missing, unexpected and re-initialised.
 """
 
@@ -172,3 +174,20 @@ def load_model(path: str | os.PathLike, config: T6DConfig | None = None, device:
         raise CheckpointError(f"{path}: weights do not fit its own configuration "
                               f"(missing {result.missing_keys[:5]}, unexpected {result.unexpected_keys[:5]})")
     return model.to(device)
+
+
+def average_models(paths: list[str | os.PathLike]) -> T6DDirect:
+    """The uniform soup of this model's checkpoints: every floating-point parameter and buffer the
+    mean of theirs (BatchNorm's running statistics included; integer buffers such as
+    ``num_batches_tracked`` from the first). All must share the first one's configuration
+    (ConfigMismatchError otherwise); the mean is taken in float64."""
+    if len(paths) < 2:
+        raise CheckpointError(f"averaging needs at least two checkpoints, got {len(paths)}")
+    soup = load_model(paths[0])
+    total = {k: v.double() for k, v in soup.state_dict().items() if v.is_floating_point()}
+    for path in paths[1:]:
+        state = load_model(path, config=soup.config).state_dict()
+        for k in total:
+            total[k] += state[k].double()
+    soup.load_state_dict({k: (v / len(paths)) for k, v in total.items()}, strict=False)
+    return soup

@@ -1,9 +1,13 @@
 """Pretrained-weight loaders (DETR, torchvision ResNet) and this model's own checkpoints."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 import torch
 
-from t6d.checkpoint import load_detr_checkpoint, load_model, load_torchvision_resnet, read_config, save_model
+from t6d.checkpoint import average_models, load_detr_checkpoint, load_model, load_torchvision_resnet, read_config, save_model
 from t6d.errors import CheckpointError, ConfigMismatchError
 from t6d.models import T6DConfig, build_model
 
@@ -142,6 +146,52 @@ def test_checkpoint_with_another_config_is_refused_with_the_difference(tmp_path)
     path = save_model(build_model(tiny_config()), tmp_path / "m.safetensors")
     with pytest.raises(ConfigMismatchError, match="dec_layers: expected 3, checkpoint has 2"):
         load_model(path, config=tiny_config(dec_layers=3))
+
+
+def test_average_of_checkpoints_is_the_mean_of_every_float_tensor(tmp_path):
+    config = tiny_config()
+    paths, states = [], []
+    for seed in range(3):
+        torch.manual_seed(seed)
+        model = build_model(config)
+        for module in model.modules():  # distinct BatchNorm statistics, so buffers are averaged too
+            if isinstance(module, torch.nn.BatchNorm2d):
+                module.running_mean.normal_()
+        states.append(model.state_dict())
+        paths.append(save_model(model, tmp_path / f"m{seed}.safetensors"))
+    soup = average_models(paths).state_dict()
+    assert soup.keys() == states[0].keys()
+    for k, v in soup.items():
+        if v.is_floating_point():
+            expected = sum(s[k].double() for s in states) / 3
+            torch.testing.assert_close(v.double(), expected, rtol=0, atol=1e-6)
+        else:
+            assert torch.equal(v, states[0][k])
+    other = save_model(build_model(tiny_config(dec_layers=3)), tmp_path / "other.safetensors")
+    with pytest.raises(ConfigMismatchError, match="dec_layers"):
+        average_models([paths[0], other])
+    with pytest.raises(CheckpointError, match="at least two"):
+        average_models(paths[:1])
+
+
+def test_average_checkpoints_script_writes_the_soup_and_refuses_a_mismatch_in_one_line(tmp_path):
+    script = Path(__file__).resolve().parents[1] / "scripts" / "average_checkpoints.py"
+    paths = []
+    for seed in range(2):
+        torch.manual_seed(seed)
+        paths.append(str(save_model(build_model(tiny_config()), tmp_path / f"m{seed}.safetensors")))
+    out = tmp_path / "soup" / "model.safetensors"
+    done = subprocess.run([sys.executable, str(script), "--out", str(out), *paths], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    expected = average_models(paths).state_dict()
+    for k, v in load_model(out).state_dict().items():
+        assert torch.equal(v, expected[k])
+    other = str(save_model(build_model(tiny_config(dec_layers=3)), tmp_path / "other.safetensors"))
+    bad = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "bad.safetensors"), paths[0], other],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "Traceback" not in bad.stderr
+    assert bad.stderr.count("\n") == 1 and "dec_layers" in bad.stderr
+    assert not (tmp_path / "bad.safetensors").exists()
 
 
 def test_bad_checkpoint_files_give_clear_errors(tmp_path):
