@@ -10,9 +10,10 @@
    within fp16's rounding of the threshold flips either way: 100 / N points).
 3. Writes ``t6d/weights/<name>.safetensors`` and the card data ``<name>.json`` (objects, how the
    data and the model were made, the measured table, and ``score_threshold``: the class
-   probability that keeps a detection of the right class for 99 % of the held-out objects, raised
-   above every held-out detection of a class absent from its image, which ``t6d bench --estimator
-   t6d`` uses for this checkpoint unless ``--score-threshold`` is given). ``MODEL_CARD.md`` is written by hand from it.
+   probability that keeps the most right detections net of false ones on the held-out single
+   images and, with ``--clutter``, the clutter images (``t6d.evaluate.detection_score_threshold``),
+   which ``t6d bench --estimator t6d`` uses for this checkpoint unless ``--score-threshold`` is
+   given). ``MODEL_CARD.md`` is written by hand from it.
 
     T6D_MODELS_DIR=../shared/ycb python scripts/ship_checkpoint.py --run runs/bench5/train \\
         --data runs/bench5/data --split test [--compare runs/cpu3/train/model.safetensors]
@@ -35,19 +36,17 @@ from t6d.checkpoint import load_model, save_model
 from t6d.dataset import BopPoseDataset
 from t6d.errors import T6DError
 from t6d.estimators.network import zoom_crops_for
-from t6d.evaluate import (absent_class_score_ceiling, evaluate_model, ground_truth, predict_dataset,
-                          recall_score_threshold, summarise)
+from t6d.evaluate import detection_score_threshold, evaluate_model, ground_truth, predict_dataset, summarise
 from t6d.pose_table import table_to_markdown
 from t6d.shipped import SHIPPED_NAME, WEIGHTS_DIR
 from t6d.train import TrainConfig
 
 METRICS = ("auc_adds", "auc_add_s", "acc_add_s_01d")
-# The benchmark's default threshold for the shipped model keeps a detection of the right class for
-# this fraction of held-out objects, and is raised above every held-out detection of a class that
-# is not in its image. (A recall rule alone either let junk in, 95 % giving 0.001 for a model whose
-# last 5 % were misclassified, or, at 90 %, dropped a tenth of the right detections by construction:
-# stage 13 lost 15-20 of 100 benchmark targets at 0.987, where no false class scored above 0.015.)
-RECALL = 0.99
+# The benchmark's default threshold for the shipped model (`t6d.evaluate.detection_score_threshold`):
+# the class probability that keeps the most right detections net of false ones on the held-out single
+# and clutter sets. Its predecessor, the 99 % recall quantile of the 160 held-out single images raised
+# above their false classes, was set by the two lowest right scores there: stage 18's 0.991 kept 183 of
+# 200 targets on benchmark images (seeds 100000-100039) and 12 of 424 held-out clutter instances.
 
 
 def _rows(rows) -> dict:
@@ -98,10 +97,13 @@ def main() -> None:
     # one pass at threshold 0: the threshold rule needs every detection, the table those at `thr`
     gts, (all_estimates, seconds_per_image) = ground_truth(test), predict_dataset(fp32, test, 0.0)
     _, rows32 = summarise(gts, [e for e in all_estimates if e.score >= thr], points, diameters)
-    by_recall, ceiling = recall_score_threshold(gts, all_estimates, recall=RECALL), absent_class_score_ceiling(gts, all_estimates)
-    bench_thr = max(by_recall, ceiling)
-    print(f"score threshold: {bench_thr} (keeping a detection of the right class for {RECALL:.0%} of held-out objects: "
-          f"{by_recall}; above every detection of an absent class: {ceiling})")
+    threshold_sets = [(gts, all_estimates)]
+    if args.clutter:  # the clutter set's own pass at threshold 0, for the threshold only
+        c_test32 = BopPoseDataset(args.clutter, args.split, obj_ids, 0.0, tuple(fp32.config.input_size))
+        threshold_sets.append((ground_truth(c_test32), predict_dataset(fp32, c_test32, 0.0)[0]))
+    chosen = detection_score_threshold(threshold_sets)
+    bench_thr = chosen.threshold
+    print(f"score threshold {chosen.describe()} (single{' and clutter' if args.clutter else ''} held-out sets)")
     print(f"fp32 model, {len(test)} held-out images ({time.perf_counter() - t0:.0f} s):\n"
           + table_to_markdown(rows32))
     with tempfile.TemporaryDirectory() as tmp:
@@ -161,8 +163,9 @@ def main() -> None:
         "input_size": list(fp32.config.input_size), "weights_dtype": "float16", "size_mb": round(size_mb, 2),
         "held_out": held_out,
         "score_threshold": bench_thr,
-        "score_threshold_rule": f"keeps the right class for {100 * RECALL:.0f} % of held-out objects ({by_recall}), "
-                                f"raised above every held-out detection of a class absent from its image ({ceiling})",
+        "score_threshold_rule": "keeps the most right detections net of false ones (a detection of a class absent "
+                                f"from its image) on the held-out single{' and clutter' if args.clutter else ''} images: "
+                                + chosen.describe(),
         "seconds_per_image": seconds_per_image, "seconds_per_image_by_table": times, "tables": tables, "train_config": train_config,
         **extra_card,
     }

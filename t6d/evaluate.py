@@ -88,35 +88,74 @@ def estimate_dataset(estimator, dataset: BopPoseDataset) -> tuple[list[PoseEstim
     return estimates, seconds / max(len(dataset.items), 1)
 
 
-def recall_score_threshold(gts: list[GtPose], estimates: Iterable[PoseEstimate], recall: float = 0.95) -> float:
-    """The largest class-probability threshold that still keeps a detection of the right class
-    for at least ``recall`` of the ground-truth instances (the protocol's pick: the best-scoring
-    detection of the instance's class in its image). Estimates should come from a threshold of
-    0 (``predict_dataset(..., score_threshold=0.0)``). Rounded down to 0.001; 0 when there are
-    no instances."""
-    if not 0.0 < recall <= 1.0:
-        raise ValueError(f"recall must be in (0, 1], found {recall}")
-    best: dict[tuple[int, int, int], float] = {}
-    for e in estimates:
-        key = (e.scene_id, e.im_id, e.obj_id)
-        best[key] = max(best.get(key, 0.0), float(e.score))
-    top = np.sort([best.get((g.scene_id, g.im_id, g.obj_id), 0.0) for g in gts])[::-1]  # best first
-    if top.size == 0:
-        return 0.0
-    kept = int(np.ceil(recall * top.size))  # this many instances must stay detected
-    return float(np.floor(top[kept - 1] * 1000) / 1000)
+@dataclass(frozen=True)
+class ScoreThreshold:
+    """A class-probability threshold and what it keeps on the held-out sets it was chosen on."""
+
+    threshold: float  # a multiple of the search step
+    kept: int  # instances whose best detection of their class scores >= threshold
+    instances: int
+    false_kept: int  # detections of a class absent from their image scoring >= threshold
+    false_total: int  # all such detections in the estimates given
+
+    def describe(self) -> str:
+        return (f"{self.threshold:g}: the right class kept for {self.kept} of {self.instances} held-out instances, "
+                f"{self.false_kept} of {self.false_total} detections of an absent class admitted")
 
 
-def absent_class_score_ceiling(gts: list[GtPose], estimates: Iterable[PoseEstimate]) -> float:
-    """The lowest threshold (a multiple of 0.001) above the best score of every detection whose
-    class is not in its image: ``score >= ceiling`` keeps none of these false detections on this
-    data. Estimates should come from a threshold of 0; 0 when there are none."""
+def _right_and_false_scores(gts: list[GtPose], estimates: Iterable[PoseEstimate]) -> tuple[np.ndarray, np.ndarray]:
+    """Per instance, the best score of a detection of its class in its image (0 when none; the
+    protocol's pick), and the scores of the detections whose class is not in their image."""
     present: dict[tuple[int, int], set[int]] = {}
     for g in gts:
         present.setdefault((g.scene_id, g.im_id), set()).add(g.obj_id)
-    worst = max((float(e.score) for e in estimates if e.obj_id not in present.get((e.scene_id, e.im_id), ())),
-                default=None)
-    return 0.0 if worst is None else float((np.floor(worst * 1000) + 1) / 1000)
+    best: dict[tuple[int, int, int], float] = {}
+    false = []
+    for e in estimates:
+        if e.obj_id in present.get((e.scene_id, e.im_id), ()):
+            key = (e.scene_id, e.im_id, e.obj_id)
+            best[key] = max(best.get(key, 0.0), float(e.score))
+        else:
+            false.append(float(e.score))
+    right = [best.get((g.scene_id, g.im_id, g.obj_id), 0.0) for g in gts]
+    return np.sort(np.asarray(right, dtype=float)), np.sort(np.asarray(false, dtype=float))
+
+
+def detection_score_threshold(sets: Iterable[tuple[list[GtPose], Iterable[PoseEstimate]]],
+                              step: float = 0.001) -> ScoreThreshold:
+    """The class-probability threshold that keeps the most right detections net of false ones.
+
+    Over held-out ``sets`` (each its ground truth and its estimates from a threshold of 0; a set
+    is its own images, so two sets may reuse scene and image ids), ``t`` maximises the instances
+    whose best detection of their class scores >= t (the protocol's pick) minus the detections
+    of a class absent from their image that score >= t. A kept right detection is a grasp the
+    robot can plan; a false one is a grasp of the wrong object or a phantom obstacle; they weigh
+    alike. ``t`` runs over the multiples of ``step`` in (0, 1); of the first run of maximising
+    values the middle is taken (on single-object images alone the count is flat from the highest
+    false score to the lowest right one, and the middle keeps clear of both).
+
+    Raises ValueError when the sets hold no instance."""
+    grid = np.arange(1, int(round(1.0 / step))) * step
+    kept = np.zeros(grid.size, dtype=np.int64)
+    false_kept = np.zeros(grid.size, dtype=np.int64)
+    instances = false_total = 0
+    for gts, estimates in sets:
+        right, false = _right_and_false_scores(gts, estimates)
+        # counts >= t, robust to a score sitting on a grid value up to float rounding
+        k = right.size - np.searchsorted(right, grid - 1e-9, side="left")
+        f = false.size - np.searchsorted(false, grid - 1e-9, side="left")
+        kept += k
+        false_kept += f
+        instances += right.size
+        false_total += false.size
+    if instances == 0:
+        raise ValueError("no held-out instance to choose a score threshold on")
+    net = kept - false_kept
+    best = np.flatnonzero(net == net.max())
+    run_end = int(np.flatnonzero(np.diff(best) > 1)[0]) + 1 if np.any(np.diff(best) > 1) else best.size
+    i = int(best[: run_end][(run_end - 1) // 2])
+    return ScoreThreshold(threshold=round(float(grid[i]), 6), kept=int(kept[i]), instances=instances,
+                          false_kept=int(false_kept[i]), false_total=false_total)
 
 
 def evaluate_model(model: T6DDirect, dataset: BopPoseDataset, model_points: dict[int, np.ndarray],

@@ -11,7 +11,7 @@ from cli.main import main
 from sim.pose import Pose
 from t6d.checkpoint import load_model
 from t6d.errors import CheckpointError
-from t6d.evaluate import absent_class_score_ceiling, recall_score_threshold
+from t6d.evaluate import detection_score_threshold
 from t6d.pose_table import GtPose, PoseEstimate
 from t6d.shipped import shipped_card, shipped_checkpoint_for, shipped_paths, shipped_score_threshold
 
@@ -52,19 +52,30 @@ def test_bench_t6d_without_checkpoint_on_standins_is_one_line(tmp_path, monkeypa
 def test_the_card_carries_the_benchmark_score_threshold_and_the_rule_that_made_it():
     assert 0.0 < shipped_score_threshold() < 1.0
     card = shipped_card()
-    assert shipped_score_threshold() == card["score_threshold"] and "99 %" in card["score_threshold_rule"]
-    # 20 instances whose best right-class score is 0.01 .. 0.20; a wrong class scores 0.9
+    assert shipped_score_threshold() == card["score_threshold"] and "net of false ones" in card["score_threshold_rule"]
+
+
+def test_the_score_threshold_keeps_the_most_right_detections_net_of_false_ones():
     T = Pose(np.eye(3), np.array([0.0, 0.0, 1.0]))
-    gts = [GtPose(1, i, 5, T) for i in range(20)]
-    ests = [PoseEstimate(1, i, 5, (i + 1) / 100, T) for i in range(20)] + [PoseEstimate(1, 0, 6, 0.9, T)]
-    ests += [PoseEstimate(1, 3, 5, 0.001, T)]  # a weaker duplicate does not lower its instance's best
-    assert recall_score_threshold(gts, ests, 0.95) == 0.02  # 19 of 20 keep >= 0.02
-    assert recall_score_threshold(gts, ests, 1.0) == 0.01
-    assert recall_score_threshold(gts, ests[:10], 0.95) == 0.0  # half the instances have no detection
-    with pytest.raises(ValueError):
-        recall_score_threshold(gts, ests, 0.0)
-    # the wrong class 6 (not in image 0) scored 0.9: the ceiling is just above it, the right class
-    # 5's detections do not count however low
-    assert absent_class_score_ceiling(gts, ests) == pytest.approx(0.901)
-    assert absent_class_score_ceiling(gts, ests[:20]) == 0.0
-    assert absent_class_score_ceiling(gts, ests[:20] + [PoseEstimate(1, 30, 5, 0.5, T)]) == pytest.approx(0.501)  # no gt there
+    # single-object images: right scores 0.90 .. 0.99, one false class at 0.30, a weaker duplicate
+    single_gts = [GtPose(1, i, 5, T) for i in range(10)]
+    single = [PoseEstimate(1, i, 5, 0.90 + i / 100, T) for i in range(10)]
+    single += [PoseEstimate(1, 0, 6, 0.30, T), PoseEstimate(1, 3, 5, 0.001, T)]
+    alone = detection_score_threshold([(single_gts, single)])
+    # flat from 0.301 (above the false class) to 0.900 (the lowest right one): its middle
+    assert alone.threshold == pytest.approx(0.6) and alone.kept == 10 and alone.instances == 10
+    assert alone.false_kept == 0 and alone.false_total == 1
+    # a clutter set in the same ids: right scores 0.05 .. 0.50 (10), false ones at 0.02 .. 0.20 (19);
+    # image (1, 0) there holds class 7 only, so its class-5 detection is false although set one's
+    # (1, 0) holds class 5
+    clutter_gts = [GtPose(1, 0, 7, T)] + [GtPose(2, i, 5, T) for i in range(10)]
+    clutter = [PoseEstimate(2, i, 5, 0.05 * (i + 1), T) for i in range(10)]
+    clutter += [PoseEstimate(2, i % 10, 6, 0.02 + 0.01 * i, T) for i in range(18)] + [PoseEstimate(1, 0, 5, 0.2, T)]
+    both = detection_score_threshold([(single_gts, single), (clutter_gts, clutter)])
+    # net at t = right kept - false kept: (0.19, 0.20] 17 - 2 (the false 0.2 and 0.3), (0.20, 0.25] 16 - 1,
+    # (0.25, 0.30] 15 - 1, above 0.30 at most 14, at 0.19 17 - 3: the run 0.191 .. 0.250 and its middle
+    assert both.threshold == pytest.approx(0.22)
+    assert (both.kept, both.false_kept, both.instances, both.false_total) == (16, 1, 21, 20)
+    assert detection_score_threshold([(single_gts, single), (clutter_gts, clutter)]) == both  # deterministic
+    with pytest.raises(ValueError, match="no held-out instance"):
+        detection_score_threshold([([], single)])
