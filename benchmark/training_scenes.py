@@ -7,6 +7,10 @@ generator with the same :func:`envs.world.choose_target`, and builds the scene w
 :class:`envs.world.GraspWorld` (target in an admissible stable pose, its distractors, the
 parked gripper, the benchmark's viewpoint sampler, image size and intrinsics). Image 0 is the
 benchmark's camera for that episode; images 1.. are further viewpoints from the same sampler.
+:class:`BenchPileScenes` (``t6d generate --mode bench --scene clutter``) does the same for the
+clutter episodes of ``t6d bench --scene clutter``: the pile built as
+``YCBGraspTaskEnv.reset(seed=...)`` builds it (:meth:`envs.world.GraspWorld.build_pile`, the
+target by the pile's target rule), the camera aimed at the pile's centre in every view.
 
 Seed streams. A benchmark episode's seed is below :data:`benchmark.grid.BENCH_SEED_LIMIT`
 (2^31; ``t6d bench`` refuses larger ones). Scene ``i`` of a dataset generated with run seed
@@ -19,8 +23,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from benchmark.grid import BENCH_SEED_LIMIT
 from envs.errors import EnvConfigError
+from envs.pile import ClutterConfig
 from envs.world import GraspWorld, WorldConfig, choose_target
 from sim.generate import GenerateConfig
 from sim.objects import ObjectLibrary
@@ -43,18 +50,23 @@ def dataset_episode_seed(run_seed: int, scene_id: int) -> int:
     return seed
 
 
-def bench_world_config(config: GenerateConfig) -> WorldConfig:
+def bench_world_config(config: GenerateConfig, pile: bool = False) -> WorldConfig:
     """The benchmark's world settings (its scene, viewpoints, intrinsics, placement), with the
     dataset's shadows and sensor noise: the only fields of ``config`` bench mode reads besides
-    ``images_per_scene``, ``seed`` and ``split``."""
-    return WorldConfig(shadows=config.shadows, depth_noise=config.depth_noise, rgb_noise=config.rgb_noise)
+    ``images_per_scene``, ``seed`` and ``split``; with ``pile``, the clutter episodes' world,
+    its piles of ``config.scene.n_objects`` objects (``t6d bench --clutter-objects``)."""
+    extra = {}
+    if pile:
+        extra = {"placement": "clutter", "clutter": ClutterConfig(n_objects=tuple(config.scene.n_objects))}
+    return WorldConfig(shadows=config.shadows, depth_noise=config.depth_noise, rgb_noise=config.rgb_noise, **extra)
 
 
-def _world(library: ObjectLibrary, config: GenerateConfig) -> GraspWorld:
-    key = (id(library), config.shadows, config.depth_noise, config.rgb_noise)
+def _world(library: ObjectLibrary, config: GenerateConfig, pile: bool = False) -> GraspWorld:
+    key = (id(library), config.shadows, config.depth_noise, config.rgb_noise, pile,
+           tuple(config.scene.n_objects) if pile else None)
     if key not in _WORLDS:
         _WORLDS.clear()
-        _WORLDS[key] = GraspWorld(library, bench_world_config(config))
+        _WORLDS[key] = GraspWorld(library, bench_world_config(config, pile))
     return _WORLDS[key]
 
 
@@ -69,17 +81,29 @@ def build_episode_scene(world: GraspWorld, seed: int, target_obj_ids: list[int])
     return scene_rng
 
 
+def build_episode_pile(world: GraspWorld, seed: int, pool: list[int]):
+    """Build the pile of the clutter task env's ``reset(seed=seed)`` (no options: the pool is
+    ``pool``); returns the scene generator, to draw further viewpoints from."""
+    from gymnasium.utils import seeding
+
+    np_random, _ = seeding.np_random(int(seed))
+    scene_rng = np.random.default_rng(int(np_random.integers(2**63 - 1)))
+    world.build_pile(scene_rng, pool)
+    return scene_rng
+
+
 def render_bench_scene(library: ObjectLibrary, scene_id: int, config: GenerateConfig,
-                       obj_ids: tuple[int, ...] = ()) -> tuple[list[Frame], dict]:
+                       obj_ids: tuple[int, ...] = (), pile: bool = False) -> tuple[list[Frame], dict]:
     """The frames of dataset scene ``scene_id`` (image 0 = the benchmark episode's own camera),
-    the target drawn from ``obj_ids`` (() = every object), and its ``scene_sim.json`` summary."""
+    the target drawn from ``obj_ids`` (() = every object), and its ``scene_sim.json`` summary;
+    with ``pile``, the clutter episode's pile drawn from ``obj_ids`` (the pool)."""
     ids = list(obj_ids) or library.obj_ids
     unknown = [i for i in ids if i not in library]
     if unknown:
         raise EnvConfigError(f"objects {unknown} not in the library; available: {library.obj_ids}")
-    world = _world(library, config)
+    world = _world(library, config, pile)
     seed = dataset_episode_seed(config.seed, scene_id)
-    rng = build_episode_scene(world, seed, ids)
+    rng = build_episode_pile(world, seed, ids) if pile else build_episode_scene(world, seed, ids)
     try:
         frames = [world.render()]
         for _ in range(config.images_per_scene - 1):
@@ -87,8 +111,11 @@ def render_bench_scene(library: ObjectLibrary, scene_id: int, config: GenerateCo
             frames.append(world.render())
         info = world.placement_info
         summary = {"settled": bool(info.get("settled")), "settle_time": None, "fell_off": [], "unsettled": [],
-                   "episode_seed": seed, "target_obj_id": int(world.scene.objects[0].obj_id),
+                   "episode_seed": seed, "target_obj_id": int(world.scene.objects[world.target_k].obj_id),
                    "stable_pose_index": info.get("stable_pose_index")}
+        if pile:
+            summary.update({k: info[k] for k in ("n_objects", "target_visib_fract", "n_touching", "redraws")},
+                           dropped_off_table=int(info["fell_off"]))  # over its draws; not in the scene
     finally:
         world.close_scene()
     return frames, summary
@@ -111,5 +138,17 @@ class BenchScenes:
             obj.collision_parts(collision)
 
 
-__all__ = ["DATA_SEED_BASE", "SCENES_PER_RUN", "BenchScenes", "bench_world_config", "build_episode_scene",
-           "dataset_episode_seed", "render_bench_scene"]
+@dataclass(frozen=True)
+class BenchPileScenes(BenchScenes):
+    """``sim.generate.SceneSource`` of ``t6d generate --mode bench --scene clutter``: the clutter
+    benchmark's piles, of ``config.scene.n_objects`` objects drawn from ``obj_ids`` (() = every
+    object of the library)."""
+
+    mode = "bench-clutter"
+
+    def __call__(self, library: ObjectLibrary, scene_id: int, config: GenerateConfig) -> tuple[list[Frame], dict]:
+        return render_bench_scene(library, scene_id, config, self.obj_ids, pile=True)
+
+
+__all__ = ["DATA_SEED_BASE", "SCENES_PER_RUN", "BenchPileScenes", "BenchScenes", "bench_world_config",
+           "build_episode_pile", "build_episode_scene", "dataset_episode_seed", "render_bench_scene"]

@@ -18,14 +18,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--models-dir", default=None,
                         help="object models folder (default: $T6D_MODELS_DIR; unset: primitive stand-ins)")
     parser.add_argument("--min-objects", type=positive_int, default=None,
-                        help="clutter mode: fewest objects per scene (default 1)")
+                        help="clutter mode: fewest objects per scene (default 1); bench mode with --scene clutter: per "
+                             "pile (default 4, as t6d bench --clutter-objects)")
     parser.add_argument("--max-objects", type=positive_int, default=None,
-                        help="clutter mode: most objects per scene (default 10)")
+                        help="clutter mode: most objects per scene (default 10); bench mode with --scene clutter: per "
+                             "pile (default 8)")
     parser.add_argument("--no-shadows", action="store_true", help="no shadow-casting lights (faster)")
     parser.add_argument("--mode", choices=["clutter", "bench"], default="clutter",
                         help="clutter: 1-10 objects dropped and settled; bench: the grasp benchmark's own scenes "
                              "(benchmark.training_scenes: the target in a stable pose, the parked gripper, the benchmark's "
                              "viewpoints), on seeds no benchmark episode uses")
+    parser.add_argument("--scene", choices=["single", "clutter"], default="single",
+                        help="bench mode: single (default), the target alone on the table; clutter, the piles of "
+                             "t6d bench --scene clutter (its target rule, the camera aimed at the pile), drawn from "
+                             "--objects")
     parser.add_argument("--objects", default="all",
                         help="bench mode: the targets, comma-separated BOP ids or names, or 'all'")
     parser.add_argument("--depth-noise", choices=["off", "kinect"], default="off",
@@ -50,6 +56,8 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    from envs.errors import EnvConfigError
+    from envs.pile import CLUTTER_OBJECTS, ClutterConfig
     from sim.collision import CollisionSettings
     from sim.depth_noise import parse_depth_noise
     from sim.rgb_noise import parse_rgb_noise
@@ -61,8 +69,11 @@ def run(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
     writable_folder(args.out)
     models_dir = args.models_dir or os.environ.get(MODELS_ENV_VAR) or None
-    clutter_only = [f"--{name.replace('_', '-')}" for name in ("min_objects", "max_objects", "collision")
-                    if getattr(args, name) is not None]
+    sizes = ("min_objects", "max_objects") if args.scene == "single" else ()
+    clutter_only = [f"--{name.replace('_', '-')}" for name in (*sizes, "collision") if getattr(args, name) is not None]
+    if args.mode == "clutter" and args.scene != "single":
+        print("t6d generate: --scene chooses bench mode's scenes; clutter mode's scenes are its own", file=sys.stderr)
+        return 2
     if args.mode == "bench" and clutter_only:
         print(f"t6d generate: {', '.join(clutter_only)} set the clutter scenes; --mode bench draws the benchmark's "
               "own scenes (its objects, collision geometry and viewpoints)", file=sys.stderr)
@@ -74,27 +85,30 @@ def run(args: argparse.Namespace) -> int:
     try:
         source = ClutterScenes()
         if args.mode == "bench":
-            from benchmark.training_scenes import BenchScenes
+            from benchmark.training_scenes import BenchPileScenes, BenchScenes
             from sim.objects import ObjectLibrary
 
             obj_ids = ()
             if args.objects != "all":
                 library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
                 obj_ids = tuple(library.select(args.objects))
-            source = BenchScenes(obj_ids)
+            source = BenchPileScenes(obj_ids) if args.scene == "clutter" else BenchScenes(obj_ids)
+        lo, hi = (CLUTTER_OBJECTS if args.scene == "clutter" else (1, 10))
+        n_objects = (args.min_objects or lo, args.max_objects or hi)
+        if args.mode == "bench" and args.scene == "clutter":
+            ClutterConfig(n_objects=n_objects)  # the benchmark's pile bounds, checked here and not in a worker
         config = GenerateConfig(
             images_per_scene=args.images_per_scene, seed=args.seed, split=args.split,
             shadows=not args.no_shadows, depth_noise=parse_depth_noise(args.depth_noise),
             rgb_noise=parse_rgb_noise(args.rgb_noise),
-            scene=SceneConfig(n_objects=(args.min_objects or 1, args.max_objects or 10),
-                              collision=CollisionSettings(method=args.collision or "auto")),
+            scene=SceneConfig(n_objects=n_objects, collision=CollisionSettings(method=args.collision or "auto")),
         )
         bar = tqdm(total=args.scenes * args.images_per_scene, unit="img", desc="generate")
         summaries = generate(args.out, models_dir, args.scenes, config, workers=args.workers,
                              on_scene=lambda s: bar.update(s["images"]), source=source, backend=args.backend,
                              ray_address=args.ray_address)
         bar.close()
-    except (SimError, KeyError, ValueError) as e:
+    except (SimError, EnvConfigError, KeyError, ValueError) as e:
         print(f"t6d generate: error: {e}", file=sys.stderr)
         return 2
     skipped = args.scenes - len(summaries)

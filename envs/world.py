@@ -181,6 +181,7 @@ class GraspWorld:
         self._viewer = None
         self.handles: GripperHandles | None = None
         self.target_k = 0
+        self._pile_scene = False  # the current scene is a pile (build_pile): views aim at its centre
         self._reference_grasp = _UNSET
         self._rgb_sensor: RgbSensor | None = None
         self.placement_info: dict[str, Any] = {}
@@ -245,7 +246,7 @@ class GraspWorld:
         scene = self._compile(rng, obj_ids, poses, park, belt=belt)
         res = scene.settle()
         self.placement_info["settled"] = bool(res.settled) if res is not None else False
-        self.scene, self.target_k = scene, 0
+        self.scene, self.target_k, self._pile_scene = scene, 0, False
         self.aim_camera(rng)
         self._finish_build(rng)
         return scene
@@ -357,6 +358,7 @@ class GraspWorld:
         if unknown or not pool:
             raise EnvConfigError(f"clutter pool {unknown or pool} not in the library; available: {self.library.obj_ids}")
         self._fell_off = 0
+        self._pile_scene = True
         if state is not None:
             settled = self._settle_pile(state.look_seed, list(state.obj_ids),
                                         [state.pose(i) for i in range(len(state.obj_ids))])
@@ -379,7 +381,7 @@ class GraspWorld:
                 settled = self._settle_pile(self._look_seed, ids, poses)
                 if not self.scene.objects:
                     continue
-                self.scene.set_camera(sample_viewpoint(rng, self.scene.clutter_centre(), self.config.viewpoint))
+                self.aim_camera(rng)
                 self._make_renderer()
                 visib = self._visibility()
                 eligible = self.eligible_targets(visib)
@@ -471,9 +473,13 @@ class GraspWorld:
 
     def aim_camera(self, rng: np.random.Generator) -> None:
         """Put the scene camera at a viewpoint drawn from ``config.viewpoint``, aimed at the
-        target's settled position (``build`` calls it once; a dataset draws more views)."""
-        target_pos = self.scene.data.xpos[self.scene.body_ids[self.target_k]].copy()
-        self.scene.set_camera(sample_viewpoint(rng, target_pos, self.config.viewpoint))
+        target's settled position, or in clutter at the pile's centre (``build`` and
+        ``build_pile`` call it once; a dataset draws more views)."""
+        if self._pile_scene:
+            look_at = self.scene.clutter_centre()
+        else:
+            look_at = self.scene.data.xpos[self.scene.body_ids[self.target_k]].copy()
+        self.scene.set_camera(sample_viewpoint(rng, look_at, self.config.viewpoint))
 
     def noisy_depth(self, depth: np.ndarray) -> np.ndarray:
         """``depth`` [m] with the configured sensor noise (unchanged when there is none)."""

@@ -60,6 +60,57 @@ def test_bench_mode_scene_is_the_benchmark_episode(tmp_path, monkeypatch):
         env.close()
 
 
+def test_bench_clutter_mode_scene_is_the_clutter_benchmark_episode(tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
+    import gymnasium
+
+    import envs  # noqa: F401
+    from envs.pile import ClutterConfig
+    from envs.world import WorldConfig
+    from sim.rgb_noise import D435
+
+    out = tmp_path / "piles"
+    assert main(["generate", "--mode", "bench", "--scene", "clutter", "--out", str(out), "--scenes", "1",
+                 "--images-per-scene", "2", "--min-objects", "3", "--max-objects", "4", "--seed", "3"]) == 0
+    ds = BopDataset(out)
+    assert ds.scene_ids == [0] and len(ds) == 2
+    record = json.loads((out / "t6d_generate.json").read_text())["config"]
+    assert record["mode"] == "bench-clutter" and record["scene"]["n_objects"] == [3, 4]
+    env = gymnasium.make("t6d/YCBGraspTask-v0", estimator="oracle",
+                         config=WorldConfig(rgb_noise=D435, placement="clutter", clutter=ClutterConfig(n_objects=(3, 4))))
+    try:
+        sim_info = json.loads((out / "train_synt" / "000000" / "scene_sim.json").read_text())
+        seed = dataset_episode_seed(3, 0)
+        assert sim_info["episode_seed"] == seed
+        obs, info = env.reset(seed=seed)  # no options: the pile and its target as the generator drew them
+        assert info["target_obj_id"] == sim_info["target_obj_id"] and 3 <= sim_info["n_objects"] <= 4
+        image = ds.image(0, 0)
+        np.testing.assert_array_equal(image.rgb(), obs["rgb"])  # the clutter episode's own image, bit for bit
+        frame = env.unwrapped._frame
+        truth = {g.obj_id: g.T_cam_obj for g in frame.objects}
+        assert sorted(g.obj_id for g in image.objects) == sorted(truth) and len(truth) == sim_info["n_objects"]
+        for g in image.objects:  # every object of the pile, not just the target
+            np.testing.assert_allclose(g.T_cam_obj.R, truth[g.obj_id].R, atol=1e-6)
+            np.testing.assert_allclose(g.T_cam_obj.t, truth[g.obj_id].t, atol=1e-6)
+        second = ds.image(0, 1)
+        assert not np.array_equal(second.rgb(), image.rgb())  # a second viewpoint, aimed at the pile too
+        centre = env.unwrapped.world.scene.clutter_centre()  # [m], world frame
+        for view in (image, second):  # the look-at point is the pile's centre, jittered by <= 3 cm per axis
+            p = view.T_cam_world.transform_points(centre[None])[0]
+            uv = (view.K @ p)[:2] / p[2]
+            assert np.linalg.norm(uv - view.K[:2, 2]) < 100.0
+    finally:
+        env.close()
+    # bad input: one line each, nothing half-written
+    capsys.readouterr()
+    assert main(["generate", "--mode", "clutter", "--scene", "clutter", "--out", str(tmp_path / "x")]) == 2
+    assert main(["generate", "--mode", "bench", "--scene", "clutter", "--min-objects", "11", "--max-objects", "12",
+                 "--out", str(tmp_path / "y"), "--scenes", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(line.startswith("t6d generate:") for line in err)
+    assert not (tmp_path / "y" / "train_synt").exists()
+
+
 def test_depth_noise_grows_with_distance_squared_and_drops_edges():
     rng = np.random.default_rng(0)
     depth = np.full((120, 160), 0.8, np.float32)
