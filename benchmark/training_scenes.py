@@ -23,12 +23,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from benchmark.grid import BENCH_SEED_LIMIT
 from envs.errors import EnvConfigError
 from envs.pile import ClutterConfig
-from envs.world import GraspWorld, WorldConfig, choose_target
+from envs.world import GraspWorld, WorldConfig, choose_target, pile_generator
 from sim.generate import GenerateConfig
 from sim.objects import ObjectLibrary
 from sim.render import Frame
@@ -87,7 +85,7 @@ def build_episode_pile(world: GraspWorld, seed: int, pool: list[int]):
     from gymnasium.utils import seeding
 
     np_random, _ = seeding.np_random(int(seed))
-    scene_rng = np.random.default_rng(int(np_random.integers(2**63 - 1)))
+    scene_rng = pile_generator(np_random)
     world.build_pile(scene_rng, pool)
     return scene_rng
 

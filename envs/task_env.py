@@ -14,7 +14,7 @@ from envs.errors import ActionError, EnvConfigError
 from envs.outcome import SUCCESS_INFO_KEY, Outcome
 from envs.pile import PileState
 from envs.robots.wrist_camera import wrist_mount
-from envs.world import GraspWorld, WorldConfig, choose_target
+from envs.world import GraspWorld, WorldConfig, choose_target, pile_generator
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
 from t6d.detection import Detection, select_target_detection
@@ -258,7 +258,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             state = options.get("pile_state")
             if isinstance(state, str):
                 state = PileState.from_json(state)
-            scene_rng = np.random.default_rng(int(self.np_random.integers(2**63 - 1)))
+            scene_rng = pile_generator(self.np_random)
             est_seed = int(self.np_random.integers(2**63 - 1))
             w.build_pile(scene_rng, options.get("pool") or self.target_obj_ids, state)
             target = w.scene.objects[w.target_k].obj_id

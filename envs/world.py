@@ -823,4 +823,11 @@ def choose_target(np_random: np.random.Generator, target_obj_ids: list[int],
     return int(target), np.random.default_rng(int(np_random.integers(2**63 - 1)))
 
 
-__all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "ReferenceGrasp", "DEFAULT_FORCE_LIMIT", "choose_target"]
+def pile_generator(np_random: np.random.Generator) -> np.random.Generator:
+    """An env's ``reset`` in clutter: the pile's own generator, drawn from ``np_random`` (the pile,
+    its camera and its target are then drawn by :meth:`GraspWorld.build_pile`)."""
+    return np.random.default_rng(int(np_random.integers(2**63 - 1)))
+
+
+__all__ = ["GraspWorld", "WorldConfig", "ObjectPrep", "ReferenceGrasp", "DEFAULT_FORCE_LIMIT", "choose_target",
+           "pile_generator"]

@@ -18,7 +18,8 @@ from torch.utils.data import DataLoader
 from t6d.dataset import BopPoseDataset, collate
 from t6d.metrics import POSECNN_SYMMETRIC_OBJ_IDS
 from t6d.models.t6d_direct import T6DDirect
-from t6d.pose_table import GtPose, PoseEstimate, PoseRecord, TableRow, evaluate_poses, per_object_table
+from t6d.pose_table import (GtPose, PoseEstimate, PoseRecord, TableRow, evaluate_poses, per_object_table,
+                            select_posecnn)
 from t6d.zoom import ZoomConfig
 from sim.pose import Pose
 
@@ -104,20 +105,15 @@ class ScoreThreshold:
 
 
 def _right_and_false_scores(gts: list[GtPose], estimates: Iterable[PoseEstimate]) -> tuple[np.ndarray, np.ndarray]:
-    """Per instance, the best score of a detection of its class in its image (0 when none; the
-    protocol's pick), and the scores of the detections whose class is not in their image."""
+    """Per instance, the score of the protocol's pick (:func:`t6d.pose_table.select_posecnn`; 0
+    when there is none or its score is not a number), and the scores of the detections whose
+    class is not in their image."""
+    estimates = list(estimates)
     present: dict[tuple[int, int], set[int]] = {}
     for g in gts:
         present.setdefault((g.scene_id, g.im_id), set()).add(g.obj_id)
-    best: dict[tuple[int, int, int], float] = {}
-    false = []
-    for e in estimates:
-        if e.obj_id in present.get((e.scene_id, e.im_id), ()):
-            key = (e.scene_id, e.im_id, e.obj_id)
-            best[key] = max(best.get(key, 0.0), float(e.score))
-        else:
-            false.append(float(e.score))
-    right = [best.get((g.scene_id, g.im_id, g.obj_id), 0.0) for g in gts]
+    false = [float(e.score) for e in estimates if e.obj_id not in present.get((e.scene_id, e.im_id), ())]
+    right = [float(e.score) if e is not None and np.isfinite(e.score) else 0.0 for _, e in select_posecnn(gts, estimates)]
     return np.sort(np.asarray(right, dtype=float)), np.sort(np.asarray(false, dtype=float))
 
 
@@ -152,8 +148,9 @@ def detection_score_threshold(sets: Iterable[tuple[list[GtPose], Iterable[PoseEs
         raise ValueError("no held-out instance to choose a score threshold on")
     net = kept - false_kept
     best = np.flatnonzero(net == net.max())
-    run_end = int(np.flatnonzero(np.diff(best) > 1)[0]) + 1 if np.any(np.diff(best) > 1) else best.size
-    i = int(best[: run_end][(run_end - 1) // 2])
+    gaps = np.flatnonzero(np.diff(best) > 1)
+    first_run = best[: gaps[0] + 1] if gaps.size else best
+    i = int(first_run[(first_run.size - 1) // 2])
     return ScoreThreshold(threshold=round(float(grid[i]), 6), kept=int(kept[i]), instances=instances,
                           false_kept=int(false_kept[i]), false_total=false_total)
 
