@@ -32,6 +32,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bench mode: single (default), the target alone on the table; clutter, the piles of "
                              "t6d bench --scene clutter (its target rule, the camera aimed at the pile), drawn from "
                              "--objects")
+    parser.add_argument("--camera", choices=["scene", "wrist"], default="scene",
+                        help="bench mode: the benchmark's scene camera (default), or the RealSense D405 on the hand "
+                             "along reaches towards grasps planned from poses with an estimate's error, as t6d bench "
+                             "--loop closed --camera wrist sees the scene (benchmark.training_scenes.BenchWristScenes; "
+                             "single scenes only)")
+    parser.add_argument("--wrist-image", choices=["320x240", "640x480"], default=None,
+                        help="--camera wrist: the D405's image, 320x240 (default, as t6d bench --camera wrist) or "
+                             "640x480, the size of the scene camera's images, to train beside them in one folder")
     parser.add_argument("--objects", default="all",
                         help="bench mode: the targets, comma-separated BOP ids or names, or 'all'")
     parser.add_argument("--depth-noise", choices=["off", "kinect"], default="off",
@@ -78,6 +86,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"t6d generate: {', '.join(clutter_only)} set the clutter scenes; --mode bench draws the benchmark's "
               "own scenes (its objects, collision geometry and viewpoints)", file=sys.stderr)
         return 2
+    if args.camera == "wrist" and (args.mode != "bench" or args.scene != "single"):
+        print("t6d generate: --camera wrist renders bench mode's single scenes (--mode bench --scene single)",
+              file=sys.stderr)
+        return 2
+    if args.wrist_image and args.camera != "wrist":
+        print("t6d generate: --wrist-image is for --camera wrist", file=sys.stderr)
+        return 2
     if args.mode == "clutter" and args.objects != "all":
         print("t6d generate: --objects chooses bench mode's targets; clutter scenes draw from every object",
               file=sys.stderr)
@@ -85,20 +100,26 @@ def run(args: argparse.Namespace) -> int:
     try:
         source = ClutterScenes()
         if args.mode == "bench":
-            from benchmark.training_scenes import BenchPileScenes, BenchScenes
+            from benchmark.training_scenes import BenchPileScenes, BenchScenes, BenchWristScenes
             from sim.objects import ObjectLibrary
 
             obj_ids = ()
             if args.objects != "all":
                 library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.standins()
                 obj_ids = tuple(library.select(args.objects))
-            source = BenchPileScenes(obj_ids) if args.scene == "clutter" else BenchScenes(obj_ids)
+            source = (BenchPileScenes(obj_ids) if args.scene == "clutter" else
+                      BenchWristScenes(obj_ids) if args.camera == "wrist" else BenchScenes(obj_ids))
         lo, hi = (CLUTTER_OBJECTS if args.scene == "clutter" else (1, 10))
         n_objects = (args.min_objects or lo, args.max_objects or hi)
         if args.mode == "bench" and args.scene == "clutter":
             ClutterConfig(n_objects=n_objects)  # the benchmark's pile bounds, checked here and not in a worker
+        camera = {}
+        if args.camera == "wrist":
+            from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, wrist_intrinsics
+
+            camera = {"intrinsics": wrist_intrinsics(args.wrist_image or DEFAULT_WRIST_IMAGE)}  # camera.json's
         config = GenerateConfig(
-            images_per_scene=args.images_per_scene, seed=args.seed, split=args.split,
+            images_per_scene=args.images_per_scene, **camera, seed=args.seed, split=args.split,
             shadows=not args.no_shadows, depth_noise=parse_depth_noise(args.depth_noise),
             rgb_noise=parse_rgb_noise(args.rgb_noise),
             scene=SceneConfig(n_objects=n_objects, collision=CollisionSettings(method=args.collision or "auto")),

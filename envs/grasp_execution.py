@@ -127,6 +127,39 @@ def _interp_path(T0: Pose, T1: Pose, n: int) -> list[Pose]:
     return [Pose(R, (1 - si) * T0.t + si * T1.t) for R, si in zip(Rs, s)]
 
 
+def reach_duration(cfg: GraspExecConfig) -> float:
+    """[s] of the open loop's reach (``move`` + ``pregrasp`` + ``approach``), as
+    :meth:`GraspExecutor.run` counts its control steps."""
+    n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
+    return (max(1, int(round(cfg.move_time / cfg.control_dt))) + max(1, int(round(cfg.pregrasp_time / cfg.control_dt)))
+            + max(1, n_approach)) * cfg.control_dt
+
+
+def reach_pose(T_start: Pose, T_world_grasp: Pose, time: float, cfg: GraspExecConfig) -> Pose:
+    """The grasp frame the open loop commands ``time`` [s] after its reach began from
+    ``T_start`` towards ``T_world_grasp`` (world frame, metres): ``move`` to ``approach_start``
+    behind the grasp, ``pregrasp`` to ``pregrasp_distance`` behind, ``approach`` to the grasp,
+    each a min-jerk path; at a control step's time the very target :meth:`GraspExecutor.run`
+    sends (``tests/test_wrist_data.py``). Clamped to the reach's start and end. The views a
+    wrist camera has on the way (``benchmark.training_scenes.BenchWristScenes``)."""
+    dt = cfg.control_dt
+    a = T_world_grasp.R[:, 2]
+
+    def back(dist: float) -> Pose:
+        return Pose(T_world_grasp.R, T_world_grasp.t - dist * a)
+
+    n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / dt))
+    phases = ((max(1, int(round(cfg.move_time / dt))), T_start, back(cfg.approach_start)),
+              (max(1, int(round(cfg.pregrasp_time / dt))), back(cfg.approach_start), back(cfg.pregrasp_distance)),
+              (max(1, n_approach), back(cfg.pregrasp_distance), T_world_grasp))
+    steps = max(float(time), 0.0) / dt
+    for n, T0, T1 in phases:
+        if steps <= n:
+            return _interp(T0, T1, _min_jerk(steps / n))
+        steps -= n
+    return T_world_grasp
+
+
 class GraspExecutor:
     """Runs attempts on a compiled scene with the gripper (``GripperHandles`` or ``PandaHandles``).
 

@@ -6,7 +6,9 @@ Each item is an image normalised as the backbone expects (ImageNet mean/std, opt
 resized to ``input_size``) and a ``Target``: class labels, boxes (cx, cy, w, h) normalised to
 the image, R_cam_obj and t_cam_obj [m] (OpenCV camera frame). Augmentation is photometric, and
 optionally the zoom-in pass's crops, whose targets are re-expressed for the camera the network
-learns (``zoom``); no other geometric change, which would break that camera.
+learns (``zoom``); no other geometric change, which would break that camera. An image of another
+camera than that one (``camera_K``: a wrist camera's, of another focal length) has its targets
+re-expressed the same way (``t6d.zoom.network_target``), so the network keeps one camera.
 
 All annotations are read once, at construction; an item only reads its image file.
 """
@@ -130,13 +132,17 @@ class BopPoseDataset(Dataset):
             should answer them for its own camera (``t6d.zoom.network_target``: the pixel, the
             apparent size and the view of the ray kept), so the same weights serve full images
             and crops. This is a geometric augmentation that keeps the camera model consistent.
+        camera_K: (3, 3) [px] the camera the network learns, at the files' size (the model's
+            ``config.camera_matrix``); None: the first image's. An image whose ``cam_K`` differs
+            (``t6d generate --mode bench --camera wrist``) gets the poses that camera's network
+            should answer (``t6d.zoom.network_target``); its ground truth (``items``) stays its own.
     """
 
     def __init__(self, root: str | Path, split: str | tuple[str, ...], obj_ids: tuple[int, ...],
                  min_visib_fract: float = 0.1, input_size: tuple[int, int] | None = None,
                  augment: Photometric | None = None, images: set[tuple[int, int]] | None = None, seed: int = 0,
                  zoom: ZoomConfig | None = None, zoom_probability: float = 0.0,
-                 model_bounds: np.ndarray | None = None):
+                 model_bounds: np.ndarray | None = None, camera_K: np.ndarray | None = None):
         if zoom_probability and (zoom is None or not input_size):
             raise DatasetError("zoomed crops need a ZoomConfig and an input_size (the crops are made at it)")
         if not 0.0 <= zoom_probability <= 1.0:
@@ -171,6 +177,7 @@ class BopPoseDataset(Dataset):
             raise DatasetError(f"{where}: no images" + (" from the given image list" if images else ""))
         self.items = items
         self.image_size = size
+        self.camera_K = np.asarray(items[0].K if camera_K is None else camera_K, dtype=np.float64).reshape(3, 3)
 
     @staticmethod
     def _item(image, size: tuple[int, int], label_of: dict[int, int], min_visib_fract: float) -> _Item:
@@ -214,6 +221,8 @@ class BopPoseDataset(Dataset):
         labels, boxes, R, t, crop = item.labels, item.boxes, item.R, item.t, None
         if self.zoom_probability and len(labels) and rng.random() < self.zoom_probability:
             image, labels, boxes, R, t, crop = self._zoomed(item, image, rng)
+        elif not np.allclose(item.K, self.camera_K, rtol=0.0, atol=1e-9):
+            R, t = self._for_network_camera(item.R, item.t, item.K)
         coords = torch.from_numpy(self.object_coordinates(index, crop)) if self.model_bounds is not None else None
         target = Target(torch.from_numpy(labels), torch.from_numpy(boxes), torch.from_numpy(R), torch.from_numpy(t),
                         coords)
@@ -262,7 +271,7 @@ class BopPoseDataset(Dataset):
         xyxy = np.column_stack([cxcywh[:, :2] - cxcywh[:, 2:] / 2, cxcywh[:, :2] + cxcywh[:, 2:] / 2])
         j = int(rng.integers(len(item.labels)))
         crop = crop_around(xyxy[j], item.K, self.input_size, self.zoom, rng)
-        K_net = scaled_intrinsics(item.K, self.image_size, self.input_size)  # the camera the network learns
+        K_net = scaled_intrinsics(self.camera_K, self.image_size, self.input_size)  # the camera the network learns
         ch, cw = self.input_size
         labels, boxes, Rs, ts = [], [], [], []
         for k in range(len(item.labels)):
@@ -278,6 +287,14 @@ class BopPoseDataset(Dataset):
             ts.append(T.t)
         return (crop.image(image), np.asarray(labels, dtype=np.int64), np.asarray(boxes, dtype=np.float32).reshape(-1, 4),
                 np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3), crop)
+
+    def _for_network_camera(self, R: np.ndarray, t: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Poses ([M, 3, 3], [M, 3] m) in an image of the camera ``K`` as the network, which learns
+        ``camera_K`` (same image size), should answer them."""
+        poses = [network_target(Pose(Ri.astype(np.float64), ti.astype(np.float64)), K, self.camera_K)
+                 for Ri, ti in zip(R, t)]
+        return (np.asarray([p.R for p in poses], dtype=np.float32).reshape(-1, 3, 3),
+                np.asarray([p.t for p in poses], dtype=np.float32).reshape(-1, 3))
 
     def coordinate_size(self) -> tuple[int, int]:
         """(H, W) of the dense object coordinates: a quarter of the network's input."""

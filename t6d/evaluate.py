@@ -7,6 +7,7 @@ summarised per object as AUC (VOCap, 0.1 m) and ADD(-S) accuracy at 0.1 x diamet
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -15,6 +16,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from t6d.camera_transfer import transfer_to_frame
 from t6d.dataset import BopPoseDataset, collate
 from t6d.metrics import POSECNN_SYMMETRIC_OBJ_IDS
 from t6d.models.t6d_direct import T6DDirect
@@ -54,11 +56,15 @@ def summarise(gts: list[GtPose], estimates: Iterable[PoseEstimate], model_points
 @torch.inference_mode()
 def predict_dataset(model: T6DDirect, dataset: BopPoseDataset, score_threshold: float = 0.1,
                     batch_size: int = 1, workers: int = 0) -> tuple[list[PoseEstimate], float]:
-    """Run the model over every image; returns the estimates and the mean seconds per image."""
+    """Run the model over every image; returns the estimates (each pose in its image's camera,
+    ``t6d.camera_transfer.transfer_to_frame``: unchanged for the training camera's images) and
+    the mean seconds per image."""
     model.eval()
     device = next(model.parameters()).device
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=workers, collate_fn=collate,
                         generator=torch.Generator())  # leave the global RNG (dropout's) untouched
+    cfg = model.config
+    K_of = {(item.scene_id, item.im_id): item.K for item in dataset.items}
     estimates, seconds, images = [], 0.0, 0
     for x, _, keys in loader:
         x = x.to(device)
@@ -70,6 +76,11 @@ def predict_dataset(model: T6DDirect, dataset: BopPoseDataset, score_threshold: 
         seconds += elapsed
         images += len(keys)
         for (scene_id, im_id), dets in zip(keys, detections):
+            # an image of another camera than the training one (a wrist camera): its pose in that camera
+            dets = [dataclasses.replace(d, T_cam_obj=transfer_to_frame(d.T_cam_obj, cfg.camera_matrix,
+                                                                       cfg.camera_image_size, K_of[(scene_id, im_id)],
+                                                                       dataset.image_size, cfg.input_size))
+                    for d in dets]
             estimates += [PoseEstimate.from_detection(d, scene_id, im_id, elapsed / len(keys)) for d in dets]
     return estimates, seconds / max(images, 1)
 

@@ -300,7 +300,8 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
     zoom = ZoomConfig(**config.zoom) if config.zoom_probability else None
     train_set = BopPoseDataset(config.data, config.train_splits, obj_ids, config.min_visib_fract, input_size,
                                augment, seed=config.seed, zoom=zoom,
-                               zoom_probability=config.zoom_probability, model_bounds=bounds)
+                               zoom_probability=config.zoom_probability, model_bounds=bounds,
+                               camera_K=model_config.camera_matrix if model_config.camera_K else None)
     if not model_config.camera_K:  # the camera the model learns (t6d.camera_transfer)
         K = train_set.items[0].K
         model_config = dataclasses.replace(model_config, camera_K=(K[0, 0], K[1, 1], K[0, 2], K[1, 2]),
