@@ -36,7 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bench mode: the benchmark's scene camera (default), or the RealSense D405 on the hand "
                              "along reaches towards grasps planned from poses with an estimate's error, as t6d bench "
                              "--loop closed --camera wrist sees the scene (benchmark.training_scenes.BenchWristScenes; "
-                             "single scenes only)")
+                             "single scenes only; --depth-noise then gives the D405's noise, as the loop's)")
     parser.add_argument("--wrist-image", choices=["320x240", "640x480"], default=None,
                         help="--camera wrist: the D405's image, 320x240 (default, as t6d bench --camera wrist) or "
                              "640x480, the size of the scene camera's images, to train beside them in one folder")

@@ -87,7 +87,16 @@ def main() -> None:
             zoom_crops_for(fp32.config)
         except T6DError as e:
             raise SystemExit(f"--zoom: {e}") from e
-    test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(fp32.config.input_size))
+    sets: dict = {}
+
+    def held_out_set(root: Path, input_size) -> BopPoseDataset:
+        """The held-out split of ``root`` at ``input_size``, read once (annotations and masks)."""
+        key = (str(root), tuple(input_size))
+        if key not in sets:
+            sets[key] = BopPoseDataset(root, args.split, obj_ids, 0.0, tuple(input_size))
+        return sets[key]
+
+    test = held_out_set(data, fp32.config.input_size)
     models = ObjectLibrary.load(data)
     points = {o.obj_id: o.points for o in models}
     diameters = {o.obj_id: o.diameter for o in models}
@@ -99,7 +108,7 @@ def main() -> None:
     _, rows32 = summarise(gts, [e for e in all_estimates if e.score >= thr], points, diameters)
     threshold_sets = [(gts, all_estimates)]
     if args.clutter:  # the clutter set's own pass at threshold 0, for the threshold only
-        c_test32 = BopPoseDataset(args.clutter, args.split, obj_ids, 0.0, tuple(fp32.config.input_size))
+        c_test32 = held_out_set(Path(args.clutter), fp32.config.input_size)
         threshold_sets.append((ground_truth(c_test32), predict_dataset(fp32, c_test32, 0.0)[0]))
     chosen = detection_score_threshold(threshold_sets)
     bench_thr = chosen.threshold
@@ -138,7 +147,7 @@ def main() -> None:
         tables["fp16_zoom"], times["fp16_zoom"] = _rows(res_z.rows), res_z.seconds_per_image
     other = load_model(args.compare).eval() if args.compare else None
     if other is not None:
-        other_test = BopPoseDataset(data, args.split, obj_ids, 0.0, tuple(other.config.input_size))
+        other_test = held_out_set(data, other.config.input_size)
         # the zoom-in pass of --compare too, when it was trained on crops (T6DEstimator refuses it otherwise)
         zoomed = args.zoom and bool(other.config.zoom_crops)
         for key, zoom in [("compare", False)] + ([("compare_zoom", True)] if zoomed else []):
@@ -150,7 +159,7 @@ def main() -> None:
         for key, model in (("clutter_fp16", fp16), ("clutter_compare", other)):
             if model is None:
                 continue
-            c_test = BopPoseDataset(args.clutter, args.split, obj_ids, 0.0, tuple(model.config.input_size))
+            c_test = held_out_set(Path(args.clutter), model.config.input_size)
             res_c = evaluate_model(model, c_test, points, diameters, thr)
             print(f"\n{key}, {len(c_test)} images of {args.clutter}:\n" + table_to_markdown(res_c.rows))
             tables[key] = _rows(res_c.rows)
