@@ -50,7 +50,7 @@ MAX_RUN_SEED = 2**20
 # The error of the pose a wrist view's reach was planned from (its grasp): per world axis a normal
 # of this deviation [m], and a rotation about a uniformly drawn axis by a normal angle of this
 # deviation [deg] -- the scale of the network's first estimate in the benchmark (along the ray
-# ~20 mm, across it ~8 mm, rotation 10-18 deg; docs/MODEL_CARD.md), so the hand is where a loop
+# ~20 mm, across it ~8 mm, rotation 10-18 deg; t6d/weights/MODEL_CARD.md), so the hand is where a loop
 # driven by such estimates puts it, not only where the oracle's would be.
 WRIST_ESTIMATE_ERROR = (0.015, 15.0)
 # A top-down approach over the target's origin: the grasp frame's z (approach) pointing down.
