@@ -29,9 +29,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from benchmark.grid import BENCH_SEED_LIMIT
 import numpy as np
 
+from benchmark.grid import BENCH_SEED_LIMIT
 from envs.errors import EnvConfigError
 from envs.grasp_execution import reach_duration, reach_pose
 from envs.pile import ClutterConfig
@@ -125,8 +125,8 @@ def wrist_views(world: GraspWorld, rng: np.random.Generator, n: int, size: str) 
     """``n`` wrist-camera frames (``GraspWorld.render_wrist`` at ``size``) of the world's built
     scene, each from the hand at a time drawn uniformly over an open-loop reach from its parked
     pose towards the best grasp planned from the target's resting pose moved by an error drawn
-    from :data:`WRIST_ESTIMATE_ERROR` (no grasp for it: the true pose's; none either: straight
-    down onto the target's origin), the fingers open; and per frame what it is (reach time [s],
+    from :data:`WRIST_ESTIMATE_ERROR` (no grasp for it: the true pose's, ``GraspWorld.reference_grasp``;
+    none either: straight down onto the target's origin), the fingers open; and per frame what it is (reach time [s],
     where its grasp came from, that grasp ``T_world_grasp`` [m], the drawn error [mm, deg]).
     Draws from ``rng`` only. The hand is
     left where the last frame had it: a dataset scene is closed after its frames."""
@@ -136,6 +136,7 @@ def wrist_views(world: GraspWorld, rng: np.random.Generator, n: int, size: str) 
     T_park = h.T_world_grasp(scene.data)
     T_true = world.T_world_target_rest
     cfg = world.config.execution
+    duration = reach_duration(cfg)
     sigma_t, sigma_deg = WRIST_ESTIMATE_ERROR
     frames, views = [], []
     for _ in range(n):
@@ -143,16 +144,14 @@ def wrist_views(world: GraspWorld, rng: np.random.Generator, n: int, size: str) 
         axis = rng.normal(size=3)
         angle = np.deg2rad(rng.normal(0.0, sigma_deg))
         R_err = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix()
-        T_est = Pose(R_err @ T_true.R, T_true.t + dt)
-        grasp_from = "estimate"
-        idx, R, t, _ = world.plan(T_est)
-        if not len(idx):
-            grasp_from = "truth"
-            idx, R, t, _ = world.plan(T_true)
-        T_grasp = Pose(R[0], t[0]) if len(idx) else Pose(_FROM_ABOVE, T_true.t)
-        if not len(idx):
-            grasp_from = "above"
-        time = float(rng.uniform(0.0, reach_duration(cfg)))
+        idx, R, t, _ = world.plan(Pose(R_err @ T_true.R, T_true.t + dt))
+        if len(idx):
+            T_grasp, grasp_from = Pose(R[0], t[0]), "estimate"
+        elif (ref := world.reference_grasp()) is not None:
+            T_grasp, grasp_from = T_true @ ref.T_obj_grasp, "truth"
+        else:
+            T_grasp, grasp_from = Pose(_FROM_ABOVE, T_true.t), "above"
+        time = float(rng.uniform(0.0, duration))
         h.teleport(scene.model, scene.data, reach_pose(T_park, T_grasp, time, cfg))
         frames.append(world.render_wrist(full_masks=True, size=size))
         views.append({"reach_time": round(time, 4), "grasp_from": grasp_from, "T_world_grasp": T_grasp.as_matrix().tolist(),

@@ -127,12 +127,18 @@ def _interp_path(T0: Pose, T1: Pose, n: int) -> list[Pose]:
     return [Pose(R, (1 - si) * T0.t + si * T1.t) for R, si in zip(Rs, s)]
 
 
+def _reach_steps(cfg: GraspExecConfig) -> tuple[int, int, int]:
+    """Control steps of the open loop's ``move``, ``pregrasp`` and ``approach``, as
+    :meth:`GraspExecutor.run` counts them."""
+    dt = cfg.control_dt
+    return (max(1, int(round(cfg.move_time / dt))), max(1, int(round(cfg.pregrasp_time / dt))),
+            max(1, int(round(cfg.pregrasp_distance / cfg.approach_speed / dt))))
+
+
 def reach_duration(cfg: GraspExecConfig) -> float:
     """[s] of the open loop's reach (``move`` + ``pregrasp`` + ``approach``), as
     :meth:`GraspExecutor.run` counts its control steps."""
-    n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
-    return (max(1, int(round(cfg.move_time / cfg.control_dt))) + max(1, int(round(cfg.pregrasp_time / cfg.control_dt)))
-            + max(1, n_approach)) * cfg.control_dt
+    return sum(_reach_steps(cfg)) * cfg.control_dt
 
 
 def reach_pose(T_start: Pose, T_world_grasp: Pose, time: float, cfg: GraspExecConfig) -> Pose:
@@ -148,10 +154,10 @@ def reach_pose(T_start: Pose, T_world_grasp: Pose, time: float, cfg: GraspExecCo
     def back(dist: float) -> Pose:
         return Pose(T_world_grasp.R, T_world_grasp.t - dist * a)
 
-    n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / dt))
-    phases = ((max(1, int(round(cfg.move_time / dt))), T_start, back(cfg.approach_start)),
-              (max(1, int(round(cfg.pregrasp_time / dt))), back(cfg.approach_start), back(cfg.pregrasp_distance)),
-              (max(1, n_approach), back(cfg.pregrasp_distance), T_world_grasp))
+    n_move, n_pregrasp, n_approach = _reach_steps(cfg)
+    phases = ((n_move, T_start, back(cfg.approach_start)),
+              (n_pregrasp, back(cfg.approach_start), back(cfg.pregrasp_distance)),
+              (n_approach, back(cfg.pregrasp_distance), T_world_grasp))
     steps = max(float(time), 0.0) / dt
     for n, T0, T1 in phases:
         if steps <= n:
