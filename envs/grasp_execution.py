@@ -128,8 +128,9 @@ def _interp_path(T0: Pose, T1: Pose, n: int) -> list[Pose]:
 
 
 def _reach_steps(cfg: GraspExecConfig) -> tuple[int, int, int]:
-    """Control steps of the open loop's ``move``, ``pregrasp`` and ``approach``, as
-    :meth:`GraspExecutor.run` counts them."""
+    """Control steps of the reach's ``move``, ``pregrasp`` and ``approach``, each at least one, as
+    :meth:`GraspExecutor.run` counts them (the closed loop's reach uses these; the open loop's
+    approach alone is not floored)."""
     dt = cfg.control_dt
     return (max(1, int(round(cfg.move_time / dt))), max(1, int(round(cfg.pregrasp_time / dt))),
             max(1, int(round(cfg.pregrasp_distance / cfg.approach_speed / dt))))
@@ -330,8 +331,9 @@ class GraspExecutor:
             h.set_target(d, T_now)
             if not self._step():
                 return unstable("wait")
-        n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
         if loop is None:
+            # unfloored, unlike _reach_steps: no approach step when pregrasp_distance rounds to none
+            n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
             a = T_world_grasp.R[:, 2]
             back = lambda dist: Pose(T_world_grasp.R, T_world_grasp.t - dist * a)  # noqa: E731
             if not self._move(T_now, back(cfg.approach_start), cfg.move_time, CTRL_OPEN):
@@ -345,7 +347,7 @@ class GraspExecutor:
                 if not self._step():
                     return unstable("approach")
         else:
-            failed = self._reach_following(loop, T_now, n_approach, t0, trace)
+            failed = self._reach_following(loop, T_now, t0, trace)
             if failed:
                 return unstable(failed)
             T_world_grasp = loop.goal(float(d.time) - t0, cfg.control_dt)
@@ -437,7 +439,7 @@ class GraspExecutor:
         self._neighbour_trace(trace, on_table)
         return trace
 
-    def _reach_following(self, loop, T_start: Pose, n_approach: int, t0: float, trace: GraspTrace) -> str:
+    def _reach_following(self, loop, T_start: Pose, t0: float, trace: GraspTrace) -> str:
         """The closed loop's move, pregrasp and approach: each control step, the loop's clock
         ticks and the phase's path (the open loop's min-jerk interpolation) is drawn between
         poses placed relative to the loop's current goal. Returns the phase where physics
@@ -447,14 +449,12 @@ class GraspExecutor:
         def back(g: Pose, dist: float) -> Pose:
             return Pose(g.R, g.t - dist * g.R[:, 2])
 
-        phases = (("move", int(round(cfg.move_time / cfg.control_dt)), lambda g: T_start,
-                   lambda g: back(g, cfg.approach_start)),
-                  ("pregrasp", int(round(cfg.pregrasp_time / cfg.control_dt)), lambda g: back(g, cfg.approach_start),
-                   lambda g: back(g, cfg.pregrasp_distance)),
+        n_move, n_pregrasp, n_approach = _reach_steps(cfg)
+        phases = (("move", n_move, lambda g: T_start, lambda g: back(g, cfg.approach_start)),
+                  ("pregrasp", n_pregrasp, lambda g: back(g, cfg.approach_start), lambda g: back(g, cfg.pregrasp_distance)),
                   ("approach", n_approach, lambda g: back(g, cfg.pregrasp_distance), lambda g: g))
         self._command = T_start
         for name, n, start, end in phases:
-            n = max(1, n)
             for i in range(1, n + 1):
                 loop.tick(float(d.time) - t0)
                 g = loop.goal(float(d.time) - t0, cfg.control_dt)
