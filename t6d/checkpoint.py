@@ -17,6 +17,7 @@ Every loader returns a ``LoadReport`` of what was loaded, missing, unexpected an
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from dataclasses import dataclass, field
@@ -176,18 +177,32 @@ def load_model(path: str | os.PathLike, config: T6DConfig | None = None, device:
     return model.to(device)
 
 
+SOUP_TOLERATED = ("dropout",)  # T6DConfig fields in which averaged checkpoints may differ
+
+
 def average_models(paths: list[str | os.PathLike]) -> T6DDirect:
     """The uniform soup of this model's checkpoints: every floating-point parameter and buffer the
     mean of theirs (BatchNorm's running statistics included; integer buffers such as
     ``num_batches_tracked`` from the first). All must share the first one's configuration
-    (ConfigMismatchError otherwise); the mean is taken in float64."""
+    (ConfigMismatchError otherwise) but for the fields of ``SOUP_TOLERATED`` (no weights, nothing
+    at inference: a run fine-tuned without dropout averages with its parent); the soup keeps the
+    first one's value of those and lists every checkpoint's in ``config.extra["soup_of"]``. The
+    mean is taken in float64."""
     if len(paths) < 2:
         raise CheckpointError(f"averaging needs at least two checkpoints, got {len(paths)}")
     soup = load_model(paths[0])
     total = {k: v.double() for k, v in soup.state_dict().items() if v.is_floating_point()}
+    tolerated = {f: [getattr(soup.config, f)] for f in SOUP_TOLERATED}
     for path in paths[1:]:
-        state = load_model(path, config=soup.config).state_dict()
+        stored = read_config(path)
+        for f in SOUP_TOLERATED:
+            tolerated[f].append(getattr(stored, f))
+        state = load_model(path, config=dataclasses.replace(
+            soup.config, **{f: getattr(stored, f) for f in SOUP_TOLERATED})).state_dict()
         for k in total:
             total[k] += state[k].double()
     soup.load_state_dict({k: (v / len(paths)) for k, v in total.items()}, strict=False)
+    if any(len(set(v)) > 1 for v in tolerated.values()):
+        extra = {**soup.config.extra, "soup_of": {f: v for f, v in tolerated.items()}}
+        soup.config = dataclasses.replace(soup.config, extra=extra)
     return soup

@@ -174,6 +174,23 @@ def test_average_of_checkpoints_is_the_mean_of_every_float_tensor(tmp_path):
         average_models(paths[:1])
 
 
+def test_average_of_a_run_fine_tuned_without_dropout_and_its_parent_records_both_dropouts(tmp_path):
+    torch.manual_seed(0)
+    parent = build_model(tiny_config(dropout=0.1))
+    torch.manual_seed(1)
+    child = build_model(tiny_config(dropout=0.0))
+    paths = [save_model(parent, tmp_path / "parent.safetensors"), save_model(child, tmp_path / "child.safetensors")]
+    soup = average_models(paths)
+    assert soup.config.dropout == 0.1 and soup.config.extra["soup_of"] == {"dropout": [0.1, 0.0]}
+    a, b = parent.state_dict(), child.state_dict()
+    for k, v in soup.state_dict().items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v.double(), (a[k].double() + b[k].double()) / 2, rtol=0, atol=1e-6)
+    reread = load_model(save_model(soup, tmp_path / "soup.safetensors"))
+    assert reread.config.extra["soup_of"] == {"dropout": [0.1, 0.0]}
+    assert "soup_of" not in average_models(paths[:1] * 2).config.extra  # one dropout: nothing to record
+
+
 def test_average_checkpoints_script_writes_the_soup_and_refuses_a_mismatch_in_one_line(tmp_path):
     script = Path(__file__).resolve().parents[1] / "scripts" / "average_checkpoints.py"
     paths = []
