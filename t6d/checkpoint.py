@@ -17,10 +17,9 @@ Every loader returns a ``LoadReport`` of what was loaded, missing, unexpected an
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import torch
@@ -197,12 +196,12 @@ def average_models(paths: list[str | os.PathLike]) -> T6DDirect:
         stored = read_config(path)
         for f in SOUP_TOLERATED:
             tolerated[f].append(getattr(stored, f))
-        state = load_model(path, config=dataclasses.replace(
+        state = load_model(path, config=replace(
             soup.config, **{f: getattr(stored, f) for f in SOUP_TOLERATED})).state_dict()
         for k in total:
             total[k] += state[k].double()
     soup.load_state_dict({k: (v / len(paths)) for k, v in total.items()}, strict=False)
     if any(len(set(v)) > 1 for v in tolerated.values()):
         extra = {**soup.config.extra, "soup_of": {f: v for f, v in tolerated.items()}}
-        soup.config = dataclasses.replace(soup.config, extra=extra)
+        soup.config = replace(soup.config, extra=extra)
     return soup
