@@ -154,13 +154,15 @@ def read_config(path: str | os.PathLike) -> T6DConfig:
         raise CheckpointError(f"{path}: invalid configuration: {e}") from e
 
 
-def load_model(path: str | os.PathLike, config: T6DConfig | None = None, device: str | torch.device = "cpu") -> T6DDirect:
+def load_model(path: str | os.PathLike, config: T6DConfig | None = None, device: str | torch.device = "cpu",
+               ignore: tuple[str, ...] = ()) -> T6DDirect:
     """Build the model a checkpoint describes and load its weights.
 
-    With ``config`` given, refuse (ConfigMismatchError) a checkpoint saved with another one."""
+    With ``config`` given, refuse (ConfigMismatchError) a checkpoint saved with another one, but
+    for the fields named in ``ignore``."""
     stored = read_config(path)
     if config is not None:
-        diff = config.differences(stored)
+        diff = {k: v for k, v in config.differences(stored).items() if k not in ignore}
         if diff:
             lines = ", ".join(f"{k}: expected {a!r}, checkpoint has {b!r}" for k, (a, b) in diff.items())
             raise ConfigMismatchError(f"{path}: configuration does not match ({lines})")
@@ -193,15 +195,13 @@ def average_models(paths: list[str | os.PathLike]) -> T6DDirect:
     total = {k: v.double() for k, v in soup.state_dict().items() if v.is_floating_point()}
     tolerated = {f: [getattr(soup.config, f)] for f in SOUP_TOLERATED}
     for path in paths[1:]:
-        stored = read_config(path)
+        model = load_model(path, config=soup.config, ignore=SOUP_TOLERATED)
         for f in SOUP_TOLERATED:
-            tolerated[f].append(getattr(stored, f))
-        state = load_model(path, config=replace(
-            soup.config, **{f: getattr(stored, f) for f in SOUP_TOLERATED})).state_dict()
+            tolerated[f].append(getattr(model.config, f))
+        state = model.state_dict()
         for k in total:
             total[k] += state[k].double()
     soup.load_state_dict({k: (v / len(paths)) for k, v in total.items()}, strict=False)
     if any(len(set(v)) > 1 for v in tolerated.values()):
-        extra = {**soup.config.extra, "soup_of": {f: v for f, v in tolerated.items()}}
-        soup.config = replace(soup.config, extra=extra)
+        soup.config = replace(soup.config, extra={**soup.config.extra, "soup_of": tolerated})
     return soup
