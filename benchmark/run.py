@@ -24,7 +24,8 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     return {} -- the tolerance study's intermediate rounds); returns the summary.
 
     ``gripper`` (``envs.world.WorldConfig.gripper``) is resolved here, once: the workers get the
-    gripper found (no second lookup, no second fallback warning). A folder holds one robot's
+    gripper found (no second lookup, no second fallback warning), and so is which objects have no
+    grasp set (one warning per object and run, not one per worker). A folder holds one robot's
     and one gripper's records: resuming it with another is an error."""
     found = resolve_gripper(gripper)
     existing = read_records(out)
@@ -36,7 +37,8 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
         raise EnvConfigError(f"{out}: holds records of gripper {others}, not {found.label!r}; use another --out")
     if models_dir:  # as this process sees it: a worker's working directory may be another (Ray)
         models_dir = str(Path(models_dir).expanduser().absolute())
-    initializer = partial(init_worker, models_dir, device, 1, robot, found.kind)
+    initializer = partial(init_worker, models_dir, device, 1, robot, found.kind,
+                          reported_ungraspable=report_ungraspable_targets(specs, models_dir))
     kwargs = dict(workers=workers, backend=backend, ray_address=ray_address, progress=progress, initializer=initializer)
     clearing = [s for s in specs if s.task == "clear"]
     records = run_grid([s for s in specs if s.task != "clear"], out, run_episode, **kwargs) if len(clearing) < len(specs) else []
@@ -45,3 +47,18 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
 
         records += run_clearing(clearing, out, run_episode, **kwargs)
     return write_report(records, out) if report else {}
+
+
+def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None) -> tuple[str, ...]:
+    """The objects of ``specs`` (single scenes' targets, piles' pools) that the 2F-85 cannot grasp,
+    warned about here, once each; their grasp sets (and these verdicts) are then in the disk
+    cache for the workers."""
+    from envs.grasp_sets import ungraspable_objects
+    from envs.world import WorldConfig
+    from sim.objects import ObjectLibrary
+
+    ids = sorted({i for s in specs for i in (s.pool if s.scene == "clutter" else (s.obj_id,))})
+    if not ids:
+        return ()
+    library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.from_env()
+    return tuple(ungraspable_objects([library.by_id(i) for i in ids], WorldConfig().grasp_set))

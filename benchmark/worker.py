@@ -17,12 +17,18 @@ _WORKER: dict = {}
 
 
 def init_worker(models_dir: str | None = None, device: str = "cpu", torch_threads: int = 1,
-                robot: str = "2f85", gripper: str = "auto", lean: bool = True) -> None:
+                robot: str = "2f85", gripper: str = "auto", lean: bool = True,
+                reported_ungraspable: tuple[str, ...] = ()) -> None:
     """Per-process setup: the object library, the device, the robot and the gripper
     (``envs.world.WorldConfig.robot`` / ``.gripper``) and few torch threads -- the renderer and
     the network share two cores, and oversubscribing them made a forward pass 3-15x slower.
     ``lean``: ``WorldConfig.lean`` of the worker's envs (skip what no record depends on; False =
-    the path before it, for ``perf/episode_speed.py``'s side-by-side run)."""
+    the path before it, for ``perf/episode_speed.py``'s side-by-side run). ``reported_ungraspable``:
+    objects the parent process found without a grasp set and already warned about
+    (``envs.grasp_sets.ungraspable_objects``), so no worker warns again."""
+    from envs.grasp_sets import mark_reported
+
+    mark_reported(reported_ungraspable)
     _WORKER.clear()
     _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper, lean=lean)
     os.environ.setdefault("MUJOCO_GL", "egl")

@@ -285,27 +285,61 @@ def expand_over_z_symmetry(gs: GraspSet, mesh, n: int = 8, tol: float = 0.004) -
 
 # -- cache ------------------------------------------------------------------------------------
 def grasp_set_for(obj, config: GraspSetConfig = GraspSetConfig()) -> GraspSet:
-    """The grasp set of a ``sim.object_model.ObjectModel``, from ``cache_dir("grasps")`` or computed."""
+    """The grasp set of a ``sim.object_model.ObjectModel``, from ``cache_dir("grasps")`` or
+    computed. An object the 2F-85 cannot grasp raises :class:`GraspSetError`; that verdict is
+    cached too (an empty set), so no process computes it twice."""
     h = hashlib.sha256()
     h.update(np.ascontiguousarray(obj.mesh.vertices, dtype=np.float64).tobytes())
     h.update(np.ascontiguousarray(obj.mesh.faces, dtype=np.int64).tobytes())
     h.update(repr(sorted(asdict(config).items())).encode())
     h.update(repr(bool(obj.symmetric)).encode())
     path = cache_dir("grasps") / f"{obj.name}_{h.hexdigest()[:16]}.npz"
+    gs = None
     if path.is_file():
         try:
             with np.load(path) as f:
-                return GraspSet(f["R"], f["t"], f["width"], f["depth"])
+                gs = GraspSet(f["R"], f["t"], f["width"], f["depth"])
         except (OSError, KeyError, ValueError) as e:
             log.warning("grasp cache %s unreadable (%s); recomputing", path, e)
-    gs = compute_grasp_set(obj.mesh, config, symmetric=bool(obj.symmetric))
+    if gs is None:
+        gs = compute_grasp_set(obj.mesh, config, symmetric=bool(obj.symmetric))
+        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")  # per process: parallel workers
+        np.savez_compressed(tmp, R=gs.R, t=gs.t, width=gs.width, depth=gs.depth)
+        tmp.replace(path)
     if len(gs) == 0:
         raise GraspSetError(f"{obj.name}: no antipodal grasp of width <= {float(m_to_mm(config.max_width)):.0f} mm "
                             "fits the 2F-85 (the object is wider than its stroke every way)")
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")  # per process: parallel workers
-    np.savez_compressed(tmp, R=gs.R, t=gs.t, width=gs.width, depth=gs.depth)
-    tmp.replace(path)
     return gs
+
+
+# Objects whose missing grasp set this process has reported, or whose parent process reported it
+# for a run (benchmark.run.run_benchmark decides graspability once, before its workers start).
+_REPORTED_UNGRASPABLE: set[str] = set()
+
+
+def report_ungraspable(error: GraspSetError, name: str) -> None:
+    """Log ``error`` (object ``name`` has no grasp set) once per object and process."""
+    if name not in _REPORTED_UNGRASPABLE:
+        _REPORTED_UNGRASPABLE.add(name)
+        log.warning("%s", error)
+
+
+def mark_reported(names) -> None:
+    """Objects whose missing grasp set was reported elsewhere (the run's parent process)."""
+    _REPORTED_UNGRASPABLE.update(names)
+
+
+def ungraspable_objects(objects, config: GraspSetConfig = GraspSetConfig()) -> list[str]:
+    """The names of ``objects`` (``ObjectModel``s) that have no grasp set, each reported once;
+    the others' sets land in the disk cache (the workers then read them, none computes one)."""
+    out = []
+    for obj in objects:
+        try:
+            grasp_set_for(obj, config)
+        except GraspSetError as e:
+            report_ungraspable(e, obj.name)
+            out.append(obj.name)
+    return out
 
 
 # -- run time ---------------------------------------------------------------------------------

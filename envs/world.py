@@ -24,7 +24,7 @@ from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecConfig, GraspExecutor, GraspTrace
 from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, TargetMotion, add_belt, draw_motion, motion_rng
 from envs.outcome import Outcome
-from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps
+from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps, report_ungraspable
 from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
 from envs.pile import ClutterConfig, PileState, flat, touching
 from envs.placement import PlacementConfig, admissible_stable_poses, grasps_within_moment, sample_placement
@@ -201,7 +201,7 @@ class GraspWorld:
             try:
                 gs = grasp_set_for(obj, self.config.grasp_set)
             except GraspSetError as e:
-                log.warning("%s", e)
+                report_ungraspable(e, obj.name)
                 gs = None
             pc = self.config.placement_config
             every = stable_poses(obj, 0.0)  # computed once: the filters below only threshold it

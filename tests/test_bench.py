@@ -257,3 +257,22 @@ def test_a_nan_estimator_finishes_the_run_and_the_report_counts_invalid_estimate
     assert summary["noise tnanmm r0deg"]["auc_adds"] == 0.0
     assert "invalid_estimate" in (out / "report.md").read_text()
     assert main(argv) == 0 and len(read_records(out)) == 2  # the rerun resumes: nothing to redo
+
+
+@pytest.mark.slow
+def test_an_ungraspable_object_is_warned_about_once_per_run_not_once_per_worker(tmp_path, monkeypatch, capfd, caplog):
+    """The parent decides graspability before the workers start; two spawned workers, each
+    with the object in its grid, stay silent about it (their warnings would reach this process's
+    fd 2 through logging's last-resort handler; the parent's reach caplog)."""
+    import logging
+
+    from cli.main import main
+
+    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
+    monkeypatch.setenv("T6D_CACHE_DIR", str(tmp_path / "cache"))  # cold: no verdict cached yet
+    with caplog.at_level(logging.WARNING):
+        assert main(["bench", "--out", str(tmp_path / "b"), "--objects", "16", "--estimator", "oracle",
+                     "--seeds", "6", "--workers", "2", "--gripper", "builtin", "--no-progress"]) == 0
+    err = capfd.readouterr().err + "\n".join(r.getMessage() for r in caplog.records)
+    assert err.count("standin_036_wood_block: no antipodal grasp") == 1, err
+    assert len(read_records(tmp_path / "b")) == 6

@@ -161,3 +161,41 @@ def test_a_pad_holds_on_a_bead_but_not_on_a_shoulder():
     assert not ok(shoulder)
     tangent = np.c_[np.tile([0.02, -0.02, 0.02], 3), np.zeros(9), np.ones(9)]  # face along the axis
     assert not ok(tangent) and not ok(np.zeros((4, 3)))  # unknown normals (hull vertices) never hold
+
+
+def test_an_object_without_grasps_is_cached_and_reported_once_per_process(tmp_path, monkeypatch, caplog,
+                                                                           standin_library, fast_grasp_set):
+    """The verdict "no grasp set" lands in the disk cache like a set (no worker computes it again),
+    and the run's one warning per object is given once, also when a worker was told of it."""
+    import logging
+
+    from envs import grasp_sets
+    from envs.errors import GraspSetError
+    from sim.object_model import ObjectModel
+
+    monkeypatch.setenv("T6D_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(grasp_sets, "_REPORTED_UNGRASPABLE", set())
+    mesh = trimesh.creation.box(extents=(0.1, 0.1, 0.1))
+    cube = ObjectModel(name="wide_cube", obj_id=97, mesh=mesh, points=np.asarray(mesh.vertices), diameter=0.17,
+                       symmetric=False, mass=0.3)
+    brick = standin_library.by_name("standin_061_foam_brick")
+    with caplog.at_level(logging.WARNING, logger="envs.grasp_sets"):
+        assert grasp_sets.ungraspable_objects([cube, brick], fast_grasp_set) == ["wide_cube"]
+        assert grasp_sets.ungraspable_objects([cube], fast_grasp_set) == ["wide_cube"]
+    warnings = [r for r in caplog.records if "no antipodal grasp" in r.getMessage()]
+    assert len(warnings) == 1 and "wide_cube" in warnings[0].getMessage()
+
+    def no_compute(*a, **k):
+        raise AssertionError("recomputed a cached verdict")
+
+    monkeypatch.setattr(grasp_sets, "compute_grasp_set", no_compute)
+    with pytest.raises(GraspSetError, match="wide_cube"):
+        grasp_set_for(cube, fast_grasp_set)
+    assert len(grasp_set_for(brick, fast_grasp_set)) > 0
+    # a worker that its parent told of the cube stays silent about it
+    monkeypatch.setattr(grasp_sets, "_REPORTED_UNGRASPABLE", set())
+    grasp_sets.mark_reported(["wide_cube"])
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="envs.grasp_sets"):
+        grasp_sets.ungraspable_objects([cube], fast_grasp_set)
+    assert not caplog.records
