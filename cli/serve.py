@@ -51,8 +51,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"t6d serve: {e}", file=sys.stderr)
         return 2
 
+    served = served_name(args.estimator, estimator)
+
     def ready(endpoint: str) -> None:
-        print(f"serving {args.estimator} on {endpoint}", flush=True)
+        print(f"serving {served} on {endpoint}", flush=True)
 
     try:
         serve(estimator, host=args.host, port=args.port, ready=ready)
@@ -64,3 +66,16 @@ def run(args: argparse.Namespace) -> int:
     finally:
         estimator.close()
     return 0
+
+
+def served_name(spec: str, estimator) -> str:
+    """What the banner says is served: the estimator's own ``name`` when it says more than the
+    spec (``noisy 10 mm / 2 deg``; wrapped in ``+depth``, the inner one's), else the spec."""
+    from t6d.estimators.names import split_refine
+
+    base, refine = split_refine(spec)
+    inner = getattr(estimator, "inner", estimator)
+    name = getattr(inner, "name", None)
+    if not isinstance(name, str) or not name or name == base:
+        return spec
+    return name + (f" +{refine}" if refine else "")

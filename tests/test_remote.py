@@ -73,6 +73,7 @@ def start_server(*args, pythonpath=None):
     if not line.startswith("serving"):
         proc.kill()
         raise RuntimeError(f"server did not start: {line!r} {proc.stderr.read()}")
+    proc.banner = line.strip()
     return proc, line.split()[-1]
 
 
@@ -154,6 +155,34 @@ def test_a_served_noisy_estimator_equals_the_local_one_seed_for_seed(servers, tm
     assert set(local) == set(served) == {0, 1}
     for seed in local:
         assert {k: served[seed][k] for k in POSE_FIELDS} == {k: local[seed][k] for k in POSE_FIELDS}
+
+
+def test_a_served_noisy_estimator_says_its_level_and_one_without_a_level_is_refused(servers, capsys):
+    from cli.main import main
+
+    proc, endpoint = servers("--estimator", "noisy", "--estimator-arg", "translation_sigma_mm=0")
+    assert proc.banner == f"serving noisy 0 mm / 0 deg on {endpoint}"
+    client = RemoteEstimator(endpoint)
+    try:
+        assert client.name == "remote:noisy 0 mm / 0 deg"
+    finally:
+        client.close()
+    assert main(["serve", "--estimator", "noisy", "--port", "0"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "needs its noise level" in err and "0 for the exact ground truth" in err
+
+
+def test_the_banner_names_what_is_served():
+    from cli.serve import served_name
+    from t6d.estimators import make_estimator
+
+    noisy = make_estimator("noisy", translation_sigma_mm=10, rotation_sigma_deg=2.5)
+    assert served_name("noisy", noisy) == "noisy 10 mm / 2.5 deg"
+    assert served_name("noisy+depth", make_estimator("noisy+depth", library=object(), rotation_sigma_deg=0)) == \
+        "noisy 0 mm / 0 deg +depth"
+    assert served_name("oracle", make_estimator("oracle")) == "oracle"
+    with pytest.raises(ValueError, match="needs its noise level"):
+        make_estimator("noisy+depth", library=object())
 
 
 def test_a_served_estimator_drives_the_closed_loop_as_the_local_one(servers):

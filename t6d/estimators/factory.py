@@ -50,7 +50,15 @@ def make_estimator(spec: str | Estimator | None, *, library=None, refine_config=
         return load_plugin(name.source, **kwargs)
     if name.zoom:
         kwargs = {**kwargs, "zoom": True}
+    if name.kind == "noisy" and not NOISE_LEVEL_ARGS & kwargs.keys():
+        raise ValueError(f"{spec!r} needs its noise level: translation_sigma_mm=T and/or rotation_sigma_deg=R "
+                         "(per axis, [mm] and [deg]; 0 for the exact ground truth)")
     return BUILTIN_ESTIMATORS[name.kind](**kwargs)
+
+
+# A noisy estimator is made only with a level asked for: without one it would be the oracle under
+# another name (its sigmas default to 0).
+NOISE_LEVEL_ARGS = frozenset({"translation_sigma_mm", "rotation_sigma_deg"})
 
 
 BUILTIN_ESTIMATORS: dict[str, type[Estimator]] = {"oracle": OracleEstimator, "noisy": NoisyOracleEstimator,

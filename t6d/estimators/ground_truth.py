@@ -11,7 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 from sim.pose import Pose
-from sim.units import mm_to_m
+from sim.units import m_to_mm, mm_to_m
 from t6d.detection import Detection
 from t6d.estimators.base import Estimator, FrameContext, GroundTruth, check_inputs
 
@@ -82,6 +82,13 @@ class NoisyOracleEstimator(OracleEstimator):
         self.rotation_sigma = np.deg2rad(rotation_sigma_deg)  # Convert [deg] to [rad].
         self.rng = np.random.default_rng(seed)
         self._closed_loop = False
+
+    @property
+    def name(self) -> str:
+        """What it serves, its level included (``t6d serve``'s banner, a served estimator's
+        ``hello``): ``"noisy 10 mm / 2 deg"``; ``"noisy 0 mm / 0 deg"`` is the exact truth."""
+        return (f"noisy {float(m_to_mm(self.translation_sigma)):g} mm / "
+                f"{float(np.rad2deg(self.rotation_sigma)):g} deg")
 
     def reset(self, seed: int | None = None) -> None:
         self.rng = np.random.default_rng(seed)
