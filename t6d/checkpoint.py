@@ -45,6 +45,14 @@ class LoadReport:
                 f"re-initialised {len(self.reinitialized)}")
 
 
+def unreadable_checkpoint(path: Path, error: Exception) -> CheckpointError:
+    """The one message for a file that does not read as a checkpoint: what it should be, in one
+    line (the reader's own error, torch's unpickling advice say more than a user can act on, and
+    stay on the exception's cause)."""
+    return CheckpointError(f"{path}: not a checkpoint (expected a .safetensors file written by t6d train, or a "
+                           f"torch file of DETR weights, .pth; reading it raised {type(error).__name__})")
+
+
 def read_state_dict(source: str | os.PathLike | dict) -> dict[str, torch.Tensor]:
     """A state dict from a path or a dict, unwrapping ``{"model": ...}`` / ``{"state_dict": ...}``."""
     if isinstance(source, dict):
@@ -60,7 +68,7 @@ def read_state_dict(source: str | os.PathLike | dict) -> dict[str, torch.Tensor]
             else:
                 obj = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as e:  # noqa: BLE001 - any unreadable file is reported the same way
-            raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+            raise unreadable_checkpoint(path, e) from e
     for key in ("model", "state_dict"):
         if isinstance(obj, dict) and isinstance(obj.get(key), dict):
             obj = obj[key]
@@ -144,7 +152,7 @@ def read_config(path: str | os.PathLike) -> T6DConfig:
         else:
             config = torch.load(path, map_location="cpu", weights_only=True).get("config")
     except Exception as e:  # noqa: BLE001
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+        raise unreadable_checkpoint(path, e) from e
     if not isinstance(config, dict):
         raise CheckpointError(f"{path}: holds no T6D-Direct configuration (is it a DETR or ImageNet file? "
                               "use load_detr_checkpoint / load_torchvision_resnet)")

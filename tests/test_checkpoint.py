@@ -216,7 +216,7 @@ def test_bad_checkpoint_files_give_clear_errors(tmp_path):
         load_model(tmp_path / "missing.pth")
     garbage = tmp_path / "garbage.pth"
     garbage.write_bytes(b"not a checkpoint")
-    with pytest.raises(CheckpointError, match="garbage.pth: not a readable checkpoint"):
+    with pytest.raises(CheckpointError, match="garbage.pth: not a checkpoint"):
         load_detr_checkpoint(build_model(tiny_config()), garbage)
     detr_only = tmp_path / "detr.pth"
     torch.save({"model": {"query_embed.weight": torch.zeros(100, 256)}}, detr_only)

@@ -101,6 +101,19 @@ def test_eval_reports_a_missing_split_without_a_traceback(tiny_bop_dataset, tiny
     assert "does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("text", ['{"model": "t6d"}', "not a checkpoint at all"])
+def test_eval_names_a_file_that_is_not_a_checkpoint_in_one_line(tiny_bop_dataset, tmp_path, capsys, text):
+    """A JSON file, or any other, as --checkpoint: one line naming it and what a checkpoint is, not
+    torch's unpickling advice."""
+    root, split = tiny_bop_dataset
+    bogus = tmp_path / "results.json"
+    bogus.write_text(text)
+    assert main(["eval", "--checkpoint", str(bogus), "--data", str(root), "--split", split]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.splitlines() == [err] and str(bogus) in err
+    assert ".safetensors file written by t6d train" in err and "weights_only" not in err
+
+
 def test_attention_maps_cover_every_detection_and_reference_pixel(tiny_checkpoint):
     from t6d.checkpoint import load_model
 
