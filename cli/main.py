@@ -13,7 +13,7 @@ import sys
 from collections.abc import Sequence
 from types import ModuleType
 
-from cli import bench, generate, info, serve, train, viz
+from cli import bench, doctor, generate, info, serve, train, viz
 from cli import eval as eval_verb
 from t6d import __version__
 
@@ -25,6 +25,7 @@ VERBS: dict[str, tuple[ModuleType, str]] = {
     "eval": (eval_verb, "score a trained model on a BOP split: AUC of ADD-S / ADD(-S), BOP CSV, timing"),
     "bench": (bench, "the pose-to-task benchmark: grasp success next to ADD/ADD-S, per object"),
     "serve": (serve, "serve an estimator over ZeroMQ for --estimator remote:tcp://HOST:PORT"),
+    "doctor": (doctor, "one screen to paste into an issue: versions, rendering, data roots, checkpoint, cache"),
     "viz": (viz, "write decoder cross-attention and encoder self-attention maps of an image as PNGs"),
 }
 
