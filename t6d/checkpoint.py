@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from t6d.errors import CheckpointError, ConfigMismatchError
+from t6d.errors import CheckpointError, ConfigMismatchError, NoConfigError
 from t6d.models import T6DConfig, T6DDirect, build_model
 
 # DETR's one-Linear class head maps onto the last layer of T6D-Direct's class MLP.
@@ -154,12 +154,41 @@ def read_config(path: str | os.PathLike) -> T6DConfig:
     except Exception as e:  # noqa: BLE001
         raise unreadable_checkpoint(path, e) from e
     if not isinstance(config, dict):
-        raise CheckpointError(f"{path}: holds no T6D-Direct configuration (is it a DETR or ImageNet file? "
+        raise NoConfigError(f"{path}: holds no T6D-Direct configuration (is it a DETR or ImageNet file? "
                               "use load_detr_checkpoint / load_torchvision_resnet)")
     try:
         return T6DConfig.from_dict(config)
     except (TypeError, ValueError) as e:
         raise CheckpointError(f"{path}: invalid configuration: {e}") from e
+
+
+def carry_class_rows(state: dict[str, torch.Tensor], from_ids, model: T6DDirect) -> dict[str, torch.Tensor]:
+    """``state`` (a checkpoint of a model whose class ``k`` is object ``from_ids[k]``) with its
+    class head's last layer re-laid for ``model``'s objects (``model.config.obj_ids``): each
+    object both know keeps its row, the "no object" row stays last, an object the checkpoint
+    never saw keeps ``model``'s fresh initialisation. Every other weight is untouched (the box
+    and pose heads are class-agnostic). The way a 5-object checkpoint starts a 21-object run."""
+    to_ids = tuple(int(i) for i in model.config.obj_ids)
+    from_ids = tuple(int(i) for i in from_ids)
+    if from_ids == to_ids:
+        return state
+    if len(set(from_ids)) != len(from_ids) or len(set(to_ids)) != len(to_ids):
+        raise CheckpointError(f"object ids repeat: checkpoint {from_ids}, model {to_ids}")
+    own = model.state_dict()
+    last = max(int(k.split(".")[2]) for k in own if k.startswith("class_embed.layers."))
+    out = dict(state)
+    for kind in ("weight", "bias"):
+        key = f"class_embed.layers.{last}.{kind}"
+        old = state[key]
+        if old.shape[0] != len(from_ids) + 1:
+            raise CheckpointError(f"{key}: {old.shape[0]} rows for the checkpoint's {len(from_ids)} objects + 'no object'")
+        rows = own[key].clone()
+        for i, obj_id in enumerate(to_ids):
+            if obj_id in from_ids:
+                rows[i] = old[from_ids.index(obj_id)]
+        rows[-1] = old[-1]
+        out[key] = rows
+    return out
 
 
 def load_model(path: str | os.PathLike, config: T6DConfig | None = None, device: str | torch.device = "cpu",

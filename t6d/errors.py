@@ -9,6 +9,10 @@ class CheckpointError(T6DError):
     """A checkpoint file is missing, unreadable, or does not fit the model."""
 
 
+class NoConfigError(CheckpointError):
+    """A readable weights file holds no T6D-Direct configuration (a DETR or ImageNet file)."""
+
+
 class ConfigMismatchError(CheckpointError):
     """A checkpoint was saved with a model configuration that differs from the one asked for."""
 

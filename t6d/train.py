@@ -36,7 +36,7 @@ from torch.utils.data import DataLoader, Sampler
 
 from t6d.checkpoint import load_detr_checkpoint, load_torchvision_resnet, save_model
 from t6d.dataset import BopPoseDataset, Photometric, collate
-from t6d.errors import CheckpointError, T6DError
+from t6d.errors import CheckpointError, NoConfigError, T6DError
 from t6d.evaluate import evaluate_model
 from t6d.models import T6DConfig, T6DDirect, build_model
 from t6d.models.config import dataclass_from_dict
@@ -331,8 +331,16 @@ def setup(config: TrainConfig, device: torch.device) -> _Run:
         if path:
             log.info("initialised from %s: %s", path, loader(model, path).summary())
     if config.init_model:
-        from t6d.checkpoint import read_state_dict
-        result = model.load_state_dict(read_state_dict(config.init_model), strict=False)
+        from t6d.checkpoint import carry_class_rows, read_config, read_state_dict
+        state = read_state_dict(config.init_model)
+        try:  # one of this model's checkpoints: its classes are laid out by object id
+            state = carry_class_rows(state, read_config(config.init_model).obj_ids, model)
+        except NoConfigError:
+            pass  # bare weights: loaded as they are, shapes checked by load_state_dict
+        try:
+            result = model.load_state_dict(state, strict=False)
+        except RuntimeError as e:  # shape mismatches
+            raise CheckpointError(f"{config.init_model}: does not fit the model ({str(e).splitlines()[-1].strip()})") from e
         if result.missing_keys or result.unexpected_keys:
             raise CheckpointError(f"{config.init_model}: does not fit the model (missing {result.missing_keys[:5]})")
     if config.multi_stage:

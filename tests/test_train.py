@@ -250,3 +250,46 @@ def test_the_saved_model_is_the_normalised_moving_average_of_the_iterates_and_re
     for bad in (1.0, -0.1, float("nan")):
         with pytest.raises(T6DError, match=r"TrainConfig: ema_decay must be in \[0, 1\) \(0 = off\)"):
             train(replace(plain, ema_decay=bad), tmp_path / "bad", progress=False)
+
+
+def test_a_run_on_more_objects_starts_from_a_checkpoint_of_fewer_keeping_each_known_objects_class_row(
+        tiny_bop_dataset, tmp_path):
+    """--init-model with a checkpoint of other objects (the 5-object one starting the 21-object
+    run): every weight carries over; the class head's last layer is re-laid by object id, the
+    'no object' row last, and an object the checkpoint never saw starts from the fresh init."""
+    root, _ = tiny_bop_dataset
+    a, b, c = TINY_BOP_OBJ_IDS
+    train(tiny_train_config(root, obj_ids=(a, b), iterations=2, checkpoint_every=2), tmp_path / "two", progress=False)
+    source = load_model(tmp_path / "two" / "model.safetensors").state_dict()
+    run = setup(tiny_train_config(root, obj_ids=(c, b, a), init_model=str(tmp_path / "two" / "model.safetensors")),
+                torch.device("cpu"))
+    own = run.model.state_dict()
+    last = max(int(k.split(".")[2]) for k in own if k.startswith("class_embed.layers."))
+    for kind in ("weight", "bias"):
+        key = f"class_embed.layers.{last}.{kind}"
+        old, new = source[key], own[key]
+        assert new.shape[0] == 4 and old.shape[0] == 3
+        assert torch.equal(new[1], old[1]) and torch.equal(new[2], old[0]) and torch.equal(new[3], old[2])
+        assert not any(torch.equal(new[0], row) for row in old)  # object c: never seen, fresh
+    for key, value in source.items():
+        if not key.startswith(f"class_embed.layers.{last}.") and not key.endswith("num_batches_tracked"):
+            assert torch.equal(own[key], value), key
+
+
+def test_a_21_class_model_laid_out_from_a_5_object_checkpoint_saves_and_reloads(tmp_path):
+    from t6d.checkpoint import carry_class_rows, save_model
+    from t6d.models import build_model
+
+    from model_helpers import tiny_config
+
+    five = build_model(tiny_config(num_classes=5, obj_ids=(4, 5, 10, 14, 21)))
+    all21 = build_model(tiny_config(num_classes=21, obj_ids=tuple(range(21, 0, -1))))  # unsorted on purpose
+    all21.load_state_dict(carry_class_rows(five.state_dict(), five.config.obj_ids, all21))
+    save_model(all21, tmp_path / "m.safetensors")
+    back = load_model(tmp_path / "m.safetensors")
+    assert back.config.obj_ids == tuple(range(21, 0, -1)) and back.config.num_classes == 21
+    bias5, bias21 = five.class_embed.layers[-1].bias, back.class_embed.layers[-1].bias
+    for k, obj_id in enumerate((4, 5, 10, 14, 21)):
+        assert torch.equal(bias21[21 - obj_id], bias5[k])
+    with pytest.raises(CheckpointError, match="rows"):
+        carry_class_rows(five.state_dict(), (4, 5, 10), all21)
