@@ -25,6 +25,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--symmetry", choices=["posecnn", "bop"], default="posecnn",
                         help="which objects ADD(-S) scores with ADD-S")
     parser.add_argument("--score-threshold", type=float, default=0.1)
+    parser.add_argument("--recall-threshold", type=float,
+                        help="score a detection needs to count in the visibility table (recall on instances >= 30 %% "
+                             "visible, false positives per frame; default: --score-threshold, and at least it)")
     parser.add_argument("--zoom", action="store_true",
                         help="with the zoom-in pass (t6d+zoom: each detection's pose from a crop around it, "
                              "t6d.zoom), run as the benchmark runs it, one full-size image at a time")
@@ -34,6 +37,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
     import torch
 
     from sim.objects import ObjectLibrary
@@ -43,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from t6d.errors import T6DError
     from t6d.evaluate import evaluate_model
     from t6d.metrics import symmetric_obj_ids
+    from t6d.visibility import visibility_summary, visibility_to_markdown
     from t6d.pose_table import (median_errors, median_errors_to_markdown, save_bop_results, table_to_csv,
                                 table_to_markdown)
 
@@ -71,6 +76,11 @@ def run(args: argparse.Namespace) -> int:
     errors_table = median_errors_to_markdown(errors, symmetric)
     print(table)
     print("Median errors of the picked estimates (detected instances):\n" + errors_table)
+    visibility = None
+    if any(np.isfinite(g.visib_fract) for g in result.gts):  # the split says how visible each object is
+        recall_threshold = max(args.score_threshold, args.recall_threshold or args.score_threshold)
+        visibility = visibility_summary(result.gts, result.records, result.estimates, recall_threshold)
+        print("Against the visible fraction:\n" + visibility_to_markdown(visibility))
     print(f"{len(dataset)} images, inference {1000 * result.seconds_per_image:.1f} ms/image on {args.device}")
     if args.out:
         out = Path(args.out)
@@ -78,13 +88,15 @@ def run(args: argparse.Namespace) -> int:
         (out / "table.md").write_text(table + "\n")
         (out / "table.csv").write_text(table_to_csv(result.rows))
         (out / "median_errors.md").write_text(errors_table)
+        if visibility is not None:
+            (out / "visibility.md").write_text(visibility_to_markdown(visibility))
         dataset_name = Path(args.data).resolve().name
         save_bop_results(out / f"t6d-direct_{dataset_name}-{args.split}.csv", result.estimates)
         mean = result.mean
         (out / "summary.json").write_text(json.dumps({
             "checkpoint": str(args.checkpoint), "data": str(args.data), "split": args.split, "images": len(dataset),
             "auc_adds": mean.auc_adds, "auc_add_s": mean.auc_add_s, "acc_add_s_01d": mean.acc_add_s_01d,
-            "median_errors": {str(key): m for key, m in errors.items()},
+            "median_errors": {str(key): m for key, m in errors.items()}, "visibility": visibility,
             "seconds_per_image": result.seconds_per_image, "device": args.device, "zoom": args.zoom}, indent=2))
         print(f"written to {out}")
     return 0

@@ -51,6 +51,7 @@ class _Item:
     mask_paths: tuple[Path, ...] = ()  # visible-mask PNG of each kept object
     depth_path: Path | None = None
     depth_scale: float = 1.0  # depth PNG units -> mm (scene_camera.json)
+    visib: np.ndarray | None = None  # [M] visible fraction of each kept object (NaN: not annotated)
 
 
 @dataclass(frozen=True)
@@ -182,7 +183,7 @@ class BopPoseDataset(Dataset):
     @staticmethod
     def _item(image, size: tuple[int, int], label_of: dict[int, int], min_visib_fract: float) -> _Item:
         h, w = size
-        labels, boxes, Rs, ts, masks = [], [], [], [], []
+        labels, boxes, Rs, ts, masks, visib = [], [], [], [], [], []
         for obj in image.objects:
             if obj.obj_id not in label_of:
                 continue
@@ -201,10 +202,11 @@ class BopPoseDataset(Dataset):
             Rs.append(obj.T_cam_obj.R)
             ts.append(obj.T_cam_obj.t)
             masks.append(obj.mask_visib_path)
+            visib.append(np.nan if obj.visib_fract is None else float(obj.visib_fract))
         return _Item(image.scene_id, image.im_id, image.rgb_path, image.K,
                      np.asarray(labels, dtype=np.int64), np.clip(np.asarray(boxes, dtype=np.float32).reshape(-1, 4), 0, 1),
                      np.asarray(Rs, dtype=np.float32).reshape(-1, 3, 3), np.asarray(ts, dtype=np.float32).reshape(-1, 3),
-                     tuple(masks), image.depth_path, image.depth_scale)
+                     tuple(masks), image.depth_path, image.depth_scale, np.asarray(visib, dtype=np.float64))
 
     def set_epoch(self, epoch: int) -> None:
         self.epoch = int(epoch)

@@ -28,10 +28,11 @@ from sim.pose import Pose
 
 @dataclass
 class EvalResult:
-    records: list[PoseRecord]
+    records: list[PoseRecord]  # one per ground-truth instance, in the order of ``gts``
     estimates: list[PoseEstimate]
     rows: list[TableRow]
     seconds_per_image: float  # mean wall time of the forward pass and post-processing [s]
+    gts: list[GtPose] = dataclasses.field(default_factory=list)
 
     @property
     def mean(self) -> TableRow:
@@ -42,8 +43,9 @@ def ground_truth(dataset: BopPoseDataset) -> list[GtPose]:
     """The annotated objects the dataset keeps (its classes, its visibility filter)."""
     gts = []
     for item in dataset.items:
-        for label, R, t in zip(item.labels, item.R, item.t):
-            gts.append(GtPose(item.scene_id, item.im_id, dataset.obj_ids[int(label)], Pose(R, t)))
+        visib = item.visib if item.visib is not None else np.full(len(item.labels), np.nan)
+        for label, R, t, v in zip(item.labels, item.R, item.t, visib):
+            gts.append(GtPose(item.scene_id, item.im_id, dataset.obj_ids[int(label)], Pose(R, t), float(v)))
     return gts
 
 
@@ -180,5 +182,6 @@ def evaluate_model(model: T6DDirect, dataset: BopPoseDataset, model_points: dict
         estimates, spi = estimate_dataset(estimator, dataset)
     else:
         estimates, spi = predict_dataset(model, dataset, score_threshold, batch_size)
-    records, rows = summarise(ground_truth(dataset), estimates, model_points, diameters, symmetric_ids)
-    return EvalResult(records, estimates, rows, spi)
+    gts = ground_truth(dataset)
+    records, rows = summarise(gts, estimates, model_points, diameters, symmetric_ids)
+    return EvalResult(records, estimates, rows, spi, gts)

@@ -39,12 +39,15 @@ YCBV_OBJECT_NAMES: dict[int, str] = {i + 1: name for i, name in enumerate(YCBV_N
 
 @dataclass(frozen=True)
 class GtPose:
-    """One ground-truth object instance in one image; ``T_cam_obj`` with t in [m]."""
+    """One ground-truth object instance in one image; ``T_cam_obj`` with t in [m];
+    ``visib_fract``: the visible fraction of its silhouette (BOP ``scene_gt_info.json``), NaN
+    when the split does not say."""
 
     scene_id: int
     im_id: int
     obj_id: int
     T_cam_obj: Pose
+    visib_fract: float = math.nan
 
 
 @dataclass(frozen=True)

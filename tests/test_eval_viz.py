@@ -44,6 +44,9 @@ def test_eval_writes_the_table_bop_csv_and_timing(tiny_bop_dataset, tiny_checkpo
     estimates = load_bop_results(bop_csv)
     assert estimates and {e.obj_id for e in estimates} <= set(TINY_BOP_OBJ_IDS)
     assert (tmp_path / "table.csv").read_text().splitlines()[0].startswith("obj_id,object,")
+    visibility = summary["visibility"]  # the generator writes scene_gt_info.json
+    assert sum(b["instances"] for b in visibility["bins"]) == 18 and visibility["frames"] == 6
+    assert "Against the visible fraction:" in out and (tmp_path / "visibility.md").is_file()
 
 
 def test_eval_zoom_runs_the_estimators_zoom_pass_on_each_full_size_image(tiny_bop_dataset, tmp_path, capsys):
