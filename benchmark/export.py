@@ -15,9 +15,9 @@ depend on the estimator. Layout (``sim.bop``'s, split ``test``)::
     OUT/test/<obj_id:06d>/scene_camera.json, scene_gt.json, scene_gt_info.json, mask/, mask_visib/
 
 The images are the frame an image-reading estimator receives at the start of the episode
-(``reset``), with the run's depth noise, whatever the estimator the export's env holds: it is
-rendered by a full (not lean) env, whose RGB and depth are those of the benchmark's lean env
-for such an estimator. A replay is open loop: one frame per episode; closed loop needs a live
+(``reset``), with the run's depth noise, whatever the estimator the export's env holds: its env
+renders every frame in full (images and unoccluded silhouettes), and its RGB and depth are those
+the benchmark's env renders for such an estimator. A replay is open loop: one frame per episode; closed loop needs a live
 estimator (a plug-in, or ``t6d serve`` and ``remote:tcp://...``).
 """
 
@@ -44,10 +44,10 @@ def export_episodes(out: str | Path, obj_ids: list[int], seeds: list[int], model
     out.mkdir(parents=True, exist_ok=True)
     worker.init_worker(models_dir, "cpu", 1, robot, resolve_gripper(gripper).kind)
     library = worker.library()
-    # Not the benchmark's lean env: that one renders no images for the oracle it holds. The full
+    # Not the benchmark's own env: that one renders no images for the oracle it holds. The full
     # render is the frame an image-reading estimator receives in the episode, bit for bit
     # (tests/test_bench_export.py), with the full silhouettes BOP's mask/ and gt_info need.
-    env = worker.task_env(depth_noise, lean=False, rgb_noise=rgb_noise)
+    env = worker.task_env(depth_noise, rgb_noise=rgb_noise, export=True)
     task = env.unwrapped
     targets = []
     for obj_id in obj_ids:
@@ -74,4 +74,4 @@ def export_episodes(out: str | Path, obj_ids: list[int], seeds: list[int], model
 def episode_frame(env, obj_id: int, seed: int):
     """The ``sim.render.Frame`` the estimator sees in the benchmark episode (obj_id, seed)."""
     env.reset(seed=seed, options={"target_obj_id": obj_id})
-    return env.unwrapped._frame
+    return env.unwrapped.frame

@@ -1,4 +1,4 @@
-"""One benchmark episode in a worker process: one grasp attempt of ``t6d/YCBGraspTask-v0`` per
+"""One benchmark episode in a worker process: one grasp attempt of ``t6d/YCBGraspTask-v1`` per
 (estimator, object, seed), scored by its pose errors and by whether it lifted the object.
 
 Each worker process keeps one task env and one estimator per estimator spec; the episode's
@@ -17,20 +17,18 @@ _WORKER: dict = {}
 
 
 def init_worker(models_dir: str | None = None, device: str = "cpu", torch_threads: int = 1,
-                robot: str = "2f85", gripper: str = "auto", lean: bool = True,
-                reported_ungraspable: tuple[str, ...] = ()) -> None:
+                robot: str = "2f85", gripper: str = "auto", reported_ungraspable: tuple[str, ...] = ()) -> None:
     """Per-process setup: the object library, the device, the robot and the gripper
     (``envs.world.WorldConfig.robot`` / ``.gripper``) and few torch threads -- the renderer and
     the network share two cores, and oversubscribing them made a forward pass 3-15x slower.
-    ``lean``: ``WorldConfig.lean`` of the worker's envs (skip what no record depends on; False =
-    the path before it, for ``perf/episode_speed.py``'s side-by-side run). ``reported_ungraspable``:
+    ``reported_ungraspable``:
     objects the parent process found without a grasp set and already warned about
     (``envs.grasp_sets.ungraspable_objects``), so no worker warns again."""
     from envs.grasp_sets import mark_reported
 
     mark_reported(reported_ungraspable)
     _WORKER.clear()
-    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper, lean=lean)
+    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper)
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import torch
@@ -51,19 +49,19 @@ def library():
     return _WORKER["library"]
 
 
-def task_env(depth_noise: str = "off", lean: bool | None = None, rgb_noise: str = "off", scene: str = "single",
-             clutter_objects: tuple[int, int] = (4, 8), obstacles: str | None = None, motion: str = "none"):
+def task_env(depth_noise: str = "off", rgb_noise: str = "off", scene: str = "single",
+             clutter_objects: tuple[int, int] = (4, 8), obstacles: str | None = None, motion: str = "none",
+             export: bool = False):
     """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label),
     ``rgb_noise`` (a ``sim.rgb_noise`` label) and ``scene`` (``single``, or ``clutter`` with piles
     of ``clutter_objects`` objects and the collision scene from ``obstacles``, ``envs.obstacles``)
     and ``motion`` (the target's, an ``envs.motion.TargetMotion`` label), built once per (depth
-    noise, RGB noise, lean, scene, motion); the episode sets its loop (``task.loop``). ``lean``:
-    ``envs.world.WorldConfig.lean`` (None: the worker's setting, the benchmark's True). A lean env
-    renders no images for an image-blind estimator (the oracles) but what its planner reads;
-    ``lean=False`` renders every frame in full (what ``benchmark.export`` writes)."""
+    noise, RGB noise, scene, motion, export); the episode sets its loop (``task.loop``). The
+    benchmark reads only ``info`` and the reward, so its env renders only what the estimator and
+    the planner read (``observe_images=False``); ``export``: every frame in full, images and
+    unoccluded silhouettes (what ``benchmark.export`` writes)."""
     envs_by_noise = _WORKER.setdefault("envs", {})
-    lean = bool(_WORKER.get("lean", True)) if lean is None else bool(lean)
-    key = (depth_noise, rgb_noise, lean, scene, (tuple(clutter_objects), obstacles) if scene == "clutter" else None,
+    key = (depth_noise, rgb_noise, export, scene, (tuple(clutter_objects), obstacles) if scene == "clutter" else None,
            motion)
     if key not in envs_by_noise:
         import gymnasium
@@ -79,12 +77,12 @@ def task_env(depth_noise: str = "off", lean: bool | None = None, rgb_noise: str 
 
         config = WorldConfig(robot=_WORKER.get("robot", "2f85"), gripper=_WORKER.get("gripper", "auto"),
                              depth_noise=parse_depth_noise(depth_noise), rgb_noise=parse_rgb_noise(rgb_noise),
-                             lean=lean, placement="clutter" if scene == "clutter" else "stable",
+                             placement="clutter" if scene == "clutter" else "stable",
                              clutter=ClutterConfig(n_objects=tuple(clutter_objects),
                                                    obstacles=ObstacleConfig(obstacles) if obstacles else ObstacleConfig()),
                              motion=TargetMotion.parse(motion))
-        envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v0", library=library(), estimator="oracle",
-                                            config=config)
+        envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v1", library=library(), estimator="oracle",
+                                            config=config, observe_images=export, full_masks=export)
     return envs_by_noise[key]
 
 
@@ -118,29 +116,15 @@ class _TimedEstimator:
     """Forwards to an estimator and adds up the wall time of its ``estimate`` calls [s]
     (kept out of the env's info, which must be identical across identical episodes); what
     the estimator raises comes out as :class:`EstimatorCallError`, so an episode tells an
-    estimator's failure (recorded, the run goes on) from the harness's own (a bug: raised)."""
+    estimator's failure (recorded, the run goes on) from the harness's own (a bug: raised).
+    Everything else, what the estimator declares it needs included (``Estimator.reads_images``,
+    ``plans_in_truth``, ``uses_ground_truth``), is the inner estimator's."""
 
     def __init__(self, inner) -> None:
         self.inner, self.seconds = inner, 0.0
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
-
-    @property
-    def plans_in_truth(self) -> bool:
-        """The inner estimator's (``envs.task_env.plans_in_truth``): the oracle's clutter grasps are
-        planned in the true collision scene."""
-        from envs.task_env import plans_in_truth
-
-        return plans_in_truth(self.inner)
-
-    @property
-    def reads_images(self) -> bool:
-        """The inner estimator's (``envs.task_env.reads_images``): a lean env skips the images of
-        an estimator that does not read them."""
-        from envs.task_env import reads_images
-
-        return reads_images(self.inner)
 
     def estimate(self, rgb, depth, K):
         start = time.perf_counter()
@@ -219,7 +203,7 @@ def measure_latency(spec: EpisodeSpec, calls: int = 5) -> list[float]:
     estimator.set_frame_id(spec.obj_id, spec.seed)
     task.estimator = estimator
     env.reset(**_reset_args(spec))
-    frame, world = task._frame, task.world
+    frame, world = task.frame, task.world
     times = []
     for i in range(calls + 1):
         estimator.set_frame_context(FrameContext(frame.T_world_cam, 0.0, "scene", spec.loop == "closed"))

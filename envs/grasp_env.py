@@ -24,7 +24,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     ## Description
     A Robotiq 2F-85 (MuJoCo Menagerie) on a free-floating 6-DoF base -- its own free body welded
     to a mocap body -- above a table with a YCB-Video target (and optional distractors), the
-    same seeded, settled scenes as ``t6d/YCBGraspTask-v0``. Each step moves the commanded grasp
+    same seeded, settled scenes as ``t6d/YCBGraspTask-v1``. Each step moves the commanded grasp
     frame (origin between the pads, x = closing axis, z = approach axis) by a bounded delta and
     sets the finger command; physics runs ``control_dt / timestep`` substeps.
 
@@ -59,7 +59,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     resting height while a pad touches it, else 0.
 
     ## Starting State
-    As in ``t6d/YCBGraspTask-v0`` (stable-pose target, settled, camera on the target); the
+    As in ``t6d/YCBGraspTask-v1`` (stable-pose target, settled, camera on the target); the
     gripper starts open, pointing down, ``start_height`` above the target's centre.
 
     ## Episode End
@@ -78,9 +78,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     the free viewer camera).
 
     ## Version History
-    - v0: initial version.
-    - v0, issue #14: non-finite actions raise ``ValueError``; a MuJoCo divergence warning ends the
-      episode as ``unstable``; the ``camera_size`` option; ``make_vec`` uses forkserver workers.
+    - v0: the current version; what it went through is in ``CHANGELOG.md``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}

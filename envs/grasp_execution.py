@@ -20,11 +20,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from envs.closed_loop import step_towards
-from envs.outcome import Outcome
+from envs.outcome import AfterHold, Outcome, approach_verdict, hold_verdict
 from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, GripperHandles
 from sim.pose import Pose
 from sim.scene import over_table
-from sim.units import m_to_mm
 from t6d.metrics import rotation_error_deg
 
 # MuJoCo's warnings that it found the state diverged (and, by default, reset it).
@@ -176,17 +175,15 @@ class GraspExecutor:
         body_ids: object body ids (index = instance k); geom_instance: (ngeom,) instance or -1.
         config: timing and thresholds.
         on_control_step: called after every control step (e.g. to grab video frames).
-        precompute_paths: interpolate each straight move once, for all its control steps
-            (:func:`_interp_path`, the same poses to the bit), and reuse the last move's poses
-            when the next move is the same (the 100 one-step hold moves), instead of one scipy
-            ``Slerp`` per control step (``envs.world.WorldConfig.lean``). The mocap targets, so
-            the physics and the outcome, are identical.
+
+    Each straight move is interpolated once for all its control steps (:func:`_interp_path`, the
+    poses of one scipy ``Slerp`` per step to the bit), and the last move's poses are reused when
+    the next move is the same (the 100 one-step hold moves).
     """
 
     def __init__(self, model, data, handles: GripperHandles, body_ids, geom_instance: np.ndarray,
                  config: GraspExecConfig = GraspExecConfig(),
-                 on_control_step: Callable[[], None] | None = None, precompute_paths: bool = False) -> None:
-        self.precompute_paths = bool(precompute_paths)
+                 on_control_step: Callable[[], None] | None = None) -> None:
         self._last_path: tuple[tuple, list[Pose]] | None = None
         self.m, self.d, self.h = model, data, handles
         self.body_ids = tuple(body_ids)
@@ -209,8 +206,6 @@ class GraspExecutor:
     # -- low level -----------------------------------------------------------------------
     def _target(self, T_from: Pose, T_to: Pose, i: int, n: int) -> Pose:
         """The mocap target of control step ``i`` of ``n`` of the min-jerk move ``T_from -> T_to``."""
-        if not self.precompute_paths:
-            return _interp(T_from, T_to, _min_jerk(i / n))
         key = (T_from.R.tobytes(), T_from.t.tobytes(), T_to.R.tobytes(), T_to.t.tobytes(), n)
         if self._last_path is None or self._last_path[0] != key:
             self._last_path = (key, _interp_path(T_from, T_to, n))
@@ -364,11 +359,10 @@ class GraspExecutor:
             trace.target_push = float(np.linalg.norm((now.t - ref.t) - (motion.carried() - carried_ref)))
             trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, ref.R)))
         self._watch_touch = False
-        if trace.target_push > cfg.push_tolerance or trace.target_tilt > cfg.topple_angle:
-            trace.outcome = Outcome.COLLISION
-            trace.detail = f"target pushed {float(m_to_mm(trace.target_push)):.0f} mm, tilted {np.rad2deg(trace.target_tilt):.0f} deg"
-            if self._touched_neighbour:
-                trace.detail += " (the gripper hit a neighbour first)"
+        verdict = approach_verdict(trace.target_push, trace.target_tilt, cfg.push_tolerance, cfg.topple_angle,
+                                   self._touched_neighbour)
+        if verdict is not None:
+            trace.outcome, trace.detail = verdict
             trace.sim_time = float(d.time) - t0
             self._neighbour_trace(trace, on_table)
             return trace
@@ -423,19 +417,13 @@ class GraspExecutor:
         trace.target_final_height = height
         touched_end = self._pad_touch()
         lifted = np.array([d.xipos[b][2] for b in self.body_ids]) - heights0 >= cfg.success_height
-        if height >= cfg.success_height and target in (touched_end | self._any_gripper_touch()):
-            trace.outcome = Outcome.SUCCESS
-        elif (closed_on_other and not trace.closed_on_target) or any(
-                lifted[k] for k in range(len(lifted)) if k != target):
-            trace.held_instead = tuple(sorted((touched_end - {target})
-                                              | {k for k in range(len(lifted)) if lifted[k] and k != target}))
-            trace.outcome, trace.detail = Outcome.WRONG_OBJECT, f"held {sorted(touched_end - {target})}"
-        elif ever_held_target:
-            trace.outcome = Outcome.SLIPPED
-            trace.detail = f"target {float(m_to_mm(height)):.0f} mm above rest at the end, held {held_steps}/{steps} hold steps"
-        else:
-            trace.outcome = Outcome.MISSED
-            trace.detail = f"closed to {float(m_to_mm(trace.opening_after_close)):.0f} mm on nothing"
+        end = AfterHold(target=target, height=height, target_in_gripper=target in (touched_end | self._any_gripper_touch()),
+                        pads_touch_at_end=frozenset(touched_end), lifted=tuple(int(k) for k in np.flatnonzero(lifted)),
+                        closed_on_target=trace.closed_on_target, closed_on_other=closed_on_other,
+                        ever_held_target=ever_held_target, held_steps=held_steps, steps=steps,
+                        opening_after_close=trace.opening_after_close)
+        trace.outcome, detail, trace.held_instead = hold_verdict(end, cfg.success_height)
+        trace.detail = detail or trace.detail
         self._neighbour_trace(trace, on_table)
         return trace
 

@@ -23,6 +23,10 @@ wrappers read).
 from __future__ import annotations
 
 import enum
+import math
+from dataclasses import dataclass
+
+from sim.units import m_to_mm
 
 
 class Outcome(enum.StrEnum):
@@ -46,3 +50,52 @@ OUTCOMES: tuple[str, ...] = tuple(o.value for o in Outcome)
 RUNNING = "running"
 # The info key both envs report success under.
 SUCCESS_INFO_KEY = "is_success"
+
+
+# -- the rules ------------------------------------------------------------------------------
+# Pure functions of what the attempt measured, so the rules can be read and tested apart from the
+# simulation that measures (envs.grasp_execution.GraspExecutor.run).
+def approach_verdict(push: float, tilt: float, push_tolerance: float, topple_angle: float,
+                     touched_neighbour: bool = False) -> tuple[Outcome, str] | None:
+    """``collision`` and its detail when the target was pushed more than ``push_tolerance`` [m]
+    or tilted more than ``topple_angle`` [rad] by the end of the approach (``push``, ``tilt``);
+    None when the attempt goes on to close."""
+    if not (push > push_tolerance or tilt > topple_angle):
+        return None
+    detail = f"target pushed {float(m_to_mm(push)):.0f} mm, tilted {math.degrees(tilt):.0f} deg"
+    return Outcome.COLLISION, detail + (" (the gripper hit a neighbour first)" if touched_neighbour else "")
+
+
+@dataclass(frozen=True)
+class AfterHold:
+    """What an attempt that closed and lifted measured at the end of its hold (instances are the
+    scene's object indices; heights of centres of mass [m]; the opening [m])."""
+
+    target: int
+    height: float  # the target's above its resting height
+    target_in_gripper: bool  # a pad or any other part of the gripper touches the target at the end
+    pads_touch_at_end: frozenset[int]  # what the pads touch at the end
+    lifted: tuple[int, ...]  # the instances at least the success height above their rest
+    closed_on_target: bool  # the pads touched the target when the fingers had closed
+    closed_on_other: bool  # ... and something else
+    ever_held_target: bool  # the pads touched the target at closing or at some hold step
+    held_steps: int  # hold steps with the target between the pads, of ``steps``
+    steps: int
+    opening_after_close: float
+
+
+def hold_verdict(h: AfterHold, success_height: float) -> tuple[Outcome, str, tuple[int, ...]]:
+    """``(outcome, detail, held_instead)`` of an attempt that lifted: ``success`` (the target
+    ``success_height`` up and in the gripper), else ``wrong_object`` (the pads closed on something
+    else alone, or another object was lifted; ``held_instead`` names them), else ``slipped`` (it held
+    the target at some point), else ``missed``."""
+    if h.height >= success_height and h.target_in_gripper:
+        return Outcome.SUCCESS, "", ()
+    others_lifted = {k for k in h.lifted if k != h.target}
+    if (h.closed_on_other and not h.closed_on_target) or others_lifted:
+        others_held = h.pads_touch_at_end - {h.target}
+        return Outcome.WRONG_OBJECT, f"held {sorted(others_held)}", tuple(sorted(others_held | others_lifted))
+    if h.ever_held_target:
+        return (Outcome.SLIPPED, f"target {float(m_to_mm(h.height)):.0f} mm above rest at the end, held "
+                f"{h.held_steps}/{h.steps} hold steps", ())
+    return Outcome.MISSED, f"closed to {float(m_to_mm(h.opening_after_close)):.0f} mm on nothing", ()

@@ -1,4 +1,4 @@
-"""``t6d/YCBGraspTask-v0``: one pose-driven grasp attempt per episode, for benchmarking."""
+"""``t6d/YCBGraspTask-v1``: one pose-driven grasp attempt per episode, for benchmarking."""
 
 from __future__ import annotations
 
@@ -18,8 +18,7 @@ from envs.world import GraspWorld, WorldConfig, choose_target, pile_generator
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
 from t6d.detection import Detection, select_target_detection
-from t6d.estimators import (Estimator, FrameContext, NoisyOracleEstimator, OracleEstimator, StructuredNoiseEstimator,
-                            make_estimator)
+from t6d.estimators import Estimator, FrameContext, make_estimator
 
 ATTEMPT = 0  # the only action when the env holds its own estimator
 
@@ -73,14 +72,14 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
     After the step the observation is a fresh render of the scene (object lifted or not).
 
-    With ``config=WorldConfig(lean=True)`` (the benchmark's env) the env skips what no outcome
-    depends on: ``step`` returns the reset's observation again (no post-attempt render: the
-    benchmark reads only ``info`` and the reward); the reset frame has visible masks only (the
-    oracle's ground truth reads only the visible boxes and the poses); and when the estimator
-    does not read images (:func:`reads_images`: the oracles), its ``rgb`` and ``depth`` are
-    zeros, not rendered (no depth noise drawn either; that generator feeds nothing else).
-    The mask (``include_mask``) is the real one. The attempt, ``info`` and the reward are
-    identical (``tests/test_episode_speed.py``, ``perf/episode_speed.py``).
+    What is rendered is what is read: the estimator's needs (``Estimator.reads_images``), the
+    planner's (a pile's collision scene reads the depth image of an estimate), and the caller's
+    (``observe_images``). With ``observe_images=False`` (the benchmark's env: it reads only
+    ``info`` and the reward) an estimator that does not read images (the oracles) gets blank
+    ``rgb`` and ``depth`` of the right shapes (no depth noise drawn either; that generator feeds
+    nothing else), and ``step`` returns the reset's observation again instead of a fresh render.
+    The mask (``include_mask``) is always the real one. The attempt, ``info`` and the reward are
+    the same either way (``tests/test_episode_speed.py``).
 
     ## Rewards
     ``reward = reward_success``: 1 if the outcome is ``success`` (target >= 0.10 m above its
@@ -133,26 +132,26 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
       of the whole attempt at ``metadata["render_fps"]``; ``envs.video.record_episodes`` writes them
       as one MP4 per episode).
 
+    - ``observe_images``: the observation carries the camera's RGB and depth (default); False
+      renders them only where the estimator or the planner reads them (see above).
+    - ``full_masks``: every frame carries each object's unoccluded silhouette too (BOP's ``mask/``
+      and ``px_count_all``: what ``t6d bench export`` writes); 2-5x slower to render, and nothing
+      in an attempt reads it.
+
     ## Version History
-    - v0: initial version.
-    - v0, issue #14: the ``invalid_estimate`` outcome (a non-finite or non-rotation pose no longer
-      raises); a malformed action raises ``ValueError``; ``make_vec`` uses forkserver workers.
-    - v0, issue #18: success is ``info["is_success"]``, as in ``t6d/YCBGrasp-v0`` (was
-      ``info["success"]``); nothing else changed.
-    - v0, issue #19: ``placement="clutter"`` builds piles with a target rule and plans among the
-      neighbours (it dropped the target and its distractors anywhere and planned against the
-      table only); single-object episodes are unchanged.
-    - v0, issue #20: ``loop`` (a ``LoopConfig``: camera, rate, latency, filter) replaces
-      ``closed_loop_every`` / ``replan_threshold`` / ``replan_threshold_deg``, which re-rendered
-      only the scene camera and restarted the approach at every re-plan; the target may move
-      (``WorldConfig.motion``); open-loop episodes are unchanged.
-    """
+    - v1: what is rendered follows what is read (``observe_images``, ``full_masks``,
+      ``Estimator.reads_images``), replacing ``WorldConfig.lean``; frames carry visible masks
+      only unless ``full_masks``. Attempts, ``info`` and rewards are those of v0.
+    - v0: the first version; the changes it went through are in ``CHANGELOG.md``. ``t6d/YCBGraspTask-v0``
+      remains as a deprecated alias of v1.
+        """
 
     metadata = {"render_modes": ["rgb_array", "rgb_array_list"], "render_fps": 25}
 
     def __init__(self, library=None, estimator: Estimator | str | None = "oracle",
                  estimator_kwargs: dict | None = None, target_obj_ids=None, config: WorldConfig | None = None,
-                 include_mask: bool = False, loop: LoopConfig | None = None, render_mode: str | None = None) -> None:
+                 include_mask: bool = False, loop: LoopConfig | None = None, render_mode: str | None = None,
+                 observe_images: bool = True, full_masks: bool = False) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise EnvConfigError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                                  f"found {render_mode!r}")
@@ -166,6 +165,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.target_obj_ids = [int(i) for i in ids]
         self.estimator = make_estimator(estimator, **(estimator_kwargs or {}))
         self.include_mask = include_mask
+        self.observe_images = bool(observe_images)
+        self.full_masks = bool(full_masks)
         self.loop = loop or LoopConfig()
         intr = YCBV_INTRINSICS
         obs = image_spaces(intr.height, intr.width, include_mask)
@@ -182,6 +183,12 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self._frame = None
         self._frames: list[np.ndarray] = []
         self._done = True
+
+    @property
+    def frame(self):
+        """The ``sim.render.Frame`` of the last ``reset``: what the estimator receives first (its
+        images blank where nothing reads them, see ``observe_images``), with its ground truth."""
+        return self._frame
 
     @property
     def loop(self) -> LoopConfig:
@@ -231,7 +238,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
         w = self.world
         start = time.perf_counter()
-        images = not w.config.lean or reads_images(self.estimator)
+        images = reads_images(self.estimator)  # the loop's frames are the estimator's alone
         # visible masks suffice for the ground truth; 2-5x faster
         frame = (w.render_wrist(images=images, size=self.loop.wrist_image) if self.loop.camera == "wrist"
                  else w.render(full_masks=False, images=images))
@@ -268,13 +275,10 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             w.build(scene_rng, target)
         if self.estimator is not None:
             self.estimator.reset(est_seed)
-        if w.config.lean:
-            # in clutter an estimated episode's collision scene reads the depth image
-            images = reads_images(self.estimator) or (w.clutter and not plans_in_truth(self.estimator)
-                                                      and "depth" in w.config.clutter.obstacles.source)
-            self._frame = w.render(full_masks=False, images=images)
-        else:
-            self._frame = w.render()
+        # in clutter an estimated episode's collision scene reads the depth image
+        images = (self.observe_images or reads_images(self.estimator)
+                  or (w.clutter and not plans_in_truth(self.estimator) and "depth" in w.config.clutter.obstacles.source))
+        self._frame = w.render(full_masks=self.full_masks, images=images)
         self._frames = []
         self._grab()
         self._done = False
@@ -308,9 +312,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         info["reward_success"] = reward
         info[SUCCESS_INFO_KEY] = bool(reward)
         self._done = True
-        # lean: the reset's frame again (copied: Gymnasium wants new arrays per call) -- nothing
-        # reads a post-attempt image in the benchmark
-        if info["outcome"] != "unstable" and not w.config.lean:
+        # without observe_images, the reset's frame again (copied: Gymnasium wants new arrays per
+        # call): nobody reads a post-attempt image
+        if info["outcome"] != "unstable" and self.observe_images:
             obs = self._observe()
         else:
             obs = {k: v.copy() if isinstance(v, np.ndarray) else v for k, v in self._observe(frame).items()}
@@ -331,32 +335,16 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
 
 def reads_images(estimator) -> bool:
-    """Whether ``estimator`` may look at the ``rgb`` / ``depth`` it is given (None: no
-    estimator, the pose comes with the action; then the images are the observation's point,
-    True). An estimator or a forwarding wrapper may say so itself with a ``reads_images``
-    attribute; otherwise only ``OracleEstimator``, ``NoisyOracleEstimator`` and
-    ``StructuredNoiseEstimator`` -- these exact classes: a subclass may override ``estimate`` --
-    are known not to (they check the arrays' shapes and return the ground truth they were
-    given, perturbed by their own seeded generator)."""
-    if estimator is None:
-        return True
-    flag = getattr(estimator, "reads_images", None)
-    if flag is not None:
-        return bool(flag)
-    return type(estimator) not in (OracleEstimator, NoisyOracleEstimator, StructuredNoiseEstimator)
+    """Whether ``estimator`` may look at the ``rgb`` / ``depth`` it is given
+    (``Estimator.reads_images``); None (no estimator: the pose comes with the action) reads the
+    observation's."""
+    return estimator is None or bool(estimator.reads_images)
 
 
 def plans_in_truth(estimator) -> bool:
-    """Whether a clutter grasp driven by ``estimator`` is planned in the true collision scene: only
-    for the oracle itself (``OracleEstimator``, this exact class, or a forwarding wrapper that
-    says so with a ``plans_in_truth`` attribute). Every other estimator's grasp is planned among
-    the obstacles seen in the depth image and its own detections (``envs.obstacles``)."""
-    if estimator is None:
-        return False
-    flag = getattr(estimator, "plans_in_truth", None)
-    if flag is not None:
-        return bool(flag)
-    return type(estimator) is OracleEstimator
+    """Whether a clutter grasp driven by ``estimator`` is planned in the true collision scene
+    (``Estimator.plans_in_truth``: the oracle alone); None (a pose given with the action): no."""
+    return estimator is not None and bool(estimator.plans_in_truth)
 
 
 ACTION_KEYS = ("detected", "R_cam_obj", "t_cam_obj")

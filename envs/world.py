@@ -72,14 +72,6 @@ class WorldConfig:
         (:mod:`sim.rgb_noise`; None = the renderer's exact image). Seeded per scene.
     prep_cache_size: how many objects' :class:`ObjectPrep` (grasp set, stable poses) a world keeps, least recently used evicted: 32 holds all 21 YCB-Video objects
         (a benchmark never recomputes one) and bounds a world's memory on larger libraries.
-    lean: skip work that no outcome depends on (the benchmark's setting; default off, today's
-        path, kept to compare against -- ``perf/episode_speed.py``): one OpenGL context for
-        all the world's scenes (a new ``MjrContext`` per model, ``sim.render.rebind_renderer``);
-        each move of an attempt interpolated once (``GraspExecutor(precompute_paths=True)``,
-        the same mocap targets to the bit); and, in ``t6d/YCBGraspTask-v0``, no full silhouettes
-        in the reset frame, no RGB / depth at all for an image-blind estimator and no post-step
-        render (see its docstring). Physics (timestep, solver, speeds, hold) is untouched:
-        every record is the same but for its timing fields (``tests/test_episode_speed.py``).
     """
 
     scene: SceneConfig = field(default_factory=lambda: SceneConfig(n_objects=(1, 10)))
@@ -103,7 +95,6 @@ class WorldConfig:
     depth_noise: DepthNoiseConfig | None = None
     rgb_noise: RgbNoiseConfig | None = None
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
-    lean: bool = False  # skip what no outcome depends on (see above)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     motion: TargetMotion = field(default_factory=TargetMotion)
 
@@ -173,10 +164,11 @@ class GraspWorld:
         self._prep: OrderedDict[int, ObjectPrep] = OrderedDict()  # LRU, config.prep_cache_size entries
         self.scene: Scene | None = None
         self.renderer: SceneRenderer | None = None
-        # config.lean: the mujoco.Renderer (OpenGL context) reused across scenes; False when this
-        # mujoco's Renderer cannot be rebound (sim.render.can_rebind)
+        # the mujoco.Renderer (OpenGL context) reused across scenes (a new MjrContext per model,
+        # sim.render.rebind_renderer); False when this mujoco's Renderer cannot be rebound
+        # (sim.render.can_rebind): only a speed-up is lost, the images are the same
         self._gl_renderer = None
-        self._gl_wrist: dict[str, Any] = {}  # config.lean: a mujoco.Renderer per wrist image size, kept
+        self._gl_wrist: dict[str, Any] = {}  # a mujoco.Renderer per wrist image size, kept across scenes
         self._wrist_renderers: dict[str, SceneRenderer] = {}  # this scene's, by wrist image size
         self._viewer = None
         self.handles: GripperHandles | None = None
@@ -271,13 +263,13 @@ class GraspWorld:
         return scene
 
     def _make_renderer(self) -> None:
-        """The scene camera's renderer for the current scene (``config.lean``: one OpenGL
-        context kept across scenes)."""
+        """The scene camera's renderer for the current scene (one OpenGL context kept across
+        scenes)."""
         cfg, scene = self.config, self.scene
         if self.renderer is not None:
             self.renderer.close()
         check_not_forked_after_rendering()
-        if cfg.lean and self._gl_renderer is None:
+        if self._gl_renderer is None:
             import mujoco
 
             from sim.render import can_rebind
@@ -496,8 +488,7 @@ class GraspWorld:
         """The wrist camera's frame (``envs.robots.wrist_camera``: the D405 on the gripper, at the
         hand's current pose, an image of ``size``): the scene camera moved there and given the
         wrist's intrinsics (``sim.scene.Scene.viewed_from``), drawn by a renderer of that size
-        (one per scene; ``config.lean``: its OpenGL context kept across scenes, as the scene
-        camera's); its depth with the D405's noise when the world has depth noise, its RGB with
+        (one per scene, its OpenGL context kept across scenes, as the scene camera's); its depth with the D405's noise when the world has depth noise, its RGB with
         the colour sensor's."""
         intr = wrist_intrinsics(size)
         T_world_cam = self.handles.T_world_grasp(self.scene.data) @ wrist_mount(self.config.robot)
@@ -511,11 +502,11 @@ class GraspWorld:
                                depth_noise=WRIST_DEPTH_NOISE if self.config.depth_noise is not None else None)
 
     def _sized_renderer(self, key: str, intr) -> SceneRenderer:
-        """A renderer of the current scene for images of ``intr``'s size (``config.lean``: its
-        OpenGL context kept across scenes under ``key``)."""
+        """A renderer of the current scene for images of ``intr``'s size (its OpenGL context kept
+        across scenes under ``key``)."""
         import mujoco
 
-        if not self.config.lean or self._gl_renderer is False:  # False: this mujoco cannot rebind
+        if self._gl_renderer is False:  # this mujoco cannot rebind
             return SceneRenderer(self.scene, shadows=self.config.shadows)
         if key not in self._gl_wrist:
             self._gl_wrist[key] = mujoco.Renderer(self.scene.model, height=intr.height, width=intr.width)
@@ -572,7 +563,7 @@ class GraspWorld:
         self._reference_grasp = _UNSET
 
     def close(self) -> None:
-        """:meth:`close_scene`, and free the OpenGL context kept across scenes (``config.lean``)."""
+        """:meth:`close_scene`, and free the OpenGL context kept across scenes."""
         self.close_scene()
         if self._gl_renderer:
             self._gl_renderer.close()
@@ -762,7 +753,7 @@ class GraspWorld:
             info.update(motion_direction_deg=float(np.rad2deg(np.arctan2(*self.motion_plan.direction[::-1]))),
                         push_time=self.motion_plan.push_time if self.config.motion.kind == "push" else None)
         ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
-                           self.config.execution, on_control_step=on_control_step, precompute_paths=self.config.lean)
+                           self.config.execution, on_control_step=on_control_step)
         trace: GraspTrace = ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion)
         info.update(outcome=Outcome(trace.outcome).value, detail=trace.detail, sim_time=trace.sim_time,
                     target_final_height=trace.target_final_height, target_push=trace.target_push,

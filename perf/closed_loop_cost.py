@@ -3,14 +3,14 @@ share of it spent rendering the loop's frames (not a test).
 
     MUJOCO_GL=egl python perf/closed_loop_cost.py [--episodes 10] [--estimator oracle|noisy|t6d] [--motion slide:0.05]
 
-Episodes: ``benchmark.worker.run_episode`` (the benchmark's own path: lean env, ``kinect`` depth
+Episodes: ``benchmark.worker.run_episode`` (the benchmark's own path, its env, ``kinect`` depth
 noise, ``d435`` RGB noise), the same (object, seed) run open, closed on the scene camera and closed
 on the wrist camera, interleaved; objects cycle through the library (the shipped checkpoint's
 five for ``t6d``). The first episode of each object is run once before timing (a worker's
 per-object preparation). Printed per loop: median wall time per episode, its ratio to the open
 loop's, median frames estimated, and the median share of the wall time spent rendering the
 loop's frames (``render_time``; the estimator's own time is ``estimate_time``). The oracles read
-no images, so the lean env draws only their frames' instance masks; ``t6d`` reads RGB, so every
+no images, so the benchmark's env draws only their frames' instance masks; ``t6d`` reads RGB, so every
 frame is drawn in full.
 
 Measured: see docs/closed_loop.md.

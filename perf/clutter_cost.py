@@ -3,7 +3,7 @@ what the collision test of planning among neighbours costs by each candidate (no
 
     MUJOCO_GL=egl python perf/clutter_cost.py [--episodes 12] [--estimator noisy] [--piles 4] [--candidates-only]
 
-Episodes: ``benchmark.worker.run_episode`` (the benchmark's own path: lean env, ``kinect`` depth
+Episodes: ``benchmark.worker.run_episode`` (the benchmark's own path, its env, ``kinect`` depth
 noise, ``d435`` RGB noise), a single-object episode and a clutter episode (a pile of 4-8 of every
 available object) interleaved, seeds 0, 1, ...; the single episode's object cycles through the
 library. The first episode of each kind is run once before timing (it pays for the per-object
@@ -125,7 +125,7 @@ def candidates(n_piles: int = 4) -> None:
     from envs.obstacles import gripper_collides
     from envs.world import GraspWorld, WorldConfig
 
-    world = GraspWorld(config=WorldConfig(placement="clutter", lean=True))
+    world = GraspWorld(config=WorldConfig(placement="clutter"))
     methods = {"einsum": [], "blas": [], "kdtree": [], "fcl": []}
     agree = {m: 0 for m in methods}
     total = 0

@@ -1,6 +1,7 @@
 """Do two benchmark output folders hold the same episodes? Compares ``records.jsonl`` record by
 record (matched by ``key``) on every field but the timing fields (``benchmark.grid.TIMING_FIELDS``),
-``summary.json`` on every value not named for a time (floats to 1e-9 relative), and every other
+``summary.json`` on every value not named for a time nor made of times (``TIMING_DERIVED``; floats to
+1e-9 relative), and every other
 file byte for byte except
 ``report.md`` and the plots (which show timings); exits 1 on any difference, printing the first few.
 
@@ -38,10 +39,14 @@ def _records(path: Path) -> dict[str, dict]:
     return out
 
 
+# Summary entries made of timings whose names do not say so (the share of wall time spent rendering).
+TIMING_DERIVED = {"render_share"}
+
+
 def _without_times(value):
-    """``value`` (a parsed summary) without the entries whose key names a time."""
+    """``value`` (a parsed summary) without the entries whose key names a time or is made of times."""
     if isinstance(value, dict):
-        return {k: _without_times(v) for k, v in value.items() if "time" not in str(k)}
+        return {k: _without_times(v) for k, v in value.items() if "time" not in str(k) and k not in TIMING_DERIVED}
     if isinstance(value, list):
         return [_without_times(v) for v in value]
     return value

@@ -59,7 +59,7 @@ def run_grid(tree: Path, out: Path, name: str, log) -> float:
     start = time.perf_counter()
     done = subprocess.run(cmd, cwd=tree, env=env, stdout=log, stderr=subprocess.STDOUT)
     if done.returncode != 0:
-        raise SystemExit(f"same_records: grid {name!r} failed (exit {done.returncode}); see {out / 'log.txt'}")
+        raise SystemExit(f"same_records: grid {name!r} failed (exit {done.returncode}); see {log.name}")
     return time.perf_counter() - start
 
 
@@ -87,7 +87,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="same-records-") as tmp:
         tree = Path(args.tree).absolute() if args.tree else worktree(args.ref, Path(tmp) / "tree")
         try:
-            with open(out / "log.txt", "a", encoding="utf-8") as log:
+            # beside the folder, not in it: compare_runs compares every file the folder holds
+            with open(out.with_name(out.name + ".log"), "a", encoding="utf-8") as log:
                 for name in names:
                     if GRIDS[name][0] == REAL and not os.environ.get("T6D_MODELS_DIR"):
                         print(f"{name}: skipped (T6D_MODELS_DIR unset)")

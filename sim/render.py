@@ -368,7 +368,7 @@ def rebind_renderer(renderer, model):
         return renderer
     if not can_rebind(renderer):
         raise RuntimeError(f"rebind_renderer: this mujoco {mujoco.__version__} Renderer lacks the fields "
-                           f"{_RENDERER_FIELDS}; make a new renderer per scene (WorldConfig(lean=False))")
+                           f"{_RENDERER_FIELDS}; make a new renderer per scene")
     if renderer._mjr_context is None:
         raise RuntimeError("rebind_renderer: the renderer was closed")
     buffer = (model.vis.global_.offwidth, model.vis.global_.offheight)

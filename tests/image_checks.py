@@ -1,5 +1,5 @@
 """Checks that an image is a camera's picture of a scene, not a blank buffer: what the tests of
-every path that hands images to an estimator assert (lean worlds render none for the oracles)."""
+every path that hands images to an estimator assert (the benchmark's env renders none for the oracles)."""
 
 import numpy as np
 

@@ -44,8 +44,8 @@ def _bench(tmp_path, estimator, obj_ids, seeds, name, extra=()):
 
 def test_the_export_is_a_bop_split_of_the_frames_an_image_reading_estimator_receives(exported, tmp_path):
     """The exported rgb, depth PNG and depth_exact are, bit for bit, what a plug-in that reads
-    images receives in a live benchmark run of the same episodes (the benchmark's lean worker),
-    and they are pictures, not blank buffers (the export once took them from the lean oracle
+    images receives in a live benchmark run of the same episodes (the benchmark's worker),
+    and they are pictures, not blank buffers (the export once took them from the benchmark's oracle
     env, which renders none)."""
     import recording_estimator
 

@@ -24,8 +24,7 @@ DOWN = np.diag([1.0, -1.0, -1.0])  # a grasp frame approaching straight down, cl
 
 @pytest.fixture
 def world(standin_library, fast_world):
-    w = GraspWorld(standin_library, dataclasses.replace(fast_world, placement="clutter", gripper="builtin",
-                                                        lean=True))
+    w = GraspWorld(standin_library, dataclasses.replace(fast_world, placement="clutter", gripper="builtin"))
     yield w
     w.close()
 
@@ -222,9 +221,8 @@ def test_a_pile_that_never_settles_is_unstable_and_the_episode_ends(standin_libr
 
     import envs  # noqa: F401
 
-    cfg = dataclasses.replace(fast_world, placement="clutter", gripper="builtin", lean=True,
-                              scene=SceneConfig(max_settle_time=0.01))
-    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, estimator="oracle", config=cfg)
+    cfg = dataclasses.replace(fast_world, placement="clutter", gripper="builtin", scene=SceneConfig(max_settle_time=0.01))
+    env = gym.make("t6d/YCBGraspTask-v1", library=standin_library, estimator="oracle", config=cfg, observe_images=False)
     _, info = env.reset(seed=0)
     assert info["settled"] is False
     _, reward, terminated, _, info = env.step(0)

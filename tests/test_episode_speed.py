@@ -1,8 +1,9 @@
-"""The lean episode path (``envs.world.WorldConfig.lean``) skips work without changing anything
-an outcome depends on: the same interpolated mocap targets to the bit, a reused OpenGL context
-drawing the same bytes, and the same attempt -- ``info``, reward, and the final MuJoCo state to
-the bit -- and the same benchmark records as today's path. Stand-in objects; the gripper is
-whichever ``gripper="auto"`` finds (Menagerie's 2F-85 with ``MENAGERIE_ROOT``)."""
+"""What an episode skips changes nothing an outcome depends on: the interpolated mocap targets
+are the per-step slerps to the bit, a reused OpenGL context draws the bytes of a new one, and an
+env that renders only what its estimator reads (``observe_images=False``, the benchmark's) runs
+the same attempt -- ``info``, reward, and the final MuJoCo state to the bit -- as one that
+renders its observation. Stand-in objects; the gripper is whichever ``gripper="auto"`` finds
+(Menagerie's 2F-85 with ``MENAGERIE_ROOT``)."""
 
 from __future__ import annotations
 
@@ -79,11 +80,11 @@ def test_a_rebound_renderer_draws_the_bytes_of_a_new_one(standin_library, kinect
 
 
 @pytest.mark.parametrize("obj_id,seed", [(SOUP, 0), (SUGAR, 1)])
-def test_the_lean_env_runs_the_same_attempt_to_the_bit(standin_library, obj_id, seed, kinect_world):
+def test_an_env_that_observes_no_images_runs_the_same_attempt_to_the_bit(standin_library, obj_id, seed, kinect_world):
     runs = []
-    for lean in (False, True):
-        env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[obj_id],
-                       config=dataclasses.replace(kinect_world, lean=lean), include_mask=True)
+    for observe in (True, False):
+        env = gym.make("t6d/YCBGraspTask-v1", library=standin_library, target_obj_ids=[obj_id],
+                       config=kinect_world, include_mask=True, observe_images=observe)
         obs0, info0 = env.reset(seed=seed)
         obs1, reward, terminated, _, info = env.step(0)
         assert env.observation_space.contains(obs1) and terminated
@@ -101,25 +102,6 @@ def test_the_lean_env_runs_the_same_attempt_to_the_bit(standin_library, obj_id, 
     assert o_b["rgb"].any()
 
 
-def test_benchmark_records_are_the_same_on_both_paths(monkeypatch):
-    from benchmark import worker as benchmark
-    from benchmark.grid import TIMING_FIELDS, EpisodeSpec, EstimatorSpec
-
-    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)  # the stand-ins
-    specs = [EpisodeSpec(EstimatorSpec("oracle"), SOUP, 0, "kinect"),
-             EpisodeSpec(EstimatorSpec("noisy", trans_sigma_mm=10.0, rot_sigma_deg=5.0), SUGAR, 2, "kinect")]
-    records = {}
-    try:
-        for lean in (False, True):
-            benchmark.init_worker(lean=lean)
-            records[lean] = [{k: v for k, v in benchmark.run_episode(s).items() if k not in TIMING_FIELDS}
-                             for s in specs]
-    finally:
-        benchmark.init_worker()
-    assert records[False] == records[True]
-    assert {r["outcome"] for r in records[True]} <= {"success", "missed", "slipped", "collision", "wrong_object"}
-
-
 def test_only_the_oracles_are_known_not_to_read_images():
     from envs.task_env import reads_images
     from t6d.estimators import NoisyOracleEstimator, OracleEstimator
@@ -134,15 +116,29 @@ def test_only_the_oracles_are_known_not_to_read_images():
     assert reads_images(Subclass()) and not reads_images(Declares()) and reads_images(None)
 
 
+def test_only_the_oracle_itself_plans_in_the_true_scene():
+    from envs.task_env import plans_in_truth
+    from t6d.estimators import NoisyOracleEstimator, OracleEstimator, StructuredNoiseEstimator
+
+    class Subclass(OracleEstimator):
+        pass
+
+    class Declares(OracleEstimator):
+        plans_in_truth = True
+
+    assert plans_in_truth(OracleEstimator()) and plans_in_truth(Declares())
+    assert not any(plans_in_truth(e) for e in (NoisyOracleEstimator(), StructuredNoiseEstimator(), Subclass(), None))
+
+
 def test_a_renderer_that_cannot_be_rebound_falls_back_to_one_per_scene(standin_library, monkeypatch, caplog, kinect_world):
-    """Another mujoco release may lack the private fields: the lean world then makes a new
+    """Another mujoco release may lack the private fields: the world then makes a new
     renderer per scene (one warning), and rebind_renderer itself says so in one line."""
     import mujoco
 
     from sim import render
 
     monkeypatch.setattr(render, "_RENDERER_FIELDS", ("_no_such_field",))
-    world = GraspWorld(standin_library, dataclasses.replace(kinect_world, lean=True))
+    world = GraspWorld(standin_library, kinect_world)
     try:
         with caplog.at_level("WARNING"):
             world.build(np.random.default_rng(0), SOUP)

@@ -1,9 +1,8 @@
 """Every path that hands images to something other than the benchmark's own oracles gets real
-pictures, whatever ``WorldConfig.lean`` (which renders none for the oracles): a plug-in in the
+pictures, whatever the env renders for the oracles (``observe_images=False``: none): a plug-in in the
 closed loop, the episode video, a served estimator (tests/test_remote.py), the export
 (tests/test_bench_export.py) and the generator's bench mode (tests/test_bench_data.py)."""
 
-import dataclasses
 
 import gymnasium as gym
 import pytest
@@ -17,11 +16,11 @@ pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 SOUP = 4
 
 
-def test_a_plug_in_in_the_lean_closed_loop_sees_real_frames_every_time(standin_library, fast_world):
+def test_a_plug_in_in_the_benchmarks_closed_loop_sees_real_frames_every_time(standin_library, fast_world):
     FRAMES.clear()
     estimator = RecordingEstimator()
-    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[SOUP], estimator=estimator,
-                   config=dataclasses.replace(fast_world, lean=True), loop=LoopConfig("closed", replan_hz=5.0))
+    env = gym.make("t6d/YCBGraspTask-v1", library=standin_library, target_obj_ids=[SOUP], estimator=estimator,
+                   config=fast_world, observe_images=False, loop=LoopConfig("closed", replan_hz=5.0))
     try:
         estimator.set_frame_id(SOUP, 0)
         env.reset(seed=0)
@@ -36,9 +35,9 @@ def test_a_plug_in_in_the_lean_closed_loop_sees_real_frames_every_time(standin_l
         assert_real_depth(depth)
 
 
-def test_the_episode_frames_of_a_lean_env_are_pictures(standin_library, fast_world):
-    env = gym.make("t6d/YCBGraspTask-v0", library=standin_library, target_obj_ids=[SOUP], estimator="oracle",
-                   config=dataclasses.replace(fast_world, lean=True), render_mode="rgb_array_list")
+def test_the_episode_frames_of_an_env_that_observes_no_images_are_pictures(standin_library, fast_world):
+    env = gym.make("t6d/YCBGraspTask-v1", library=standin_library, target_obj_ids=[SOUP], estimator="oracle",
+                   config=fast_world, observe_images=False, render_mode="rgb_array_list")
     try:
         env.reset(seed=0)
         env.step(0)

@@ -205,7 +205,7 @@ def test_a_served_estimator_drives_the_closed_loop_as_the_local_one(servers):
     local = Counting(5.0)
     infos = []
     for estimator in (local, RemoteEstimator(endpoint)):
-        env = gymnasium.make("t6d/YCBGraspTask-v0", library=lib, estimator=estimator,
+        env = gymnasium.make("t6d/YCBGraspTask-v1", library=lib, estimator=estimator,
                              loop=LoopConfig("closed", replan_hz=2.0))
         env.reset(seed=3, options={"target_obj_id": graspable_obj_id()})
         _, _, _, _, info = env.step(0)
@@ -216,7 +216,7 @@ def test_a_served_estimator_drives_the_closed_loop_as_the_local_one(servers):
     assert {k: infos[0][k] for k in keys} == {k: infos[1][k] for k in keys}
 
 
-def test_a_served_estimator_receives_real_frames_in_the_lean_benchmark(servers, tmp_path):
+def test_a_served_estimator_receives_real_frames_in_the_benchmark(servers, tmp_path):
     (tmp_path / "picky_t6d_plugin.py").write_text(PICKY)
     _, endpoint = servers("--estimator", "picky_t6d_plugin:make", pythonpath=tmp_path)
     records, _ = _bench(tmp_path, f"remote:{endpoint}", "b", [graspable_obj_id()], seeds=2)

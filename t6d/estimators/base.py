@@ -55,9 +55,25 @@ def check_inputs(rgb: np.ndarray, depth: np.ndarray | None, K: np.ndarray) -> No
 
 
 class Estimator:
-    """Base class. Subclasses implement :meth:`estimate`."""
+    """Base class. Subclasses implement :meth:`estimate`.
+
+    What an estimator needs is declared here, so that a caller renders and plans for it without
+    testing its type:
+
+    - ``uses_ground_truth``: it reads what :meth:`set_ground_truth` gives it (the oracles);
+    - ``reads_images``: it may look at the ``rgb`` / ``depth`` it is given (True unless it says
+      otherwise); a caller that renders only for the estimator skips images for one that does
+      not (the oracles check the arrays' shapes and nothing else);
+    - ``plans_in_truth``: a grasp it drives among neighbours is planned in the true collision
+      scene (the oracle alone: its whole point is the truth); every other estimator's is planned
+      in what the camera and its own detections show (``envs.obstacles``).
+
+    A wrapper that forwards to another estimator forwards these too.
+    """
 
     uses_ground_truth: bool = False
+    reads_images: bool = True
+    plans_in_truth: bool = False
     # The time the estimator reports for its last frame [s] (a replayed CSV's time column), or None.
     reported_time: float | None = None
 

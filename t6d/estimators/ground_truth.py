@@ -17,7 +17,10 @@ from t6d.estimators.base import Estimator, FrameContext, GroundTruth, check_inpu
 
 
 class OracleEstimator(Estimator):
-    """Returns the ground truth it was given, each with score 1.
+    """Returns the ground truth it was given, each with score 1. It reads no image and plans in
+    the true scene (``reads_images`` False, ``plans_in_truth`` True). A subclass may override any
+    of it (a plug-in built on the oracle), so it reads images and plans from what it sees unless
+    it declares otherwise in its own class body, as the noisy oracles do.
 
     Args:
         ground_truth: optional zero-argument callable returning the current frame's true
@@ -25,6 +28,14 @@ class OracleEstimator(Estimator):
     """
 
     uses_ground_truth = True
+    reads_images = False
+    plans_in_truth = True
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        for flag, default in (("reads_images", True), ("plans_in_truth", False)):
+            if flag not in cls.__dict__:
+                setattr(cls, flag, default)
 
     def __init__(self, ground_truth: Callable[[], GroundTruth] | None = None) -> None:
         self._source = ground_truth
@@ -71,6 +82,9 @@ class NoisyOracleEstimator(OracleEstimator):
         seed: seed of the noise (``reset(seed)`` reseeds it).
         ground_truth: as for :class:`OracleEstimator`.
     """
+
+    reads_images = False  # the truth it was given, perturbed by its own seeded generator
+    plans_in_truth = False  # its neighbours are as noisy as its target: it plans from what is seen
 
     def __init__(self, translation_sigma_mm: float = 0.0, rotation_sigma_deg: float = 0.0,
                  seed: int | None = None, ground_truth: Callable[[], GroundTruth] | None = None) -> None:
@@ -172,6 +186,9 @@ class StructuredNoiseEstimator(OracleEstimator):
         seed: seed of the signs and directions (``reset(seed)`` reseeds it).
         ground_truth: as for :class:`OracleEstimator`.
     """
+
+    reads_images = False  # the truth it was given with an exact error of its own
+    plans_in_truth = False  # as any estimate short of the truth: from what is seen
 
     def __init__(self, family: str = "ray", level: float = 0.0, seed: int | None = None,
                  ground_truth: Callable[[], GroundTruth] | None = None) -> None:
