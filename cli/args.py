@@ -128,3 +128,49 @@ def writable_folder(path: str) -> Path:
 
 
 __all__ = ["finite_float", "writable_folder", "int_pair", "int_range", "non_negative_int", "positive_int"]
+
+
+def deprecated(old: str, new: str) -> None:
+    """The one-line notice of an old spelling that still works (stderr, once per use)."""
+    import sys
+
+    print(f"t6d: {old} is deprecated; say {new}", file=sys.stderr)
+
+
+def robot_choice(text: str) -> str:
+    """``--robot floating|panda`` -> ``envs.world.WorldConfig.robot``; the old ``2f85`` (the
+    floating hand) still works, with a notice."""
+    from envs.robots.gripper import ROBOT_WORDS
+
+    if text in ROBOT_WORDS:
+        return ROBOT_WORDS[text]
+    if text == "2f85":
+        deprecated("--robot 2f85", "--robot floating (the same free-floating 2F-85)")
+        return "2f85"
+    raise argparse.ArgumentTypeError(f"expected one of {', '.join(ROBOT_WORDS)}, found {text!r}")
+
+
+def gripper_choice(text: str) -> tuple[str, str | None]:
+    """``--gripper MODEL`` -> ``(model, None)``; the old ``--gripper auto|menagerie|builtin``,
+    which named where the model comes from, -> ``("2f85", source)`` with a notice naming
+    ``--gripper-source``."""
+    from envs.robots.gripper import GRIPPER_CHOICES, GRIPPER_MODELS
+
+    if text in GRIPPER_MODELS:
+        return text, None
+    if text in GRIPPER_CHOICES:
+        deprecated(f"--gripper {text}", f"--gripper-source {text} (--gripper names the model: "
+                                        f"{', '.join(GRIPPER_MODELS)})")
+        return GRIPPER_MODELS[0], text
+    raise argparse.ArgumentTypeError(f"expected one of {', '.join(GRIPPER_MODELS)} (where its model comes from is "
+                                     f"--gripper-source {'|'.join(GRIPPER_CHOICES)}), found {text!r}")
+
+
+def gripper_source(args: argparse.Namespace) -> str:
+    """Where the gripper's model comes from: ``--gripper-source``, or an old ``--gripper``
+    spelling, else ``auto``; a ``ValueError`` when the two say different things."""
+    legacy = args.gripper[1]
+    if args.gripper_source and legacy and args.gripper_source != legacy:
+        raise ValueError(f"--gripper {legacy} and --gripper-source {args.gripper_source} disagree: give "
+                         "--gripper-source alone")
+    return args.gripper_source or legacy or "auto"

@@ -4,7 +4,7 @@ Runs the task env over estimators x objects x seeds, streams one record per atte
 ``<out>/records.jsonl`` (a rerun resumes), and writes ``summary.json``, ``report.md`` and the
 plots. On its defaults (the main job): every available object, the oracle and three noise
 levels, 2 seeds. The gripper is Menagerie's 2F-85 when found, else the built-in parallel jaw
-(``--gripper``); the records, the summary and the report name it. The Panda needs Menagerie.
+(``--gripper-source``); the records, the summary and the report name it. The Panda needs Menagerie.
 
 Estimators from outside (issue #12): a plug-in (``--estimator package.module:factory`` or a
 registered name, ``--estimator-arg key=value``, ``--list-estimators``); ``t6d bench export
@@ -22,9 +22,9 @@ import sys
 import time
 
 from benchmark.grid import BENCH_SEED_LIMIT
-from cli.args import (finite_float, int_pair, int_range, positive_float, positive_int, rgb_noise_choice, target_motion,
-                      writable_folder)
-from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES
+from cli.args import (finite_float, gripper_choice, gripper_source, int_pair, int_range, positive_float, positive_int,
+                      rgb_noise_choice, robot_choice, target_motion, writable_folder)
+from envs.robots.gripper import GRIPPER_CHOICES, GRIPPER_MODELS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -124,12 +124,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "the shipped checkpoint's card value, made by the rule its score_threshold_rule "
                              "states; 0.5 for a --checkpoint)")
     parser.add_argument("--models-dir", help="object models (default $T6D_MODELS_DIR, else the stand-ins)")
-    parser.add_argument("--robot", choices=ROBOT_CHOICES, default="2f85",
-                        help="the free-floating 2F-85, or the Franka Panda carrying it (differential IK; "
-                             "needs MuJoCo Menagerie)")
-    parser.add_argument("--gripper", choices=GRIPPER_CHOICES, default="auto",
-                        help="Menagerie's Robotiq 2F-85 ('auto': when MENAGERIE_ROOT or the mujoco_menagerie "
-                             "package has it, else the built-in parallel jaw) or the built-in gripper")
+    parser.add_argument("--robot", type=robot_choice, default="floating", metavar="floating|panda",
+                        help="what carries the gripper: nothing (a free-floating hand, the default) or the Franka "
+                             "Panda (differential IK; needs MuJoCo Menagerie)")
+    parser.add_argument("--gripper", type=gripper_choice, default="2f85", metavar="|".join(GRIPPER_MODELS),
+                        help="the gripper's model: the Robotiq 2F-85")
+    parser.add_argument("--gripper-source", choices=GRIPPER_CHOICES, default=None,
+                        help="where the gripper's model comes from: Menagerie's ('auto', the default: when "
+                             "MENAGERIE_ROOT or the mujoco_menagerie package has it, else the built-in parallel jaw "
+                             "made to its figures; 'menagerie': or an error) or the built-in one")
     parser.add_argument("--workers", type=positive_int, default=2,
                         help="worker processes (local backend; ray without --ray-address: a new local instance's CPUs)")
     parser.add_argument("--backend", choices=["local", "ray"], default="local",
@@ -194,6 +197,11 @@ def run(args: argparse.Namespace) -> int:
 
     if args.list_estimators:
         return _list_estimators()
+    try:
+        args.gripper_source = gripper_source(args)
+    except ValueError as e:
+        print(f"t6d bench: {e}", file=sys.stderr)
+        return 2
     problem = _scene_problem(args)
     if problem:
         print(f"t6d bench: {problem}", file=sys.stderr)
@@ -218,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     if args.robot == "panda" and not _panda_found():
         print("t6d bench: --robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
-              "export MENAGERIE_ROOT=/path/to/mujoco_menagerie, or use --robot 2f85", file=sys.stderr)
+              "export MENAGERIE_ROOT=/path/to/mujoco_menagerie, or use --robot floating", file=sys.stderr)
         return 2
     try:
         from sim.objects import ObjectLibrary
@@ -276,12 +284,12 @@ def run(args: argparse.Namespace) -> int:
             from benchmark.export import export_episodes
 
             export_episodes(args.out, obj_ids, seeds, models_dir=args.models_dir, depth_noise=args.depth_noise,
-                            robot=args.robot, gripper=args.gripper, rgb_noise=args.rgb_noise)
+                            robot=args.robot, gripper=args.gripper_source, rgb_noise=args.rgb_noise)
             print(f"exported {len(obj_ids) * len(seeds)} episodes to {args.out} (BOP split 'test': scene_id = obj_id, "
                   f"im_id = seed)")
             return 0
 
-        gripper = resolve_gripper(args.gripper)  # the fallback warning, once, before the run
+        gripper = resolve_gripper(args.gripper_source)  # the fallback warning, once, before the run
         if any(s.uses_latency for s in specs):
             specs = _with_latency(specs, args)
         run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
@@ -328,7 +336,7 @@ def _with_latency(specs, args: argparse.Namespace):
     from benchmark.worker import init_worker
 
     if args.latency_ms is None:
-        init_worker(args.models_dir, args.device, 1, args.robot, args.gripper)
+        init_worker(args.models_dir, args.device, 1, args.robot, args.gripper_source)
     specs, latency = resolve_latencies(specs, args.out, fixed_ms=args.latency_ms)
     how = "fixed (--latency-ms)" if args.latency_ms is not None else f"measured (summary.json of {args.out})"
     print("latency " + how + ": " + ", ".join(f"{label} {ms:g} ms" for label, ms in latency.items()))

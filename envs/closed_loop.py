@@ -73,8 +73,8 @@ class LoopConfig:
         if not (np.isfinite(self.latency) and self.latency >= 0):
             raise EnvConfigError(f"the latency must be a finite number >= 0 s, found {self.latency}")
         if self.loop == "open" and (self.camera != "scene" or self.filter != "none"):
-            raise EnvConfigError("an open loop sees the scene camera's first image only: --camera wrist and "
-                                 "--filter cv need --loop closed")
+            raise EnvConfigError("an open loop sees the scene camera's first image only: the wrist camera and a "
+                                 "filter need a closed loop")
 
     @property
     def closed(self) -> bool:

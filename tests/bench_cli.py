@@ -8,7 +8,7 @@ import sys
 
 def run_bench(tmp_path, *args, out="out", timeout=900) -> subprocess.CompletedProcess:
     """``t6d bench --out tmp_path/out ... args``; the completed process (text stdout, stderr)."""
-    cmd = [sys.executable, "-m", "cli.main", "bench", "--out", str(tmp_path / out), "--gripper", "builtin",
+    cmd = [sys.executable, "-m", "cli.main", "bench", "--out", str(tmp_path / out), "--gripper-source", "builtin",
            "--no-progress", "--workers", "1", *args]
     env = {k: v for k, v in os.environ.items() if k != "T6D_MODELS_DIR"}
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=timeout)

@@ -272,7 +272,7 @@ def test_an_ungraspable_object_is_warned_about_once_per_run_not_once_per_worker(
     monkeypatch.setenv("T6D_CACHE_DIR", str(tmp_path / "cache"))  # cold: no verdict cached yet
     with caplog.at_level(logging.WARNING):
         assert main(["bench", "--out", str(tmp_path / "b"), "--objects", "16", "--estimator", "oracle",
-                     "--seeds", "6", "--workers", "2", "--gripper", "builtin", "--no-progress"]) == 0
+                     "--seeds", "6", "--workers", "2", "--gripper-source", "builtin", "--no-progress"]) == 0
     err = capfd.readouterr().err + "\n".join(r.getMessage() for r in caplog.records)
     assert err.count("standin_036_wood_block: no antipodal grasp") == 1, err
     assert len(read_records(tmp_path / "b")) == 6

@@ -88,3 +88,30 @@ def test_bad_inputs_fail_the_same_way_as_a_program(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "cli.main", "bench", "--seeds", "-1", "--out", str(tmp_path)],
                           capture_output=True, text=True)
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "--seeds" in proc.stderr
+
+
+def test_robot_and_gripper_are_separate_choices_and_the_old_spellings_still_work_with_a_notice(capsys):
+    from cli.main import build_parser
+
+    parse = build_parser().parse_args
+    args = parse(["bench"])
+    assert args.robot == "2f85" and args.gripper == ("2f85", None) and args.gripper_source is None
+    assert capsys.readouterr().err == ""  # the defaults say nothing
+    args = parse(["bench", "--robot", "panda", "--gripper", "2f85", "--gripper-source", "builtin"])
+    assert (args.robot, args.gripper, args.gripper_source) == ("panda", ("2f85", None), "builtin")
+    assert capsys.readouterr().err == ""
+    args = parse(["bench", "--robot", "2f85", "--gripper", "builtin"])
+    assert args.robot == "2f85" and args.gripper == ("2f85", "builtin")
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["t6d: --robot 2f85 is deprecated; say --robot floating (the same free-floating 2F-85)",
+                   "t6d: --gripper builtin is deprecated; say --gripper-source builtin (--gripper names the model: 2f85)"]
+
+
+def test_a_gripper_source_given_twice_in_two_ways_that_disagree_is_one_line(capsys, tmp_path):
+    assert main(["bench", "--gripper", "builtin", "--gripper-source", "menagerie", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1] == ("t6d bench: --gripper builtin and --gripper-source menagerie disagree: give --gripper-source "
+                       "alone")
+    with pytest.raises(SystemExit) as e:
+        main(["bench", "--robot", "humanoid"])
+    assert e.value.code == 2 and "expected one of floating, panda, found 'humanoid'" in capsys.readouterr().err

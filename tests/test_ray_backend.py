@@ -34,9 +34,9 @@ TESTS = Path(__file__).resolve().parent
 LOOPBACK = "127.0.0.1"
 # 2 estimators x 2 objects x 2 seeds: the oracle and a plug-in that reads the rendered images (its
 # score is their mean) and raises on odd seeds (estimator_error records).
-BENCH = ["--objects", "1,2", "--seeds", "2", "--estimator", "oracle,raising_estimator:make", "--gripper", "builtin"]
+BENCH = ["--objects", "1,2", "--seeds", "2", "--estimator", "oracle,raising_estimator:make", "--gripper-source", "builtin"]
 N_BENCH = 8
-STUDY = ["--study", "tolerance", "--objects", "2", "--seeds", "1", "--gripper", "builtin"]
+STUDY = ["--study", "tolerance", "--objects", "2", "--seeds", "1", "--gripper-source", "builtin"]
 GENERATE = ["--images-per-scene", "2", "--max-objects", "3", "--no-shadows", "--seed", "5"]
 
 
@@ -251,7 +251,7 @@ def test_the_local_default_is_a_new_instance_on_the_loopback_only(tmp_path):
     tree on a loopback address, the instance gone with the run."""
     out = tmp_path / "ray"
     proc = _start(["bench", "--out", str(out), "--objects", "1,2", "--seeds", "1", "--estimator", "oracle",
-                   "--gripper", "builtin", "--backend", "ray", "--workers", "2", "--no-progress"], tmp_path / "driver")
+                   "--gripper-source", "builtin", "--backend", "ray", "--workers", "2", "--no-progress"], tmp_path / "driver")
     _wait_for_workers(tmp_path / "driver", proc)
     tree = _tree([proc.pid])
     sockets = _listening(tree)

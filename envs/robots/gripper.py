@@ -48,8 +48,11 @@ MAX_OPENING = 0.085  # [m] 2F-85 stroke
 # Weld softness: time constant 0.01 s, critically damped (the prototype's value).
 WELD_SOLREF = (0.01, 1.0)
 DRIVER_JOINT = PREFIX + "right_driver_joint"  # its range runs from open to closed
-GRIPPER_CHOICES = ("auto", "menagerie", "builtin")  # WorldConfig.gripper, --gripper
-ROBOT_CHOICES = ("2f85", "panda")  # WorldConfig.robot, --robot: the floating gripper, or the Panda carrying it
+GRIPPER_CHOICES = ("auto", "menagerie", "builtin")  # WorldConfig.gripper, --gripper-source: where its model comes from
+ROBOT_CHOICES = ("2f85", "panda")  # WorldConfig.robot (and records' robot): the floating gripper, or the Panda carrying it
+# t6d bench --robot: the word a user says -> WorldConfig.robot ("2f85" stays the records' word for the floating hand)
+ROBOT_WORDS = {"floating": "2f85", "panda": "panda"}
+GRIPPER_MODELS = ("2f85",)  # t6d bench --gripper: the gripper's model, whatever the robot carrying it
 MENAGERIE_LABEL = "robotiq_2f85 (Menagerie)"
 
 log = logging.getLogger(__name__)

@@ -66,6 +66,6 @@ def wrist_intrinsics(size: str = DEFAULT_WRIST_IMAGE) -> Intrinsics:
 def wrist_mount(robot: str) -> Pose:
     """``T_grasp_cam`` of ``robot``'s wrist camera, or an ``EnvConfigError`` saying it has none."""
     if robot not in WRIST_MOUNTS:
-        raise EnvConfigError(f"robot {robot!r} has no wrist camera mount (--camera wrist works with: "
+        raise EnvConfigError(f"robot {robot!r} has no wrist camera mount (the wrist camera is mounted on: "
                              f"{', '.join(sorted(WRIST_MOUNTS))})")
     return WRIST_MOUNTS[robot]
