@@ -3,15 +3,22 @@ dict, one JSON line of ``records.jsonl``) and what ``benchmark.report`` reads.
 
 The one way an episode becomes a record is :meth:`EpisodeRecord.from_info` (the task env's
 ``info`` of the attempt) or :meth:`EpisodeRecord.failed` (the estimator raised, e.g. a served
-estimator that is gone: outcome ``estimator_error``, no pose). Units: errors [m] but
-``trans_err_mm`` [mm] and ``rot_err_deg`` [deg]; times [s]. ``None`` where there was no pose
+estimator that is gone: outcome ``estimator_error``, no pose). A record is a small tree of
+groups (:class:`Identity`, :class:`PoseFields`, :class:`ResultFields`, :class:`SceneFields`,
+:class:`ClearingFields`, :class:`LoopFields`, :class:`Timings`): each field is declared once, in
+its group, with its unit (``field(metadata={"unit": ...})``), and the JSON line is their
+flattening, in that order, plus ``schema`` (:data:`SCHEMA`). ``None`` where there was no pose
 (strict JSON; the report counts it as an infinite error). Records are functions of the episode
 (``EpisodeSpec``) but for :data:`benchmark.grid.TIMING_FIELDS`.
+
+Reading (:func:`read_record`): an unknown field or a missing one is an error, except that a
+record of an older schema gets that schema's declared defaults (:data:`OLD_SCHEMA_DEFAULTS`), so
+old folders still load, compare (``scripts/compare_runs.py``) and resume.
 """
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
 from benchmark.grid import EpisodeSpec
@@ -20,138 +27,259 @@ from envs.outcome import Outcome
 from sim.jsonsafe import finite_or_none
 from sim.units import m_to_mm
 
+dataclasses_MISSING = object()  # no default: the field must be given
+
+
+SCHEMA = 2  # 1: the records written before the schema was declared (no "schema" field)
+
+
+def _f(unit: str = "", default=dataclasses_MISSING):
+    """A field of a record group with its unit ("" for none)."""
+    if default is dataclasses_MISSING:
+        return field(metadata={"unit": unit})
+    return field(default=default, metadata={"unit": unit})
+
+
+@dataclass(frozen=True, kw_only=True)
+class Identity:
+    """Which episode and estimator: ``key`` (``EpisodeSpec.key``), ``estimator`` (its label),
+    ``kind``, ``refine``, ``source`` (a plug-in's import path, a replayed CSV, a server's address;
+    else ""), the sensor noise settings (``"off"`` for exact images), the isotropic noise's sigmas
+    (None when not finite), ``noise_family`` / ``noise_level`` (``EstimatorSpec.noise``: a
+    structured family and its level [mm or deg], ``iso_t`` / ``iso_r`` / ``iso`` for the isotropic
+    Gaussian, "" / 0 for the oracle), the robot and gripper, the target (``obj_id``, ``object``,
+    ``symmetric``, ``diameter``: the model's, for ADD(-S) 0.1d) and the ``seed``."""
+
+    key: str = _f()
+    estimator: str = _f()
+    kind: str = _f()
+    refine: str = _f()
+    source: str = _f()
+    depth_noise: str = _f()
+    rgb_noise: str = _f()
+    trans_sigma_mm: float | None = _f("mm")
+    rot_sigma_deg: float | None = _f("deg")
+    noise_family: str = _f(default="")
+    noise_level: float | None = _f("mm or deg", default=None)
+    robot: str = _f()
+    gripper: str = _f()
+    obj_id: int = _f()
+    object: str = _f()
+    seed: int = _f()
+    symmetric: bool = _f()
+    diameter: float | None = _f("m", default=None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PoseFields:
+    """The pose the attempt was planned from (the first estimate): ``score`` of its detection,
+    ``add``, ``adds``, ``add_s`` (ADD-S for a symmetric object, else ADD), ``rot_err_deg``,
+    ``trans_err_mm`` and its split (``t6d.metrics.PoseErrors``): ``trans_ray_mm`` (signed, along the
+    camera ray through the true origin, > 0 = too far), ``trans_lateral_mm`` (across it);
+    ``rot_axis_obj`` (the rotation error's unit axis in the object frame, None when there is none),
+    ``pad_err_mm`` (the error at the pads of the grasp planned from the true pose,
+    ``envs.world.ReferenceGrasp``; None when that object has no feasible grasp)."""
+
+    score: float | None = _f()
+    add: float | None = _f("m")
+    adds: float | None = _f("m")
+    add_s: float | None = _f("m")
+    rot_err_deg: float | None = _f("deg")
+    trans_err_mm: float | None = _f("mm")
+    trans_ray_mm: float | None = _f("mm", default=None)
+    trans_lateral_mm: float | None = _f("mm", default=None)
+    rot_axis_obj: list[float] | None = _f(default=None)
+    pad_err_mm: float | None = _f("mm", default=None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ResultFields:
+    """How the attempt ended: ``outcome`` (an ``envs.outcome.Outcome`` value), ``success``,
+    ``detail``, ``admits_grasp`` (the target's resting pose admits a grasp), ``n_feasible_grasps``,
+    ``sim_time`` simulated, ``reported_time`` (the time the estimator reports itself, a replayed
+    CSV's time column: a function of the episode, so not a timing field; None when none)."""
+
+    outcome: str = _f()
+    success: bool = _f()
+    detail: str = _f()
+    admits_grasp: bool | None = _f()
+    n_feasible_grasps: int = _f()
+    sim_time: float = _f("s")
+    reported_time: float | None = _f("s", default=None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SceneFields:
+    """The scene and task: ``scene`` (``single`` or ``clutter``), ``task`` (``pick`` or ``clear``);
+    in clutter (None in single) ``n_objects`` (in the pile), ``target_visib_fract`` (BOP's),
+    ``n_touching`` (objects in contact with the target at rest), ``scene_seed`` (the pile's seed),
+    ``redraws`` (piles drawn before one had a target, ``envs.pile``), ``fell_off`` (objects dropped
+    because they fell off the table while it settled), ``n_obstacle_points`` (the collision scene
+    planned in), ``neighbour_max_push_mm`` (the largest displacement of any other object during the
+    attempt), ``neighbours_off_table``, ``touched_neighbour`` (the gripper touched another object
+    before closing), ``collision_with`` (``target`` or ``neighbour`` for a ``collision``: what the
+    gripper hit first)."""
+
+    scene: str = _f(default="single")
+    task: str = _f(default="pick")
+    n_objects: int | None = _f(default=None)
+    target_visib_fract: float | None = _f(default=None)
+    n_touching: int | None = _f(default=None)
+    scene_seed: int | None = _f(default=None)
+    redraws: int | None = _f(default=None)
+    fell_off: int | None = _f(default=None)
+    n_obstacle_points: int | None = _f(default=None)
+    neighbour_max_push_mm: float | None = _f("mm", default=None)
+    neighbours_off_table: int | None = _f(default=None)
+    touched_neighbour: bool | None = _f(default=None)
+    collision_with: str | None = _f(default=None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ClearingFields:
+    """A table-clearing attempt (``task == "clear"``; None otherwise): ``attempt`` (its index in
+    the sequence), ``objects_left`` (after this attempt's lifted and fallen objects are removed) and
+    their ids ``left_obj_ids``, ``failures`` (failed attempts in a row), ``max_attempts``,
+    ``sequence_end`` (why the sequence ended after this attempt: ``cleared``, ``two_failures``,
+    ``max_attempts``, ``no_target``; None: it goes on), ``pile_state`` (the ``envs.pile.PileState``
+    JSON the next attempt starts from)."""
+
+    attempt: int | None = _f(default=None)
+    objects_left: int | None = _f(default=None)
+    left_obj_ids: list[int] | None = _f(default=None)
+    failures: int | None = _f(default=None)
+    max_attempts: int | None = _f(default=None)
+    sequence_end: str | None = _f(default=None)
+    pile_state: str | None = _f(default=None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LoopFields:
+    """How the attempt used its estimator (``benchmark.grid.EpisodeSpec``, ``envs.closed_loop``):
+    ``loop`` (``open`` or ``closed``), ``camera`` (``scene`` or ``wrist``) and ``wrist_image`` (its
+    size; None without it), ``replan_hz`` (closed loops; else None), ``filter``, ``motion`` (the
+    target's), its ``motion_speed``, ``motion_direction_deg`` (the seeded direction over the table,
+    from world x about z), ``push_time`` (a push's moment after the first image), ``latency_ms``
+    (where it matters, else None), ``n_estimates`` (frames estimated, the first included),
+    ``n_replans``, ``grasp_switches`` (re-plans that chose another grasp), ``time_to_grasp`` (sim
+    time from the first image to the fingers closed; None when not reached), and the errors of the
+    last pose a grasp was planned from against the true pose then (``last_add_s``,
+    ``last_trans_err_mm``, ``last_rot_err_deg``; an open loop's are the first estimate's)."""
+
+    loop: str = _f(default="open")
+    camera: str = _f(default="scene")
+    wrist_image: str | None = _f(default=None)
+    replan_hz: float | None = _f("Hz", default=None)
+    filter: str = _f(default="none")
+    motion: str = _f(default="none")
+    motion_speed: float = _f("m/s", default=0.0)
+    motion_direction_deg: float | None = _f("deg", default=None)
+    push_time: float | None = _f("s", default=None)
+    latency_ms: float | None = _f("ms", default=None)
+    n_estimates: int = _f(default=1)
+    n_replans: int = _f(default=0)
+    grasp_switches: int = _f(default=0)
+    time_to_grasp: float | None = _f("s", default=None)
+    last_add_s: float | None = _f("m", default=None)
+    last_trans_err_mm: float | None = _f("mm", default=None)
+    last_rot_err_deg: float | None = _f("deg", default=None)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Timings:
+    """Wall times (:data:`benchmark.grid.TIMING_FIELDS`, not functions of the episode):
+    ``estimate_time`` (the estimator's calls), ``plan_time`` (collision scene and planning),
+    ``render_time`` (a closed loop's frames), ``wall_time`` (the attempt)."""
+
+    estimate_time: float = _f("s")
+    plan_time: float = _f("s", default=0.0)
+    render_time: float = _f("s", default=0.0)
+    wall_time: float = _f("s")
+
+
+GROUPS = {"identity": Identity, "pose": PoseFields, "result": ResultFields, "scene": SceneFields,
+          "clearing": ClearingFields, "loop": LoopFields, "timing": Timings}
+# flat field name -> its group's attribute on EpisodeRecord
+FIELD_GROUP: dict[str, str] = {f.name: group for group, cls in GROUPS.items() for f in fields(cls)}
+UNITS: dict[str, str] = {f.name: f.metadata["unit"] for cls in GROUPS.values() for f in fields(cls)}
+
+# Per schema v < SCHEMA, the fields a record of schema v may lack and their values: reading one
+# applies the defaults of v and of every later schema (a field added in schema v + 1 is declared
+# under v). Schema 1: the records without a "schema" field, written before it was declared; the
+# defaults are those its reader gave the fields that its older records lack (added as the
+# benchmark grew).
+OLD_SCHEMA_DEFAULTS: dict[int, dict] = {1: {
+    "refine": "", "source": "", "depth_noise": "off", "rgb_noise": "off", "robot": "2f85", "gripper": "", "detail": "",
+    "admits_grasp": None, "n_feasible_grasps": 0, "sim_time": 0.0, "estimate_time": 0.0, "score": None,
+    "reported_time": None, "noise_family": "", "noise_level": None, "trans_ray_mm": None, "trans_lateral_mm": None,
+    "rot_axis_obj": None, "pad_err_mm": None, "diameter": None, "plan_time": 0.0, "scene": "single", "task": "pick",
+    "n_objects": None, "target_visib_fract": None, "n_touching": None, "scene_seed": None, "redraws": None,
+    "fell_off": None, "n_obstacle_points": None, "neighbour_max_push_mm": None, "neighbours_off_table": None,
+    "touched_neighbour": None, "collision_with": None, "attempt": None, "objects_left": None, "left_obj_ids": None,
+    "failures": None, "max_attempts": None, "sequence_end": None, "pile_state": None, "loop": "open",
+    "camera": "scene", "wrist_image": None, "replan_hz": None, "filter": "none", "motion": "none", "motion_speed": 0.0,
+    "motion_direction_deg": None, "push_time": None, "latency_ms": None, "n_estimates": 1, "n_replans": 0,
+    "grasp_switches": 0, "time_to_grasp": None, "last_add_s": None, "last_trans_err_mm": None,
+    "last_rot_err_deg": None, "render_time": 0.0}}
+
+
+class RecordError(ValueError):
+    """A record line that is not one of this benchmark's records (an unknown field, a missing one)."""
+
+
+def read_record(d: dict[str, Any]) -> dict[str, Any]:
+    """A JSON line's record as the current schema's dict: its fields checked by name (an unknown
+    or a missing field is a :class:`RecordError`), an older schema's missing fields filled with
+    its declared defaults (:data:`OLD_SCHEMA_DEFAULTS`)."""
+    version = d.get("schema", 1)
+    if not (isinstance(version, int) and 1 <= version <= SCHEMA):
+        raise RecordError(f"record {d.get('key')!r}: schema {version!r}, this t6d-grasp reads 1..{SCHEMA}")
+    unknown = sorted(set(d) - set(FIELD_GROUP) - {"schema"})
+    defaults = {k: v for later in range(version, SCHEMA) for k, v in OLD_SCHEMA_DEFAULTS.get(later, {}).items()}
+    missing = sorted(set(FIELD_GROUP) - set(d) - set(defaults))
+    if unknown or missing:
+        raise RecordError(f"record {d.get('key')!r} (schema {version}): unknown fields {unknown}, missing {missing}")
+    return {**{name: d[name] if name in d else defaults[name] for name in FIELD_GROUP}, "schema": SCHEMA}
+
 
 @dataclass(frozen=True)
 class EpisodeRecord:
-    """One grasp attempt of the benchmark.
+    """One grasp attempt of the benchmark: its groups of fields (see the module docstring). A
+    flat field reads through (``record.add_s``); :meth:`to_dict` is the JSON line."""
 
-    Identity: ``key`` (``EpisodeSpec.key``), ``estimator`` (its label), ``kind``, ``refine``,
-    ``source`` (a plug-in's import path, a replayed CSV, a server's address; else ""),
-    ``depth_noise``, ``rgb_noise`` (the sensor noise settings, ``"off"`` for exact images), ``trans_sigma_mm`` / ``rot_sigma_deg`` (None when not finite),
-    ``noise_family`` / ``noise_level`` (``EstimatorSpec.noise``: a structured family and its level
-    [mm or deg], ``iso_t`` / ``iso_r`` / ``iso`` for the isotropic Gaussian, "" / 0 for the oracle),
-    ``robot``, ``gripper``, ``obj_id``, ``object``, ``seed``, ``symmetric``, ``diameter`` [m] (the
-    object model's, for ADD(-S) 0.1d).
-    Pose: ``score`` of the detection used, ``add``, ``adds``, ``add_s`` (ADD-S for a symmetric
-    object, else ADD) [m], ``rot_err_deg`` [deg], ``trans_err_mm`` [mm]; its split
-    (``t6d.metrics.PoseErrors``): ``trans_ray_mm`` (signed, along the camera ray through the true
-    origin, > 0 = too far) and ``trans_lateral_mm`` (across it) [mm], ``rot_axis_obj`` (the
-    rotation error's unit axis in the object frame, None when there is none), ``pad_err_mm`` (the
-    pose error at the pads of the grasp planned from the true pose, ``envs.world.ReferenceGrasp``;
-    None when that object has no feasible grasp) [mm].
-    Task: ``outcome`` (an ``envs.outcome.Outcome`` value), ``success``, ``detail``,
-    ``admits_grasp`` (the target's resting pose admits a grasp), ``n_feasible_grasps``,
-    ``sim_time`` [s] simulated.
-    Scene: ``scene`` (``single`` or ``clutter``), ``task`` (``pick`` or ``clear``); in clutter
-    (None in single) ``n_objects`` (in the pile), ``target_visib_fract`` (BOP's), ``n_touching``
-    (objects in contact with the target at rest), ``scene_seed`` (the pile's seed), ``redraws``
-    (piles drawn before one had a target, ``envs.pile``), ``fell_off`` (objects dropped from the
-    pile because they fell off the table while it settled), ``n_obstacle_points`` (the collision
-    scene planned in), ``neighbour_max_push_mm`` (the largest displacement of any other object
-    during the attempt [mm]), ``neighbours_off_table``, ``touched_neighbour`` (the gripper touched
-    another object before closing), ``collision_with`` (``target`` or ``neighbour`` when the
-    outcome is ``collision``: whether the gripper hit a neighbour first).
-    Clearing (``task == "clear"``): ``attempt`` (index in the sequence), ``objects_left`` (after
-    this attempt's lifted and fallen objects are removed) and their ids ``left_obj_ids``,
-    ``failures`` (failed attempts in a row),
-    ``max_attempts``, ``sequence_end`` (why the sequence ended after this attempt: ``cleared``,
-    ``two_failures``, ``max_attempts``, ``no_target`` (objects left, none qualifies), or None: it
-    goes on), ``pile_state`` (the ``envs.pile.PileState`` JSON the next attempt starts from).
-    Loop (``benchmark.grid.EpisodeSpec``, ``envs.closed_loop``): ``loop`` (``open`` or ``closed``),
-    ``camera`` (``scene`` or ``wrist``) and ``wrist_image`` (its size, ``320x240`` or ``640x480``; None
-    without it), ``replan_hz`` [Hz] (closed loops; else None), ``filter``,
-    ``motion`` (the target's, ``none`` / ``slide:V`` / ``push:V``), its ``motion_speed`` [m/s],
-    ``motion_direction_deg`` (the seeded direction over the table, from world x about z [deg]) and
-    ``push_time`` (a push's moment after the first image [s]),
-    ``latency_ms`` (the estimator's latency in sim time [ms], where it matters, else None),
-    ``n_estimates`` (frames estimated, the first image's included), ``n_replans`` (grasps planned
-    again because the target moved), ``grasp_switches`` (re-plans that chose another grasp),
-    ``time_to_grasp`` (sim time from the first image to the fingers closed [s]; None when the
-    attempt did not get there), the errors of the last pose a grasp was planned from against the
-    true pose then: ``last_add_s`` [m], ``last_trans_err_mm``, ``last_rot_err_deg`` (an open
-    loop's are the first estimate's; the pose fields above are always the first estimate's).
-    Timings: ``estimate_time`` (the estimator's calls), ``plan_time`` (collision scene and
-    planning), ``render_time`` (a closed loop's frames) and ``wall_time`` (the attempt) [s];
-    ``reported_time``: the time the estimator reports itself [s] (a replayed CSV's time column;
-    a function of the episode, so not a timing field), None when it reports none.
-    """
+    identity: Identity
+    pose: PoseFields
+    result: ResultFields
+    scene: SceneFields
+    clearing: ClearingFields
+    loop: LoopFields
+    timing: Timings
 
-    key: str
-    estimator: str
-    kind: str
-    refine: str
-    source: str
-    depth_noise: str
-    rgb_noise: str
-    trans_sigma_mm: float | None
-    rot_sigma_deg: float | None
-    robot: str
-    gripper: str
-    obj_id: int
-    object: str
-    seed: int
-    symmetric: bool
-    score: float | None
-    add: float | None
-    adds: float | None
-    add_s: float | None
-    rot_err_deg: float | None
-    trans_err_mm: float | None
-    outcome: str
-    success: bool
-    detail: str
-    admits_grasp: bool | None
-    n_feasible_grasps: int
-    sim_time: float
-    estimate_time: float
-    wall_time: float
-    reported_time: float | None = None
-    noise_family: str = ""
-    noise_level: float | None = None
-    trans_ray_mm: float | None = None
-    trans_lateral_mm: float | None = None
-    rot_axis_obj: list[float] | None = None
-    pad_err_mm: float | None = None
-    diameter: float | None = None
-    plan_time: float = 0.0
-    scene: str = "single"
-    task: str = "pick"
-    n_objects: int | None = None
-    target_visib_fract: float | None = None
-    n_touching: int | None = None
-    scene_seed: int | None = None
-    redraws: int | None = None
-    fell_off: int | None = None
-    n_obstacle_points: int | None = None
-    neighbour_max_push_mm: float | None = None
-    neighbours_off_table: int | None = None
-    touched_neighbour: bool | None = None
-    collision_with: str | None = None
-    attempt: int | None = None
-    objects_left: int | None = None
-    left_obj_ids: list[int] | None = None
-    failures: int | None = None
-    max_attempts: int | None = None
-    sequence_end: str | None = None
-    pile_state: str | None = None
-    loop: str = "open"
-    camera: str = "scene"
-    wrist_image: str | None = None
-    replan_hz: float | None = None
-    filter: str = "none"
-    motion: str = "none"
-    motion_speed: float = 0.0
-    motion_direction_deg: float | None = None
-    push_time: float | None = None
-    latency_ms: float | None = None
-    n_estimates: int = 1
-    n_replans: int = 0
-    grasp_switches: int = 0
-    time_to_grasp: float | None = None
-    last_add_s: float | None = None
-    last_trans_err_mm: float | None = None
-    last_rot_err_deg: float | None = None
-    render_time: float = 0.0
+    def __getattr__(self, name: str):
+        group = FIELD_GROUP.get(name)
+        if group is None:
+            raise AttributeError(f"an episode record has no field {name!r}")
+        return getattr(object.__getattribute__(self, group), name)
+
+    @classmethod
+    def of(cls, **flat) -> EpisodeRecord:
+        """From flat fields, every one given (a missing or unknown one is a ``RecordError``)."""
+        unknown = sorted(set(flat) - set(FIELD_GROUP))
+        if unknown:
+            raise RecordError(f"unknown record fields {unknown}")
+        try:
+            return cls(**{g: c(**{k: v for k, v in flat.items() if FIELD_GROUP[k] == g}) for g, c in GROUPS.items()})
+        except TypeError as e:  # a group's missing field
+            raise RecordError(f"an episode record needs every field: {e}") from None
+
+    def with_fields(self, **flat) -> EpisodeRecord:
+        """This record with some flat fields replaced (a clearing attempt's sequence fields)."""
+        unknown = sorted(set(flat) - set(FIELD_GROUP))
+        if unknown:
+            raise RecordError(f"unknown record fields {unknown}")
+        changes = {g: replace(getattr(self, g), **{k: v for k, v in flat.items() if FIELD_GROUP[k] == g})
+                   for g in {FIELD_GROUP[k] for k in flat}}
+        return replace(self, **changes)
 
     @classmethod
     def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
@@ -184,7 +312,7 @@ class EpisodeRecord:
         trans = errors.get("translation_error")
         admits = info.get("placement_admits_grasp")
         axis = errors.get("rotation_axis_obj")
-        return cls(**cls._identity(spec, label, robot, gripper, obj),
+        return cls.of(**cls._identity(spec, label, robot, gripper, obj),
                    score=info.get("score"), add=add, adds=adds, add_s=adds if obj.symmetric else add,
                    rot_err_deg=errors.get("rotation_error_deg"), trans_err_mm=_mm(trans),
                    trans_ray_mm=_mm(errors.get("translation_along_ray")),
@@ -232,7 +360,7 @@ class EpisodeRecord:
                estimate_time: float, wall_time: float, scene_info: dict[str, Any] | None = None) -> EpisodeRecord:
         """The record of an attempt whose estimator raised ``error``: outcome ``estimator_error``,
         nothing executed, no pose. ``scene_info``: the reset's info (a pile's fields)."""
-        return cls(**cls._identity(spec, label, robot, gripper, obj),
+        return cls.of(**cls._identity(spec, label, robot, gripper, obj),
                    score=None, add=None, adds=None, add_s=None, rot_err_deg=None, trans_err_mm=None,
                    outcome=str(Outcome.ESTIMATOR_ERROR), success=False, detail=f"{type(error).__name__}: {error}",
                    admits_grasp=None, n_feasible_grasps=0, sim_time=0.0,
@@ -240,18 +368,19 @@ class EpisodeRecord:
                    **(cls._clutter(scene_info or {}) if spec.scene == "clutter" else {}))
 
     def to_dict(self) -> dict[str, Any]:
-        """The JSON line (plain types only)."""
-        return asdict(self)
+        """The JSON line (plain types only): the groups' fields, flat, then the schema."""
+        out: dict[str, Any] = {}
+        for group in GROUPS:
+            out.update(asdict(object.__getattribute__(self, group)))
+        out["schema"] = SCHEMA
+        return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> EpisodeRecord:
-        """From a JSON line; fields added after it was written get their defaults (empty
-        strings, None, 0)."""
-        defaults = {"refine": "", "source": "", "depth_noise": "off", "rgb_noise": "off", "robot": "2f85", "gripper": "", "detail": "",
-                    "admits_grasp": None, "n_feasible_grasps": 0, "sim_time": 0.0, "estimate_time": 0.0,
-                    "score": None}
-        names = {f.name for f in fields(cls)}
-        return cls(**{**defaults, **{k: v for k, v in d.items() if k in names}})
+        """From a JSON line of any schema this version reads (:func:`read_record`)."""
+        flat = read_record(d)
+        flat.pop("schema")
+        return cls.of(**flat)
 
 
 def _mm(value_m: float | None) -> float | None:

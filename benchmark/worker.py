@@ -154,8 +154,6 @@ def run_episode(spec: EpisodeSpec) -> dict:
     raises, the record's outcome is ``estimator_error``. A clutter episode draws its pile from
     ``spec.pool``; an attempt of a clearing run starts from ``spec.pile_state`` and its record
     says how the sequence goes on (``benchmark.clear.end_of_sequence``)."""
-    from dataclasses import replace
-
     from benchmark.record import EpisodeRecord
 
     if not _WORKER:
@@ -184,7 +182,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
     if spec.task == "clear":
         from benchmark.clear import end_of_sequence
 
-        record = replace(record, **end_of_sequence(record.to_dict(), spec, task.world))
+        record = record.with_fields(**end_of_sequence(record.to_dict(), spec, task.world))
     return record.to_dict()
 
 

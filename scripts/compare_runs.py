@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from benchmark.grid import TIMING_FIELDS
+from benchmark.record import read_record
 
 RECORDS = "records.jsonl"
 SUMMARY = "summary.json"
@@ -30,11 +31,13 @@ SKIPPED = {"report.md", SUMMARY}
 
 
 def _records(path: Path) -> dict[str, dict]:
+    """The records by key, each read as the current schema (``benchmark.record.read_record``: an
+    older folder's records get their schema's declared defaults), timings left out."""
     out = {}
     with open(path, encoding="utf-8") as f:
         for line in f:
             if line.strip():
-                r = json.loads(line)
+                r = read_record(json.loads(line))
                 out[r["key"]] = {k: v for k, v in r.items() if k not in TIMING_FIELDS}
     return out
 

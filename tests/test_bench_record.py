@@ -59,3 +59,46 @@ def test_an_episode_whose_estimator_raises_is_recorded_as_estimator_error(monkey
     record = benchmark.run_episode(spec)
     assert record["outcome"] == "estimator_error" and "the estimator is gone" in record["detail"]
     assert record["success"] is False and record["add"] is None
+
+
+def test_a_record_is_a_tree_of_small_groups_flattened_with_its_schema():
+    from dataclasses import fields
+
+    from benchmark.record import FIELD_GROUP, GROUPS, SCHEMA, UNITS, EpisodeRecord
+
+    assert all(len(fields(cls)) <= 25 for cls in GROUPS.values())
+    assert len(FIELD_GROUP) == sum(len(fields(cls)) for cls in GROUPS.values())  # each field in one group
+    assert UNITS["trans_err_mm"] == "mm" and UNITS["add"] == "m" and UNITS["sim_time"] == "s"
+
+    class Obj:
+        name, symmetric, diameter = "can", True, 0.1
+
+    spec = EpisodeSpec(EstimatorSpec("oracle"), 4, 0)
+    r = EpisodeRecord.from_info(spec, {"outcome": "success", "errors": {"add": 0.0, "adds": 0.0}}, 1.0, label="oracle",
+                                robot="2f85", gripper="g", obj=Obj(), estimate_time=0.0, wall_time=0.5)
+    line = r.to_dict()
+    assert line["schema"] == SCHEMA and set(line) == set(FIELD_GROUP) | {"schema"}
+    assert r.add_s == 0.0 and r.result.outcome == "success" and r.scene.n_objects is None
+    cleared = r.with_fields(objects_left=2, sequence_end="cleared")
+    assert cleared.objects_left == 2 and cleared.clearing.sequence_end == "cleared" and r.objects_left is None
+
+
+def test_reading_checks_every_field_and_an_old_schema_gets_its_declared_defaults():
+    import pytest
+
+    from benchmark.record import OLD_SCHEMA_DEFAULTS, SCHEMA, RecordError, read_record
+
+    old = {"key": "oracle/4/0", "estimator": "oracle", "kind": "oracle", "trans_sigma_mm": None, "rot_sigma_deg": None,
+           "obj_id": 4, "object": "can", "seed": 0, "symmetric": False, "add": 0.0, "adds": 0.0, "add_s": 0.0,
+           "rot_err_deg": 0.0, "trans_err_mm": 0.0, "outcome": "success", "success": True, "wall_time": 1.0}
+    r = read_record(old)  # written before the schema was declared: schema 1
+    assert r["schema"] == SCHEMA and r["loop"] == "open" and r["scene"] == "single" and r["robot"] == "2f85"
+    assert all(r[k] == v for k, v in OLD_SCHEMA_DEFAULTS[1].items())
+    with pytest.raises(RecordError, match="unknown fields \\['trans_err_m'\\]"):
+        read_record({**old, "trans_err_m": 0.0})  # a misspelt field is an error, not None
+    with pytest.raises(RecordError, match="missing \\['key'\\]"):
+        read_record({k: v for k, v in old.items() if k != "key"})
+    with pytest.raises(RecordError, match="missing"):
+        read_record({**old, "schema": SCHEMA})  # the current schema declares no defaults: every field
+    with pytest.raises(RecordError, match="schema 99"):
+        read_record({**old, "schema": 99})
