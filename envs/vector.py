@@ -10,7 +10,7 @@ server process (started before any rendering of this process's own) and ``spawn`
 interpreter; both work whatever the parent has rendered. The explicit
 ``make_vec(..., vectorization_mode="async")`` still forks unless given
 ``vector_kwargs={"context": "forkserver"}``; its forked workers then refuse to render, with an
-error that says so (``envs.world.check_not_forked_after_rendering``), instead of hanging.
+error that says so (``envs.renderers.check_not_forked_after_rendering``), instead of hanging.
 """
 
 from __future__ import annotations

@@ -28,7 +28,8 @@ from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for,
 from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
 from envs.pile import ClutterConfig, PileState, flat, touching
 from envs.placement import PlacementConfig, admissible_stable_poses, grasps_within_moment, sample_placement
-from envs.robot_scene import VIEWER_CAMERA, build_grasp_scene
+from envs.renderers import RendererPool
+from envs.robot_scene import build_grasp_scene
 from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, WRIST_DEPTH_NOISE, wrist_intrinsics, wrist_mount
 from sim.bop import bbox_xywh_to_xyxy
 from sim.camera import ViewpointConfig, sample_viewpoint
@@ -163,14 +164,7 @@ class GraspWorld:
         self.gripper = resolve_gripper(self.config.gripper, self.config.menagerie_path)
         self._prep: OrderedDict[int, ObjectPrep] = OrderedDict()  # LRU, config.prep_cache_size entries
         self.scene: Scene | None = None
-        self.renderer: SceneRenderer | None = None
-        # the mujoco.Renderer (OpenGL context) reused across scenes (a new MjrContext per model,
-        # sim.render.rebind_renderer); False when this mujoco's Renderer cannot be rebound
-        # (sim.render.can_rebind): only a speed-up is lost, the images are the same
-        self._gl_renderer = None
-        self._gl_wrist: dict[str, Any] = {}  # a mujoco.Renderer per wrist image size, kept across scenes
-        self._wrist_renderers: dict[str, SceneRenderer] = {}  # this scene's, by wrist image size
-        self._viewer = None
+        self.renderers = RendererPool()  # the OpenGL contexts, kept across scenes
         self.handles: GripperHandles | None = None
         self.target_k = 0
         self._pile_scene = False  # the current scene is a pile (build_pile): views aim at its centre
@@ -262,27 +256,13 @@ class GraspWorld:
             self.handles.teleport(scene.model, scene.data, park)
         return scene
 
+    @property
+    def renderer(self) -> SceneRenderer | None:
+        """The scene camera's renderer of the current scene (``envs.renderers.RendererPool``)."""
+        return self.renderers.scene
+
     def _make_renderer(self) -> None:
-        """The scene camera's renderer for the current scene (one OpenGL context kept across
-        scenes)."""
-        cfg, scene = self.config, self.scene
-        if self.renderer is not None:
-            self.renderer.close()
-        check_not_forked_after_rendering()
-        if self._gl_renderer is None:
-            import mujoco
-
-            from sim.render import can_rebind
-
-            renderer = mujoco.Renderer(scene.model, height=scene.intrinsics.height, width=scene.intrinsics.width)
-            if can_rebind(renderer):
-                self._gl_renderer = renderer
-            else:  # only a speed-up is lost: the images are the same either way
-                renderer.close()
-                self._gl_renderer = False
-                log.warning("mujoco %s: its Renderer cannot be rebound to another model; a new OpenGL context per "
-                            "scene", mujoco.__version__)
-        self.renderer = SceneRenderer(scene, shadows=cfg.shadows, renderer=self._gl_renderer or None)
+        self.renderers.for_scene(self.scene, self.config.shadows)
 
     def _finish_build(self, rng: np.random.Generator) -> None:
         """The target's resting pose, the renderer and the sensors' generators, after the scene
@@ -493,24 +473,8 @@ class GraspWorld:
         intr = wrist_intrinsics(size)
         T_world_cam = self.handles.T_world_grasp(self.scene.data) @ wrist_mount(self.config.robot)
         with self.scene.viewed_from(T_world_cam, intr):
-            r = self._wrist_renderers.get(size)
-            if r is None or r.scene is not self.scene:
-                if r is not None:
-                    r.close()
-                self._wrist_renderers[size] = self._sized_renderer(size, intr)
-            return self.render(full_masks=full_masks, images=images, renderer=self._wrist_renderers[size],
+            return self.render(full_masks=full_masks, images=images, renderer=self.renderers.wrist(self.scene, size, intr, self.config.shadows),
                                depth_noise=WRIST_DEPTH_NOISE if self.config.depth_noise is not None else None)
-
-    def _sized_renderer(self, key: str, intr) -> SceneRenderer:
-        """A renderer of the current scene for images of ``intr``'s size (its OpenGL context kept
-        across scenes under ``key``)."""
-        import mujoco
-
-        if self._gl_renderer is False:  # this mujoco cannot rebind
-            return SceneRenderer(self.scene, shadows=self.config.shadows)
-        if key not in self._gl_wrist:
-            self._gl_wrist[key] = mujoco.Renderer(self.scene.model, height=intr.height, width=intr.width)
-        return SceneRenderer(self.scene, shadows=self.config.shadows, renderer=self._gl_wrist[key])
 
     def render(self, full_masks: bool = True, images: bool = True, depth_noise=_UNSET, renderer=None):
         """The scene camera's :class:`sim.render.Frame`, its RGB and depth with the configured
@@ -550,27 +514,14 @@ class GraspWorld:
         return out
 
     def close_scene(self) -> None:
-        if self.renderer is not None:
-            self.renderer.close()
-            self.renderer = None
-        if self._viewer is not None:
-            self._viewer.close()
-            self._viewer = None
-        for r in self._wrist_renderers.values():
-            r.close()
-        self._wrist_renderers = {}
+        self.renderers.close_scene()
         self.scene = None
         self._reference_grasp = _UNSET
 
     def close(self) -> None:
-        """:meth:`close_scene`, and free the OpenGL context kept across scenes."""
+        """:meth:`close_scene`, and free the OpenGL contexts kept across scenes."""
         self.close_scene()
-        if self._gl_renderer:
-            self._gl_renderer.close()
-        self._gl_renderer = None
-        for gl in self._gl_wrist.values():
-            gl.close()
-        self._gl_wrist = {}
+        self.renderers.close()
 
     # -- images -------------------------------------------------------------------------
     def ground_truth(self, frame) -> list[Detection]:
@@ -585,13 +536,7 @@ class GraspWorld:
 
     def render_viewer(self, width: int = 640, height: int = 480) -> np.ndarray:
         """(H, W, 3) uint8 image of the free ``viewer`` camera (not the estimator's camera)."""
-        import mujoco
-
-        if self._viewer is None:
-            check_not_forked_after_rendering()
-            self._viewer = mujoco.Renderer(self.scene.model, height=height, width=width)
-        self._viewer.update_scene(self.scene.data, camera=VIEWER_CAMERA)
-        return self._viewer.render().copy()
+        return self.renderers.viewer(self.scene, width, height)
 
     # -- one attempt --------------------------------------------------------------------
     def plan(self, T_world_obj_est: Pose, k: int | None = None, obstacles: np.ndarray | None = None):
@@ -782,26 +727,6 @@ class GraspWorld:
                 held = [scene.objects[j].name for j in trace.held_instead]
                 info["detail"] = f"lifted or held {', '.join(held) or 'another object'} instead of {obj.name}"
         return non_finite_to_none(info)
-
-
-# The process that first made an OpenGL context through a GraspWorld. A forked child inherits
-# this value (and the EGL state, in which its first context hangs for ever); a spawned or
-# forkserver child starts with None.
-_RENDERING_PID: int | None = None
-
-
-def check_not_forked_after_rendering() -> None:
-    """Raise instead of hanging when this process was forked from one that had rendered with
-    EGL (``gymnasium.make_vec(..., vectorization_mode="async")`` forks on Linux); else note
-    that this process renders."""
-    global _RENDERING_PID
-    pid = os.getpid()
-    if _RENDERING_PID not in (None, pid) and os.environ.get("MUJOCO_GL", "egl") == "egl":
-        raise EnvConfigError(
-            f"this process ({pid}) was forked from process {_RENDERING_PID} after it had rendered with EGL, "
-            "where a new OpenGL context hangs: use gymnasium.make_vec(id, num_envs) (forkserver workers, "
-            "envs.vector) or vector_kwargs={'context': 'forkserver'}")
-    _RENDERING_PID = pid
 
 
 def choose_target(np_random: np.random.Generator, target_obj_ids: list[int],
