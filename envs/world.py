@@ -11,23 +11,23 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 import numpy as np
 
-from envs.errors import EnvConfigError, GraspSetError
+from envs.errors import EnvConfigError
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES, GripperHandles, resolve_gripper
 from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecConfig, GraspExecutor, GraspTrace
+from envs.object_prep import ObjectPrep, ObjectPrepCache, prepare
 from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, TargetMotion, add_belt, draw_motion, motion_rng
 from envs.outcome import Outcome
-from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, rank_grasps, report_ungraspable
+from envs.grasp_sets import GraspSetConfig, RankConfig, rank_grasps
 from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
 from envs.pile import ClutterConfig, PileState, flat, touching
-from envs.placement import PlacementConfig, admissible_stable_poses, grasps_within_moment, sample_placement
+from envs.placement import PlacementConfig, grasps_within_moment, sample_placement
 from envs.renderers import RendererPool
 from envs.robot_scene import build_grasp_scene
 from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, WRIST_DEPTH_NOISE, wrist_intrinsics, wrist_mount
@@ -40,7 +40,6 @@ from sim.pose import Pose
 from sim.render import SceneRenderer
 from sim.jsonsafe import non_finite_to_none
 from sim.scene import Scene, SceneConfig, drop_poses, over_table
-from sim.stable_poses import StablePose, center_of_mass, stable_poses
 from t6d.detection import Detection, target_estimate
 
 log = logging.getLogger(__name__)
@@ -115,16 +114,6 @@ class WorldConfig:
             raise EnvConfigError(f"n_distractors must satisfy 0 <= min <= max, found {self.n_distractors}")
 
 
-@dataclass
-class ObjectPrep:
-    """Per-object data computed once: grasp set, centre of mass, stable poses (admissible first)."""
-
-    grasps: GraspSet | None
-    com: np.ndarray
-    poses: list[StablePose]
-    admits_grasp: bool
-
-
 @dataclass(frozen=True)
 class ReferenceGrasp:
     """A grasp in the target's object frame: ``T_obj_grasp`` (the pinch frame of
@@ -162,7 +151,7 @@ class GraspWorld:
         self.library = library
         self.config = config or WorldConfig()
         self.gripper = resolve_gripper(self.config.gripper, self.config.menagerie_path)
-        self._prep: OrderedDict[int, ObjectPrep] = OrderedDict()  # LRU, config.prep_cache_size entries
+        self._prep = ObjectPrepCache()  # LRU, config.prep_cache_size entries
         self.scene: Scene | None = None
         self.renderers = RendererPool()  # the OpenGL contexts, kept across scenes
         self.handles: GripperHandles | None = None
@@ -177,27 +166,11 @@ class GraspWorld:
 
     # -- objects ------------------------------------------------------------------------
     def prep(self, obj_id: int) -> ObjectPrep:
-        """The object's grasp set, centre of mass and stable poses, computed on first use and
-        kept in an LRU of ``config.prep_cache_size`` objects."""
-        if obj_id in self._prep:
-            self._prep.move_to_end(obj_id)
-        else:
-            obj = self.library.by_id(obj_id)
-            com = center_of_mass(obj, self.config.scene.collision)
-            try:
-                gs = grasp_set_for(obj, self.config.grasp_set)
-            except GraspSetError as e:
-                report_ungraspable(e, obj.name)
-                gs = None
-            pc = self.config.placement_config
-            every = stable_poses(obj, 0.0)  # computed once: the filters below only threshold it
-            frequent = [sp for sp in every if sp.probability >= pc.min_probability]
-            adm = admissible_stable_poses(obj, gs, com, pc, self.config.rank, frequent) if gs is not None else []
-            poses = adm or frequent or every
-            self._prep[obj_id] = ObjectPrep(gs, com, poses, bool(adm))
-            while len(self._prep) > self.config.prep_cache_size:
-                self._prep.popitem(last=False)
-        return self._prep[obj_id]
+        """The object's grasp set, centre of mass and stable poses (``envs.object_prep``),
+        computed on first use and kept in an LRU of ``config.prep_cache_size`` objects."""
+        cfg = self.config
+        return self._prep.get(obj_id, lambda: prepare(self.library.by_id(obj_id), cfg.grasp_set, cfg.placement_config,
+                                                      cfg.rank, cfg.scene.collision), cfg.prep_cache_size)
 
     # -- scene --------------------------------------------------------------------------
     def build(self, rng: np.random.Generator, target_obj_id: int, distractor_pool=None) -> Scene:
