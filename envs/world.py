@@ -517,9 +517,10 @@ class GraspWorld:
         first: ``envs.grasp_sets.rank_grasps`` (in clutter with ``config.clutter.rank``: any
         approach from above the table plane), then, given ``obstacles`` ((N, 3) world points [m],
         ``envs.obstacles``), only the grasps whose gripper clears them at the grasp and along the
-        approach; the Panda: the first ``reachable_kept`` reachable ones -- grasp and the start of
-        the approach -- among the ``max_reach_checks`` best. Returns (indices into the grasp set,
-        R_world_grasp, t_world_grasp [m], score)."""
+        approach; then those the robot reaches (``GripperHandles.reachable_grasps``: every one for
+        the floating hand, the Panda's first ``reachable_kept`` of the ``max_reach_checks`` best,
+        grasp and approach start). Returns (indices into the grasp set, R_world_grasp,
+        t_world_grasp [m], score)."""
         k = self.target_k if k is None else k
         prep = self.prep(self.scene.objects[k].obj_id)
         if prep.grasps is None:
@@ -530,15 +531,9 @@ class GraspWorld:
             free = ~gripper_collides(obstacles, R, t, prep.grasps.width[idx], self.config.execution.approach_start,
                                      self.config.clutter.obstacles.margin)
             idx, R, t, score = idx[free], R[free], t[free], score[free]
-        if self.config.robot == "panda":
-            back = self.config.execution.approach_start
-            keep = []
-            for i in range(min(len(idx), self.config.max_reach_checks)):
-                if (self.handles.reachable(self.scene.data, Pose(R[i], t[i]))
-                        and self.handles.reachable(self.scene.data, Pose(R[i], t[i] - back * R[i][:, 2]))):
-                    keep.append(i)
-                    if len(keep) == self.config.reachable_kept:
-                        break
+        keep = self.handles.reachable_grasps(self.scene.data, R, t, self.config.execution.approach_start,
+                                             self.config.max_reach_checks, self.config.reachable_kept)
+        if len(keep) < len(idx):  # a robot arm that cannot reach them all (the hand's own rule)
             idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
         return idx, R, t, score
 

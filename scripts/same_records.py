@@ -12,8 +12,8 @@ Together they give every outcome label but ``unstable`` (which needs a diverging
 ``tests/test_envs_task.py`` makes one): ``success``, ``missed``, ``wrong_object``, ``slipped``,
 ``collision`` and ``no_detection`` in the real-mesh grids, ``invalid_estimate`` from the NaN noise
 level, ``estimator_error`` from ``raising_estimator:make``. The latency is fixed (``--latency-ms``),
-since a measured one differs from run to run. Grids that need the real meshes are skipped, with a
-line, when ``T6D_MODELS_DIR`` is unset; ``--only`` runs some of them.
+since a measured one differs from run to run. Grids that need the real meshes (and, for the Panda,
+MuJoCo Menagerie) are skipped, with a line, when ``T6D_MODELS_DIR`` is unset; ``--only`` runs some of them.
 """
 
 from __future__ import annotations
@@ -44,6 +44,7 @@ GRIDS: dict[str, tuple[str, list[str]]] = {
     "tolerance": (REAL, ["--study", "tolerance", "--objects", "4", "--seeds", "2"]),
     "export": (REAL, ["export", "--objects", "4,5", "--seeds", "2"]),
     "ray": (STANDINS, ["--backend", "ray", "--objects", "1,4,21", "--seeds", "2"]),
+    "panda": (REAL, ["--robot", "panda", "--objects", "4,5", "--estimator", "oracle", "--noise", "10,5", "--seeds", "2"]),
 }
 
 

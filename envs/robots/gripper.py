@@ -195,6 +195,14 @@ class GripperHandles:
             driver_range=(float(model.jnt_range[driver, 0]), float(model.jnt_range[driver, 1])),
         )
 
+    # -- planning -------------------------------------------------------------------------
+    def reachable_grasps(self, data, R: np.ndarray, t: np.ndarray, approach_start: float, max_checks: int,
+                         keep: int) -> list[int]:
+        """Indices of the ranked grasps (``R`` (N, 3, 3), ``t`` (N, 3) [m], world frame) the hand can
+        reach, grasp and the start of its approach ``approach_start`` [m] back: a free-floating hand
+        reaches every one (``max_checks`` and ``keep`` bound a robot arm's IK checks)."""
+        return list(range(len(R)))
+
     # -- state ----------------------------------------------------------------------------
     def T_world_base(self, data) -> Pose:
         return Pose(data.xmat[self.base_body].reshape(3, 3).copy(), data.xpos[self.base_body].copy())

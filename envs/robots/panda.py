@@ -168,6 +168,18 @@ class PandaHandles(GripperHandles):
         """Whether IK from ``q0`` (default: the home posture) reaches the pose within tolerance."""
         return self.plan_ik.solve(data, T_world_grasp, HOME if q0 is None else q0)[1]
 
+    def reachable_grasps(self, data, R: np.ndarray, t: np.ndarray, approach_start: float, max_checks: int,
+                         keep: int) -> list[int]:
+        """The first ``keep`` ranked grasps whose pose and approach start (``approach_start`` [m]
+        back along the approach) IK reaches from the home posture, among the ``max_checks`` best."""
+        out = []
+        for i in range(min(len(R), max_checks)):
+            if self.reachable(data, Pose(R[i], t[i])) and self.reachable(data, Pose(R[i], t[i] - approach_start * R[i][:, 2])):
+                out.append(i)
+                if len(out) == keep:
+                    break
+        return out
+
     def teleport(self, model, data, T_world_grasp: Pose | None) -> None:
         """Put the arm at rest in the IK solution for ``T_world_grasp`` from the home posture
         (None: the home posture itself), servos commanded there (between episodes only)."""
