@@ -44,7 +44,7 @@ GRIDS: dict[str, tuple[str, list[str]]] = {
     "tolerance": (REAL, ["--study", "tolerance", "--objects", "4", "--seeds", "2"]),
     "export": (REAL, ["export", "--objects", "4,5", "--seeds", "2"]),
     "ray": (STANDINS, ["--backend", "ray", "--objects", "1,4,21", "--seeds", "2"]),
-    "panda": (REAL, ["--robot", "panda", "--objects", "4,5", "--estimator", "oracle", "--noise", "10,5", "--seeds", "2"]),
+    "panda": (REAL, ["--robot", "panda", "--objects", "4,5", "--estimator", "oracle,noisy", "--noise", "10,5", "--seeds", "2"]),
 }
 
 
