@@ -52,13 +52,18 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
 def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None) -> tuple[str, ...]:
     """The objects of ``specs`` (single scenes' targets, piles' pools) that the 2F-85 cannot grasp,
     warned about here, once each; their grasp sets (and these verdicts) are then in the disk
-    cache for the workers."""
+    cache for the workers. A driver that does not have the models (a Ray cluster whose nodes
+    hold the data, ``docs/ray.md``) decides nothing: the workers do, and each says what it finds."""
     from envs.grasp_sets import ungraspable_objects
     from envs.world import WorldConfig
+    from sim.errors import SimError
     from sim.objects import ObjectLibrary
 
     ids = sorted({i for s in specs for i in (s.pool if s.scene == "clutter" else (s.obj_id,))})
     if not ids:
         return ()
-    library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.from_env()
+    try:
+        library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.from_env()
+    except SimError:
+        return ()
     return tuple(ungraspable_objects([library.by_id(i) for i in ids], WorldConfig().grasp_set))
