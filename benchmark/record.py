@@ -18,7 +18,7 @@ old folders still load, compare (``scripts/compare_runs.py``) and resume.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from benchmark.grid import EpisodeSpec
@@ -27,16 +27,11 @@ from envs.outcome import Outcome
 from sim.jsonsafe import finite_or_none
 from sim.units import m_to_mm
 
-dataclasses_MISSING = object()  # no default: the field must be given
-
-
 SCHEMA = 2  # 1: the records written before the schema was declared (no "schema" field)
 
 
-def _f(unit: str = "", default=dataclasses_MISSING):
-    """A field of a record group with its unit ("" for none)."""
-    if default is dataclasses_MISSING:
-        return field(metadata={"unit": unit})
+def _f(unit: str = "", default=MISSING):
+    """A field of a record group with its unit ("" for none); without a default it must be given."""
     return field(default=default, metadata={"unit": unit})
 
 
