@@ -186,147 +186,177 @@ def noise_levels(text: str) -> tuple:
     return tuple(levels)
 
 
+class _Refused(Exception):
+    """A bad combination of arguments: its one line, then exit status 2."""
+
+
 def run(args: argparse.Namespace) -> int:
-    from benchmark.grid import BUILTIN_KINDS, build_grid, estimator_specs
     from benchmark.report import terminal_table
-    from benchmark.run import run_benchmark
     from envs.errors import EnvsError
     from sim.errors import SimError
     from t6d.errors import T6DError
-    from t6d.estimators import check_known, parse_estimator_name
 
     if args.list_estimators:
         return _list_estimators()
     try:
-        args.gripper_source = gripper_source(args)
-    except ValueError as e:
+        parsed, names, displays = _checked_estimators(args)
+    except (_Refused, ValueError, T6DError) as e:
         print(f"t6d bench: {e}", file=sys.stderr)
-        return 2
-    problem = _scene_problem(args)
-    if problem:
-        print(f"t6d bench: {problem}", file=sys.stderr)
         return 2
     writable_folder(args.out)
-    estimator_names = args.estimator if args.estimator is not None else ("oracle" if args.study else "oracle,noisy")
-    names = [k.strip() for k in estimator_names.split(",") if k.strip()]
-    if not names:
-        print("t6d bench: --estimator is empty; choose from oracle, noisy, t6d, a plug-in, bop:CSV, remote:URL",
-              file=sys.stderr)
-        return 2
+    start = time.perf_counter()
     try:
-        parsed = [check_known(parse_estimator_name(n), builtin=BUILTIN_KINDS) for n in names]
-        bases = {p.base for p in parsed}
-        displays = _check_sources(parsed, args.estimator_arg)
-    except (T6DError, ValueError) as e:
+        summary = _run_grid(args, parsed, names, displays)
+    except (_Refused, KeyError, SimError, T6DError, EnvsError) as e:
         print(f"t6d bench: {e}", file=sys.stderr)
         return 2
-    if (args.loop == "closed" or args.motion != "none") and any(p.kind == "bop" for p in parsed):
-        print("t6d bench: a bop: replay holds one pose per exported (still) episode: --loop closed and --motion need a "
-              "live estimator (a plug-in, or remote: served by t6d serve)", file=sys.stderr)
-        return 2
-    if args.robot == "panda" and not _panda_found():
-        print("t6d bench: --robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
-              "export MENAGERIE_ROOT=/path/to/mujoco_menagerie, or use --robot floating", file=sys.stderr)
-        return 2
-    try:
-        from sim.objects import ObjectLibrary
-
-        library = ObjectLibrary.load(args.models_dir) if args.models_dir else ObjectLibrary.from_env()
-        obj_ids = library.select(args.objects)
-        checkpoint, score_threshold = "", 0.5 if args.score_threshold is None else args.score_threshold
-        if any(p.kind == "t6d" for p in parsed):
-            checkpoint = args.checkpoint
-            if not checkpoint:
-                from t6d.shipped import shipped_checkpoint_for, shipped_score_threshold
-
-                checkpoint = str(shipped_checkpoint_for({i: library.by_id(i).name for i in obj_ids}))
-                if args.score_threshold is None:
-                    score_threshold = shipped_score_threshold()
-                print(f"t6d: the shipped checkpoint {checkpoint}, score threshold {score_threshold:g}"
-                      + (" (its card's)" if args.score_threshold is None else ""))
-            if any(p.zoom for p in parsed):  # refused before any episode, as the estimator would
-                from t6d.checkpoint import read_config
-                from t6d.estimators.network import zoom_crops_for
-
-                zoom_crops_for(read_config(checkpoint))
-        # The oracle is the reference every other estimator is read against: always on the same seeds.
-        estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
-                                     score_threshold=score_threshold, names=tuple(names),
-                                     plugin_args=tuple(args.estimator_arg), displays=displays)
-        if args.seeds is None:
-            from benchmark.tolerance_study import study_seed_count
-
-            args.seeds = study_seed_count() if args.study else 2
-        if args.seed_offset + args.seeds > BENCH_SEED_LIMIT:
-            print(f"t6d bench: seeds {args.seed_offset} .. {args.seed_offset + args.seeds - 1} pass the benchmark's "
-                  f"limit {BENCH_SEED_LIMIT - 1} (larger seeds are training data's)", file=sys.stderr)
-            return 2
-        seeds = list(range(args.seed_offset, args.seed_offset + args.seeds))
-        _warn_rows_outside(parsed, obj_ids, seeds)
-        specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
-                           scene=args.scene, clutter_objects=args.clutter_objects, task=args.task)
-        from dataclasses import replace
-
-        if args.max_attempts or args.obstacles:
-            specs = [replace(s, **({"max_attempts": args.max_attempts} if args.max_attempts else {}),
-                             **({"obstacles": args.obstacles} if args.obstacles else {})) for s in specs]
-        loop = dict(loop=args.loop, camera=args.camera, filter=args.filter, motion=args.motion,
-                    **({"replan_hz": args.replan_hz} if args.replan_hz else {}),
-                    **({"wrist_image": args.wrist_image} if args.wrist_image else {}))
-        specs = [replace(s, **loop) for s in specs]
-        if args.camera == "wrist":
-            from envs.robots.wrist_camera import wrist_mount
-
-            wrist_mount(args.robot)
-        from envs.robots.gripper import resolve_gripper
-
-        if args.action == "export":
-            from benchmark.export import export_episodes
-
-            export_episodes(args.out, obj_ids, seeds, models_dir=args.models_dir, depth_noise=args.depth_noise,
-                            robot=args.robot, gripper=args.gripper_source, rgb_noise=args.rgb_noise)
-            print(f"exported {len(obj_ids) * len(seeds)} episodes to {args.out} (BOP split 'test': scene_id = obj_id, "
-                  f"im_id = seed)")
-            return 0
-
-        gripper = resolve_gripper(args.gripper_source)  # the fallback warning, once, before the run
-        if any(s.uses_latency for s in specs):
-            specs = _with_latency(specs, args)
-        run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
-                          ray_address=args.ray_address, progress=not args.no_progress, robot=args.robot,
-                          gripper=gripper.kind)
-        start = time.perf_counter()
-        if args.study:
-            from benchmark.tolerance_study import planned_episodes, run_tolerance_study
-
-            sizes = (f"{planned_episodes(1, len(seeds))} episodes ({len(seeds)} piles of a pool of {len(obj_ids)}; no "
-                     "families on a pile the oracle's grasp did not lift)" if args.scene == "clutter" else
-                     f"{planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} objects x {len(seeds)} "
-                     "seeds; no families for an object the oracle never lifts)")
-            print(f"tolerance study: at most {sizes}"
-                  + (f", and {sum(s.estimator.kind != 'oracle' for s in specs)} of --estimator {args.estimator}"
-                     if args.estimator else "")
-                  + f" ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers")
-            summary = run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise,
-                                          rgb_noise=args.rgb_noise, scene=args.scene,
-                                          clutter_objects=args.clutter_objects,
-                                          extra_specs=specs if args.estimator else [], **run_kwargs)
-        else:
-            if args.scene == "single":
-                grid = f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds"
-            else:
-                grid = (f"{len(specs)} {'piles to clear' if args.task == 'clear' else 'episodes'}: {len(estimators)} "
-                        f"estimators x {len(seeds)} piles of {min(args.clutter_objects[0], len(obj_ids))}-"
-                        f"{min(args.clutter_objects[1], len(obj_ids))} objects from a pool of {len(obj_ids)}")
-            print(f"{grid} ({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers, "
-                  f"{args.backend} backend")
-            summary = run_benchmark(specs, args.out, **run_kwargs)
-    except (KeyError, SimError, T6DError, EnvsError) as e:
-        print(f"t6d bench: {e}", file=sys.stderr)
-        return 2
+    if summary is None:  # export
+        return 0
     print(terminal_table(summary))
     print(f"{time.perf_counter() - start:.0f} s; report: {args.out}/report.md")
     return 0
+
+
+def _checked_estimators(args: argparse.Namespace):
+    """The estimators named (parsed), their names and plug-in labels, after every check that needs
+    no object library: the gripper's source, the scene options, the estimators themselves, what a
+    replay and the Panda need. ``_Refused`` or ``ValueError`` in one line otherwise."""
+    from benchmark.grid import BUILTIN_KINDS
+    from t6d.estimators import check_known, parse_estimator_name
+
+    args.gripper_source = gripper_source(args)
+    problem = _scene_problem(args)
+    if problem:
+        raise _Refused(problem)
+    estimator_names = args.estimator if args.estimator is not None else ("oracle" if args.study else "oracle,noisy")
+    names = [k.strip() for k in estimator_names.split(",") if k.strip()]
+    if not names:
+        raise _Refused("--estimator is empty; choose from oracle, noisy, t6d, a plug-in, bop:CSV, remote:URL")
+    parsed = [check_known(parse_estimator_name(n), builtin=BUILTIN_KINDS) for n in names]
+    displays = _check_sources(parsed, args.estimator_arg)
+    if (args.loop == "closed" or args.motion != "none") and any(p.kind == "bop" for p in parsed):
+        raise _Refused("a bop: replay holds one pose per exported (still) episode: --loop closed and --motion need a "
+                       "live estimator (a plug-in, or remote: served by t6d serve)")
+    if args.robot == "panda" and not _panda_found():
+        raise _Refused("--robot panda needs MuJoCo Menagerie's franka_emika_panda (there is no built-in Panda): "
+                       "export MENAGERIE_ROOT=/path/to/mujoco_menagerie, or use --robot floating")
+    return parsed, names, displays
+
+
+def _checkpoint(args: argparse.Namespace, parsed, library, obj_ids) -> tuple[str, float]:
+    """The T6D-Direct checkpoint and score threshold of the ``t6d`` estimators (``--checkpoint``,
+    else the shipped one when it knows the objects, at its card's threshold); ("", 0.5) without one."""
+    checkpoint, score_threshold = "", 0.5 if args.score_threshold is None else args.score_threshold
+    if not any(p.kind == "t6d" for p in parsed):
+        return checkpoint, score_threshold
+    checkpoint = args.checkpoint
+    if not checkpoint:
+        from t6d.shipped import shipped_checkpoint_for, shipped_score_threshold
+
+        checkpoint = str(shipped_checkpoint_for({i: library.by_id(i).name for i in obj_ids}))
+        if args.score_threshold is None:
+            score_threshold = shipped_score_threshold()
+        print(f"t6d: the shipped checkpoint {checkpoint}, score threshold {score_threshold:g}"
+              + (" (its card's)" if args.score_threshold is None else ""))
+    if any(p.zoom for p in parsed):  # refused before any episode, as the estimator would
+        from t6d.checkpoint import read_config
+        from t6d.estimators.network import zoom_crops_for
+
+        zoom_crops_for(read_config(checkpoint))
+    return checkpoint, score_threshold
+
+
+def _seeds(args: argparse.Namespace) -> list[int]:
+    if args.seeds is None:
+        from benchmark.tolerance_study import study_seed_count
+
+        args.seeds = study_seed_count() if args.study else 2
+    if args.seed_offset + args.seeds > BENCH_SEED_LIMIT:
+        raise _Refused(f"seeds {args.seed_offset} .. {args.seed_offset + args.seeds - 1} pass the benchmark's limit "
+                       f"{BENCH_SEED_LIMIT - 1} (larger seeds are training data's)")
+    return list(range(args.seed_offset, args.seed_offset + args.seeds))
+
+
+def _specs(args: argparse.Namespace, estimators, obj_ids, seeds) -> list:
+    """The grid's episodes with the scene, task, obstacle and loop options."""
+    from dataclasses import replace
+
+    from benchmark.grid import build_grid
+
+    specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
+                       scene=args.scene, clutter_objects=args.clutter_objects, task=args.task)
+    if args.max_attempts or args.obstacles:
+        specs = [replace(s, **({"max_attempts": args.max_attempts} if args.max_attempts else {}),
+                         **({"obstacles": args.obstacles} if args.obstacles else {})) for s in specs]
+    loop = dict(loop=args.loop, camera=args.camera, filter=args.filter, motion=args.motion,
+                **({"replan_hz": args.replan_hz} if args.replan_hz else {}),
+                **({"wrist_image": args.wrist_image} if args.wrist_image else {}))
+    return [replace(s, **loop) for s in specs]
+
+
+def _run_grid(args: argparse.Namespace, parsed, names, displays) -> dict | None:
+    """Build the grid and run it (or the study, or the export: None); the summary."""
+    from benchmark.grid import estimator_specs
+    from envs.robots.gripper import resolve_gripper
+    from sim.objects import ObjectLibrary
+
+    library = ObjectLibrary.load(args.models_dir) if args.models_dir else ObjectLibrary.from_env()
+    obj_ids = library.select(args.objects)
+    checkpoint, score_threshold = _checkpoint(args, parsed, library, obj_ids)
+    bases = {p.base for p in parsed}
+    # The oracle is the reference every other estimator is read against: always on the same seeds.
+    estimators = estimator_specs(args.noise if "noisy" in bases else (), checkpoint=checkpoint,
+                                 score_threshold=score_threshold, names=tuple(names),
+                                 plugin_args=tuple(args.estimator_arg), displays=displays)
+    seeds = _seeds(args)
+    _warn_rows_outside(parsed, obj_ids, seeds)
+    specs = _specs(args, estimators, obj_ids, seeds)
+    if args.camera == "wrist":
+        from envs.robots.wrist_camera import wrist_mount
+
+        wrist_mount(args.robot)
+    if args.action == "export":
+        from benchmark.export import export_episodes
+
+        export_episodes(args.out, obj_ids, seeds, models_dir=args.models_dir, depth_noise=args.depth_noise,
+                        robot=args.robot, gripper=args.gripper_source, rgb_noise=args.rgb_noise)
+        print(f"exported {len(obj_ids) * len(seeds)} episodes to {args.out} (BOP split 'test': scene_id = obj_id, "
+              f"im_id = seed)")
+        return None
+    gripper = resolve_gripper(args.gripper_source)  # the fallback warning, once, before the run
+    if any(s.uses_latency for s in specs):
+        specs = _with_latency(specs, args)
+    run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
+                      ray_address=args.ray_address, progress=not args.no_progress, robot=args.robot,
+                      gripper=gripper.kind)
+    where = f"({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers"
+    if args.study:
+        return _run_study(args, obj_ids, seeds, specs, where, run_kwargs)
+    from benchmark.run import run_benchmark
+
+    if args.scene == "single":
+        grid = f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds"
+    else:
+        grid = (f"{len(specs)} {'piles to clear' if args.task == 'clear' else 'episodes'}: {len(estimators)} "
+                f"estimators x {len(seeds)} piles of {min(args.clutter_objects[0], len(obj_ids))}-"
+                f"{min(args.clutter_objects[1], len(obj_ids))} objects from a pool of {len(obj_ids)}")
+    print(f"{grid} {where}, {args.backend} backend")
+    return run_benchmark(specs, args.out, **run_kwargs)
+
+
+def _run_study(args: argparse.Namespace, obj_ids, seeds, specs, where: str, run_kwargs: dict) -> dict:
+    from benchmark.tolerance_study import planned_episodes, run_tolerance_study
+
+    sizes = (f"{planned_episodes(1, len(seeds))} episodes ({len(seeds)} piles of a pool of {len(obj_ids)}; no "
+             "families on a pile the oracle's grasp did not lift)" if args.scene == "clutter" else
+             f"{planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} objects x {len(seeds)} "
+             "seeds; no families for an object the oracle never lifts)")
+    print(f"tolerance study: at most {sizes}"
+          + (f", and {sum(s.estimator.kind != 'oracle' for s in specs)} of --estimator {args.estimator}"
+             if args.estimator else "") + f" {where}")
+    return run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
+                               scene=args.scene, clutter_objects=args.clutter_objects,
+                               extra_specs=specs if args.estimator else [], **run_kwargs)
 
 
 def _with_latency(specs, args: argparse.Namespace):
