@@ -4,8 +4,8 @@ dict, one JSON line of ``records.jsonl``) and what ``benchmark.report`` reads.
 The one way an episode becomes a record is :meth:`EpisodeRecord.from_info` (the task env's
 ``info`` of the attempt) or :meth:`EpisodeRecord.failed` (the estimator raised, e.g. a served
 estimator that is gone: outcome ``estimator_error``, no pose). A record is a small tree of
-groups (:class:`Identity`, :class:`PoseFields`, :class:`ResultFields`, :class:`SceneFields`,
-:class:`ClearingFields`, :class:`LoopFields`, :class:`Timings`): each field is declared once, in
+groups (:data:`GROUPS`: :class:`Identity`, :class:`PoseFields`, :class:`ResultFields`,
+:class:`SceneFields`, :class:`ClearingFields`, :class:`LoopFields`, :class:`Timings`): each field is declared once, in
 its group, with its unit (``field(metadata={"unit": ...})``), and the JSON line is their
 flattening, in that order, plus ``schema`` (:data:`SCHEMA`). ``None`` where there was no pose
 (strict JSON; the report counts it as an infinite error). Records are functions of the episode
@@ -192,8 +192,9 @@ class Timings:
     wall_time: float = _f("s")
 
 
-GROUPS = {"identity": Identity, "pose": PoseFields, "result": ResultFields, "scene": SceneFields,
-          "clearing": ClearingFields, "loop": LoopFields, "timing": Timings}
+# group attribute -> its class; no attribute is also a field's name (``record.scene`` is the field)
+GROUPS = {"identity": Identity, "pose": PoseFields, "result": ResultFields, "setting": SceneFields,
+          "clearing": ClearingFields, "estimation": LoopFields, "timing": Timings}
 # flat field name -> its group's attribute on EpisodeRecord
 FIELD_GROUP: dict[str, str] = {f.name: group for group, cls in GROUPS.items() for f in fields(cls)}
 UNITS: dict[str, str] = {f.name: f.metadata["unit"] for cls in GROUPS.values() for f in fields(cls)}
@@ -245,9 +246,9 @@ class EpisodeRecord:
     identity: Identity
     pose: PoseFields
     result: ResultFields
-    scene: SceneFields
+    setting: SceneFields
     clearing: ClearingFields
-    loop: LoopFields
+    estimation: LoopFields
     timing: Timings
 
     def __getattr__(self, name: str):
@@ -259,9 +260,7 @@ class EpisodeRecord:
     @classmethod
     def of(cls, **flat) -> EpisodeRecord:
         """From flat fields, every one given (a missing or unknown one is a ``RecordError``)."""
-        unknown = sorted(set(flat) - set(FIELD_GROUP))
-        if unknown:
-            raise RecordError(f"unknown record fields {unknown}")
+        _check_known(flat)
         try:
             return cls(**{g: c(**{k: v for k, v in flat.items() if FIELD_GROUP[k] == g}) for g, c in GROUPS.items()})
         except TypeError as e:  # a group's missing field
@@ -269,9 +268,7 @@ class EpisodeRecord:
 
     def with_fields(self, **flat) -> EpisodeRecord:
         """This record with some flat fields replaced (a clearing attempt's sequence fields)."""
-        unknown = sorted(set(flat) - set(FIELD_GROUP))
-        if unknown:
-            raise RecordError(f"unknown record fields {unknown}")
+        _check_known(flat)
         changes = {g: replace(getattr(self, g), **{k: v for k, v in flat.items() if FIELD_GROUP[k] == g})
                    for g in {FIELD_GROUP[k] for k in flat}}
         return replace(self, **changes)
@@ -376,6 +373,12 @@ class EpisodeRecord:
         flat = read_record(d)
         flat.pop("schema")
         return cls.of(**flat)
+
+
+def _check_known(flat: dict[str, Any]) -> None:
+    unknown = sorted(set(flat) - set(FIELD_GROUP))
+    if unknown:
+        raise RecordError(f"unknown record fields {unknown}")
 
 
 def _mm(value_m: float | None) -> float | None:

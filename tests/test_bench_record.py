@@ -68,6 +68,7 @@ def test_a_record_is_a_tree_of_small_groups_flattened_with_its_schema():
 
     assert all(len(fields(cls)) <= 25 for cls in GROUPS.values())
     assert len(FIELD_GROUP) == sum(len(fields(cls)) for cls in GROUPS.values())  # each field in one group
+    assert not set(GROUPS) & set(FIELD_GROUP)  # a group's attribute never hides a field
     assert UNITS["trans_err_mm"] == "mm" and UNITS["add"] == "m" and UNITS["sim_time"] == "s"
 
     class Obj:
@@ -78,7 +79,8 @@ def test_a_record_is_a_tree_of_small_groups_flattened_with_its_schema():
                                 robot="2f85", gripper="g", obj=Obj(), estimate_time=0.0, wall_time=0.5)
     line = r.to_dict()
     assert line["schema"] == SCHEMA and set(line) == set(FIELD_GROUP) | {"schema"}
-    assert r.add_s == 0.0 and r.result.outcome == "success" and r.scene.n_objects is None
+    assert r.add_s == 0.0 and r.result.outcome == "success" and r.setting.n_objects is None
+    assert (r.scene, r.loop, r.task) == ("single", "open", "pick")  # the fields, not their groups
     cleared = r.with_fields(objects_left=2, sequence_end="cleared")
     assert cleared.objects_left == 2 and cleared.clearing.sequence_end == "cleared" and r.objects_left is None
 
