@@ -19,14 +19,16 @@ from envs.robots.gripper import resolve_gripper
 
 def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, backend: str = "local",
                   models_dir: str | None = None, device: str = "cpu", ray_address: str | None = None,
-                  progress: bool = True, robot: str = "2f85", gripper: str = "auto", report: bool = True) -> dict:
+                  progress: bool = True, robot: str = "2f85", gripper: str = "auto", report: bool = True,
+                  library=None) -> dict:
     """Run (or resume) the grid into ``out`` and write its report (``report=False``: not, and
     return {} -- the tolerance study's intermediate rounds); returns the summary.
 
     ``gripper`` (``envs.world.WorldConfig.gripper``) is resolved here, once: the workers get the
     gripper found (no second lookup, no second fallback warning), and so is which objects have no
     grasp set (one warning per object and run, not one per worker). A folder holds one robot's
-    and one gripper's records: resuming it with another is an error."""
+    and one gripper's records: resuming it with another is an error. ``library``: the object
+    library this process already holds (the command line's), so it is not loaded again here."""
     found = resolve_gripper(gripper)
     existing = read_records(out)
     others = sorted({r.get("robot", "2f85") for r in existing} - {robot})
@@ -38,7 +40,7 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     if models_dir:  # as this process sees it: a worker's working directory may be another (Ray)
         models_dir = str(Path(models_dir).expanduser().absolute())
     initializer = partial(init_worker, models_dir, device, 1, robot, found.kind,
-                          reported_ungraspable=report_ungraspable_targets(specs, models_dir))
+                          reported_ungraspable=report_ungraspable_targets(specs, models_dir, library))
     kwargs = dict(workers=workers, backend=backend, ray_address=ray_address, progress=progress, initializer=initializer)
     clearing = [s for s in specs if s.task == "clear"]
     records = run_grid([s for s in specs if s.task != "clear"], out, run_episode, **kwargs) if len(clearing) < len(specs) else []
@@ -49,7 +51,7 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     return write_report(records, out) if report else {}
 
 
-def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None) -> tuple[str, ...]:
+def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None, library=None) -> tuple[str, ...]:
     """The objects of ``specs`` (single scenes' targets, piles' pools) that the 2F-85 cannot grasp,
     warned about here, once each; their grasp sets (and these verdicts) are then in the disk
     cache for the workers. A driver that does not have the models (a Ray cluster whose nodes
@@ -62,8 +64,9 @@ def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None)
     ids = sorted({i for s in specs for i in (s.pool if s.scene == "clutter" else (s.obj_id,))})
     if not ids:
         return ()
-    try:
-        library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.from_env()
-    except SimError:
-        return ()
+    if library is None:
+        try:
+            library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.from_env()
+        except SimError:
+            return ()
     return tuple(ungraspable_objects([library.by_id(i) for i in ids], WorldConfig().grasp_set))

@@ -328,7 +328,7 @@ def _run_grid(args: argparse.Namespace, parsed, names, displays) -> dict | None:
         specs = _with_latency(specs, args)
     run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
                       ray_address=args.ray_address, progress=not args.no_progress, robot=args.robot,
-                      gripper=gripper.kind)
+                      gripper=gripper.kind, library=library)
     where = f"({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers"
     if args.study:
         return _run_study(args, obj_ids, seeds, specs, where, run_kwargs)
