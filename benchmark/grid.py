@@ -11,11 +11,11 @@ from dataclasses import asdict, dataclass, replace
 
 import math
 
-from envs.closed_loop import LoopConfig
-from envs.errors import EnvConfigError
-from envs.motion import TargetMotion
-from envs.obstacles import OBSTACLE_SOURCES, ObstacleConfig
-from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE
+from benchmark.scenarios.base import Loop, SceneKind, Scenario, ScenarioError, Task
+from benchmark.scenarios.loops import OpenLoop
+from benchmark.scenarios.motion import Motion
+from benchmark.scenarios.pick import Pick
+from benchmark.scenarios.single import SingleObject
 from t6d.estimators import (REFINE_SUFFIXES, SOURCE_KINDS, EstimatorName, check_known, noise_family_unit,
                             parse_estimator_name, parse_noise_family)
 
@@ -145,106 +145,48 @@ class EstimatorSpec:
         return str(EstimatorName(kind, self.source, self.refine, zoom=self.zoom))
 
 
-SCENES = ("single", "clutter")  # t6d bench --scene
-# t6d bench --obstacles: where an estimated clutter episode's collision scene comes from (envs.obstacles)
-DEFAULT_OBSTACLES = ObstacleConfig().source
-TASKS = ("pick", "clear")  # t6d bench --task
-DEFAULT_REPLAN_HZ = 10.0  # t6d bench --replan-hz
-
-
-def pool_label(pool) -> str:
-    """A pool of BOP ids, short: runs of consecutive ids as ``a-b`` (``1-21``, ``4,5,10,14,21``)."""
-    ids, parts = sorted({int(i) for i in pool}), []
-    i = 0
-    while i < len(ids):
-        j = i
-        while j + 1 < len(ids) and ids[j + 1] == ids[j] + 1:
-            j += 1
-        parts.append(f"{ids[i]}-{ids[j]}" if j > i + 1 else ",".join(map(str, ids[i:j + 1])))
-        i = j + 1
-    return ",".join(parts)
-
-
 @dataclass(frozen=True)
 class EpisodeSpec:
-    """One grasp attempt. ``depth_noise``: the label of the depth-sensor noise on the episode's
-    depth images (``sim.depth_noise``; ``"off"`` for exact depth); ``rgb_noise``: the label of
-    the colour-sensor noise on its RGB images (``sim.rgb_noise``; ``"off"`` for the exact
-    render). Each is part of the key unless off.
+    """One grasp attempt: an estimator on a scenario's parts at one seed (``benchmark.scenarios``).
 
-    ``scene``: ``"single"`` (the target ``obj_id`` alone in a stable pose) or ``"clutter"`` (a
-    pile of ``clutter_objects`` (min, max) objects drawn from ``pool``, the target drawn by the
-    pile's rule, ``envs.pile``; ``obj_id`` is -1: the record names the target). ``task``:
-    ``"pick"`` (one attempt) or ``"clear"`` (attempt ``attempt`` of clearing the pile of seed
-    ``seed``; ``pile_state``, not part of the key, is the ``envs.pile.PileState`` JSON the previous
-    attempt left, "" for the first; ``max_attempts``: the sequence's limit, 0 = objects + 2).
-
-    ``loop``, ``camera``, ``replan_hz``, ``filter``: how the attempt uses its estimator
-    (``envs.closed_loop.LoopConfig``: ``open``, or ``closed`` on the ``scene`` or ``wrist`` camera,
-    the wrist's image ``wrist_image`` in size, ``envs.robots.wrist_camera.WRIST_IMAGES``);
-    ``motion``: the target's (an ``envs.motion.TargetMotion`` label: ``none``, ``slide:V``,
-    ``push:V``); ``latency_ms``: the estimator's latency in sim time [ms], resolved before the run
-    (a measured one by ``benchmark.latency``'s calibration). Each is part of the key unless at its
-    default, the latency only where it matters (``uses_latency``)."""
+    ``scene``: the scene kind with its options (``SingleObject(obj_id)``, ``Pile(pool, n_objects,
+    obstacles)``); ``task`` (``Pick()``, ``Clear(attempt, pile_state, max_attempts)``), ``loop``
+    (``OpenLoop()``, ``ClosedLoop(camera, wrist_image, replan_hz, filter)``), ``motion`` (the
+    target's, ``Motion(label)``). ``depth_noise``: the label of the depth-sensor noise on the
+    episode's depth images (``sim.depth_noise``; ``"off"`` for exact depth); ``rgb_noise``: the label
+    of the colour-sensor noise on its RGB images (``sim.rgb_noise``; ``"off"`` for the exact render);
+    each is part of the key unless off. ``latency_ms``: the estimator's latency in sim time [ms],
+    resolved before the run (a measured one by ``benchmark.latency``'s calibration), part of the key
+    where it matters (``uses_latency``). Every part adds its own fragment to the key."""
 
     estimator: EstimatorSpec
-    obj_id: int
+    scene: SceneKind
     seed: int
+    task: Task = Pick()
+    loop: Loop = OpenLoop()
+    motion: Motion = Motion()
     depth_noise: str = "off"
     rgb_noise: str = "off"
-    scene: str = "single"
-    pool: tuple[int, ...] = ()
-    clutter_objects: tuple[int, int] = (4, 8)
-    task: str = "pick"
-    attempt: int = 0
-    pile_state: str = ""
-    max_attempts: int = 0
-    obstacles: str = DEFAULT_OBSTACLES
-    loop: str = "open"
-    camera: str = "scene"
-    wrist_image: str = DEFAULT_WRIST_IMAGE
-    replan_hz: float = DEFAULT_REPLAN_HZ
-    filter: str = "none"
-    motion: str = "none"
     latency_ms: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "pool", tuple(int(i) for i in self.pool))
-        object.__setattr__(self, "motion", TargetMotion.parse(self.motion).label)  # one spelling per motion
-        object.__setattr__(self, "replan_hz", float(self.replan_hz))
+        object.__setattr__(self, "seed", int(self.seed))
         object.__setattr__(self, "latency_ms", float(self.latency_ms))
-        self.loop_config  # noqa: B018  (checks loop, camera, rate, latency and filter)
-        if self.scene != "single" and (TargetMotion.parse(self.motion).moves or self.loop != "open"):
-            raise ValueError("closed loops and moving targets are single-object episodes (scene='single')")
-        object.__setattr__(self, "clutter_objects", tuple(int(i) for i in self.clutter_objects))
-        if self.scene not in SCENES:
-            raise ValueError(f"scene must be one of {SCENES}, found {self.scene!r}")
-        if self.task not in TASKS:
-            raise ValueError(f"task must be one of {TASKS}, found {self.task!r}")
-        if self.scene == "clutter" and not self.pool:
-            raise ValueError("a clutter episode needs a pool of objects")
-        if self.task == "clear" and self.scene != "clutter":
-            raise ValueError("clearing a table is a clutter task (scene='clutter')")
-        if self.obstacles not in OBSTACLE_SOURCES[1:]:
-            raise ValueError(f"obstacles must be one of {OBSTACLE_SOURCES[1:]}, found {self.obstacles!r}")
+        if not (math.isfinite(self.latency_ms) and self.latency_ms >= 0):
+            raise ScenarioError(f"the latency must be a finite number >= 0 ms, found {self.latency_ms}")
+        missing = self.scene.incomplete()
+        if missing:
+            raise ScenarioError(missing)
+        self.scenario  # noqa: B018  (checks the parts together)
+
+    @property
+    def scenario(self) -> Scenario:
+        return Scenario(self.scene, self.task, self.loop, self.motion)
 
     @property
     def key(self) -> str:
-        if self.scene == "single":
-            key = f"{self.estimator.label}|{self.obj_id}|{self.seed}"
-        else:
-            lo, hi = self.clutter_objects
-            kind = "clutter" if self.task == "pick" else "clear"
-            key = f"{self.estimator.label}|{kind}{lo}-{hi}:{pool_label(self.pool)}|{self.seed}"
-            if self.task == "clear":
-                key += f"|attempt={self.attempt}"
-            if self.obstacles != DEFAULT_OBSTACLES:
-                key += f"|obstacles={self.obstacles}"
-        if self.loop == "closed":
-            camera = f"wrist-{self.wrist_image}" if self.camera == "wrist" else self.camera
-            key += f"|closed:{camera}@{self.replan_hz:g}Hz" + (f"|filter={self.filter}" if self.filter != "none" else "")
-        if self.motion != "none":
-            key += f"|motion={self.motion}"
+        key = (f"{self.estimator.label}|{self.scene.key_head(self.task)}|{self.seed}" + self.task.key_fragment()
+               + self.scene.key_fragment() + self.loop.key_fragment() + self.motion.key_fragment())
         if self.uses_latency:
             key += f"|latency={self.latency_ms:g}ms"
         if self.depth_noise != "off":
@@ -255,34 +197,33 @@ class EpisodeSpec:
 
     @property
     def uses_latency(self) -> bool:
-        """Whether the estimator's latency matters: a closed loop, or a target that moves while the
-        hand waits for the first estimate."""
-        return self.loop == "closed" or TargetMotion.parse(self.motion).moves
+        """Whether the estimator's latency matters (``benchmark.scenarios.base.Scenario.uses_latency``)."""
+        return self.loop.closed or self.motion.moves
 
     @property
     def loop_config(self):
         """The episode's ``envs.closed_loop.LoopConfig`` (latency in seconds)."""
-        try:
-            return LoopConfig(loop=self.loop, camera=self.camera, wrist_image=self.wrist_image,
-                              replan_hz=float(self.replan_hz), latency=float(self.latency_ms) / 1000.0, filter=self.filter)
-        except EnvConfigError as e:
-            raise ValueError(str(e)) from None
+        return self.loop.loop_config(self.latency_ms / 1000.0)
 
     @property
     def sequence_key(self) -> str:
         """A clearing sequence's key (the key of its first attempt); a pick's own key."""
-        return replace(self, attempt=0, pile_state="").key
+        return replace(self, task=self.task.first()).key
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """Plain types (JSON): the estimator's fields, each part as ``{"name": ..., its fields}``."""
+        return {"estimator": asdict(self.estimator), "seed": self.seed, "depth_noise": self.depth_noise,
+                "rgb_noise": self.rgb_noise, "latency_ms": self.latency_ms,
+                **{kind: part.to_dict() for kind, part in
+                   (("scene", self.scene), ("task", self.task), ("loop", self.loop), ("motion", self.motion))}}
 
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeSpec:
-        extra = {k: d[k] for k in ("scene", "pool", "clutter_objects", "task", "attempt", "pile_state", "max_attempts",
-                                   "obstacles", "loop", "camera", "wrist_image", "replan_hz", "filter", "motion", "latency_ms")
-                 if k in d}
-        return cls(EstimatorSpec(**d["estimator"]), int(d["obj_id"]), int(d["seed"]), d.get("depth_noise", "off"),
-                   d.get("rgb_noise", "off"), **extra)
+        from benchmark.scenarios.registry import part_from_dict
+
+        parts = {kind: part_from_dict(kind, d[kind]) for kind in ("scene", "task", "loop", "motion")}
+        return cls(EstimatorSpec(**d["estimator"]), seed=int(d["seed"]), depth_noise=d["depth_noise"],
+                   rgb_noise=d["rgb_noise"], latency_ms=float(d["latency_ms"]), **parts)
 
 
 def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracle: bool = True,
@@ -318,21 +259,17 @@ def estimator_specs(noise_levels=QUICK_NOISE_LEVELS, checkpoint: str = "", oracl
 
 
 def build_grid(estimators: list[EstimatorSpec], obj_ids: list[int], seeds: list[int],
-               depth_noise: str = "off", rgb_noise: str = "off", scene: str = "single",
-               clutter_objects: tuple[int, int] = (4, 8), task: str = "pick") -> list[EpisodeSpec]:
-    """Every (estimator, object, seed), seeds outermost, so a partial run has covered every
-    object and estimator at its first seeds; one seed is one scene for every estimator.
-    ``scene="clutter"``: ``obj_ids`` is the pool and each seed is one pile (estimators x seeds);
-    ``task="clear"``: the first attempt of each (estimator, pile) -- the runner adds the next
-    attempts from the records (``benchmark.clear``)."""
+               depth_noise: str = "off", rgb_noise: str = "off", scenario: Scenario | None = None) -> list[EpisodeSpec]:
+    """Every (estimator, scene, seed), seeds outermost, so a partial run has covered every scene and
+    estimator at its first seeds; one seed is one scene for every estimator. The scenes are the
+    scenario's scene kind over ``obj_ids`` (``SceneKind.for_objects``: one single scene per object,
+    or one pile of that pool); default the single scene, the pick, the open loop, a still target.
+    A clearing task's episodes are the first attempts of its sequences (the task's runner adds the
+    next ones from the records, ``benchmark.scenarios.clear``)."""
     bad = [s for s in seeds if not 0 <= s < BENCH_SEED_LIMIT]
     if bad:
         raise ValueError(f"benchmark seeds must lie in [0, {BENCH_SEED_LIMIT}) (larger ones are training data's), "
                          f"found {bad[:3]}")
-    if scene == "clutter":
-        pool = tuple(sorted(int(i) for i in obj_ids))
-        return [EpisodeSpec(e, -1, s, depth_noise, rgb_noise, "clutter", pool, tuple(clutter_objects), task)
-                for s in seeds for e in estimators]
-    if task != "pick":
-        raise ValueError("clearing a table is a clutter task (scene='clutter')")
-    return [EpisodeSpec(e, o, s, depth_noise, rgb_noise) for s in seeds for o in obj_ids for e in estimators]
+    sc = scenario or Scenario(SingleObject(), Pick(), OpenLoop(), Motion())
+    return [EpisodeSpec(e, scene, s, sc.task, sc.loop, sc.motion, depth_noise, rgb_noise)
+            for s in seeds for scene in sc.scene.for_objects(obj_ids) for e in estimators]

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmark.grid import DEFAULT_REPLAN_HZ
+from benchmark.scenarios.loops import DEFAULT_REPLAN_HZ
 from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE
 from benchmark.stats import group_by, median_or_none, number_or_dash, wilson_interval, wilson_yerr
 

@@ -22,7 +22,6 @@ from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from benchmark.grid import EpisodeSpec
-from envs.motion import TargetMotion
 from envs.outcome import Outcome
 from sim.jsonsafe import finite_or_none
 from sim.units import m_to_mm
@@ -275,21 +274,16 @@ class EpisodeRecord:
 
     @classmethod
     def _identity(cls, spec: EpisodeSpec, label: str, robot: str, gripper: str, obj) -> dict[str, Any]:
+        """The fields known before the attempt: the estimator's, the target's and each part's."""
         e = spec.estimator
         family, level = e.noise
         return dict(key=spec.key, estimator=label, kind=e.kind, refine=e.refine, source=e.source,
                     noise_family=family, noise_level=level,
                     depth_noise=spec.depth_noise, rgb_noise=spec.rgb_noise, trans_sigma_mm=finite_or_none(e.trans_sigma_mm),
                     rot_sigma_deg=finite_or_none(e.rot_sigma_deg), robot=robot, gripper=gripper,
-                    obj_id=int(spec.obj_id if spec.scene == "single" else obj.obj_id), object=obj.name,
-                    seed=int(spec.seed), symmetric=bool(obj.symmetric),
-                    diameter=float(obj.diameter), scene=spec.scene, task=spec.task,
-                    scene_seed=int(spec.seed) if spec.scene == "clutter" else None,
-                    attempt=int(spec.attempt) if spec.task == "clear" else None,
-                    loop=spec.loop, camera=spec.camera,
-                    wrist_image=spec.wrist_image if spec.loop == "closed" and spec.camera == "wrist" else None,
-                    replan_hz=spec.replan_hz if spec.loop == "closed" else None,
-                    filter=spec.filter, motion=spec.motion, motion_speed=TargetMotion.parse(spec.motion).speed,
+                    obj_id=int(obj.obj_id), object=obj.name, seed=int(spec.seed), symmetric=bool(obj.symmetric),
+                    diameter=float(obj.diameter), **spec.scene.identity_fields(spec.seed), **spec.task.record_fields(),
+                    **spec.loop.record_fields(), **spec.motion.record_fields(),
                     latency_ms=spec.latency_ms if spec.uses_latency else None)
 
     @classmethod
@@ -319,7 +313,7 @@ class EpisodeRecord:
                    plan_time=round(float(plan_time), 4),
                    reported_time=None if reported_time is None else float(reported_time),
                    render_time=round(float(render_time), 4), **cls._loop(info, obj),
-                   **(cls._clutter(info) if spec.scene == "clutter" else {}))
+                   **spec.scene.outcome_fields(info))
 
     @staticmethod
     def _loop(info: dict[str, Any], obj) -> dict[str, Any]:
@@ -334,19 +328,6 @@ class EpisodeRecord:
                     last_rot_err_deg=last.get("rotation_error_deg"),
                     motion_direction_deg=info.get("motion_direction_deg"), push_time=info.get("push_time"))
 
-    @staticmethod
-    def _clutter(info: dict[str, Any]) -> dict[str, Any]:
-        """The clutter fields of the task env's ``info`` (``envs.world.GraspWorld.build_pile``, ``.attempt``)."""
-        def opt(key, kind):
-            v = info.get(key)
-            return None if v is None else kind(v)
-        return dict(n_objects=opt("n_objects", int), target_visib_fract=opt("target_visib_fract", float),
-                    n_touching=opt("n_touching", int), redraws=opt("redraws", int), fell_off=opt("fell_off", int),
-                    n_obstacle_points=opt("n_obstacle_points", int),
-                    neighbour_max_push_mm=_mm(info.get("neighbour_max_push")),
-                    neighbours_off_table=opt("neighbours_off_table", int),
-                    touched_neighbour=opt("touched_neighbour", bool), collision_with=info.get("collision_with"))
-
     @classmethod
     def failed(cls, spec: EpisodeSpec, error: Exception, *, label: str, robot: str, gripper: str, obj,
                estimate_time: float, wall_time: float, scene_info: dict[str, Any] | None = None) -> EpisodeRecord:
@@ -357,7 +338,7 @@ class EpisodeRecord:
                    outcome=str(Outcome.ESTIMATOR_ERROR), success=False, detail=f"{type(error).__name__}: {error}",
                    admits_grasp=None, n_feasible_grasps=0, sim_time=0.0,
                    estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
-                   **(cls._clutter(scene_info or {}) if spec.scene == "clutter" else {}))
+                   **spec.scene.outcome_fields(scene_info or {}))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON line (plain types only): the groups' fields, flat, then the schema."""

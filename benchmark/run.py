@@ -11,7 +11,7 @@ from pathlib import Path
 
 from benchmark.grid import EpisodeSpec
 from benchmark.report import record_gripper, write_report
-from benchmark.runner import read_records, run_grid
+from benchmark.runner import read_records
 from benchmark.worker import init_worker, run_episode
 from envs.errors import EnvConfigError
 from envs.robots.gripper import resolve_gripper
@@ -42,12 +42,10 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     initializer = partial(init_worker, models_dir, device, 1, robot, found.kind,
                           reported_ungraspable=report_ungraspable_targets(specs, models_dir, library))
     kwargs = dict(workers=workers, backend=backend, ray_address=ray_address, progress=progress, initializer=initializer)
-    clearing = [s for s in specs if s.task == "clear"]
-    records = run_grid([s for s in specs if s.task != "clear"], out, run_episode, **kwargs) if len(clearing) < len(specs) else []
-    if clearing:
-        from benchmark.clear import run_clearing
-
-        records += run_clearing(clearing, out, run_episode, **kwargs)
+    by_task: dict[type, list[EpisodeSpec]] = {}
+    for spec in specs:
+        by_task.setdefault(type(spec.task), []).append(spec)
+    records = [r for task, group in by_task.items() for r in task.run(group, out, run_episode, **kwargs)]
     return write_report(records, out) if report else {}
 
 
@@ -61,7 +59,7 @@ def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None,
     from sim.errors import SimError
     from sim.objects import ObjectLibrary
 
-    ids = sorted({i for s in specs for i in (s.pool if s.scene == "clutter" else (s.obj_id,))})
+    ids = sorted({i for s in specs for i in s.scene.objects()})
     if not ids:
         return ()
     if library is None:

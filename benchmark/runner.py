@@ -21,7 +21,15 @@ import os
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from benchmark.grid import EpisodeSpec
+from typing import Protocol
+
+
+class EpisodeSpec(Protocol):
+    """What the runner needs of an episode (``benchmark.grid.EpisodeSpec``): its key. The runner
+    does not import the grid, so the scenario types, which run their episodes through it, can."""
+
+    @property
+    def key(self) -> str: ...
 
 RECORDS = "records.jsonl"
 

@@ -67,31 +67,32 @@ def clutter_round_specs(records: list[dict], pool: list[int], seeds: list[int], 
     the pile's rule draws, so the rounds go by pile, not by object -- round 0 the oracle on every
     pile, round 1 every family at every level on each pile the oracle's grasp lifted."""
     if round_index == 0:
-        return build_grid([EstimatorSpec("oracle")], pool, seeds, scene="clutter", **grid_kwargs)
+        return build_grid([EstimatorSpec("oracle")], pool, seeds, **grid_kwargs)
     lifted = sorted({r["seed"] for r in records if r.get("kind") == "oracle" and r["success"]})
     specs = [EstimatorSpec("noisy", family=f, level=lv) for f in STUDY_FAMILIES for lv in family_levels(f)]
-    return build_grid(specs, pool, lifted, scene="clutter", **grid_kwargs)
+    return build_grid(specs, pool, lifted, **grid_kwargs)
 
 
 def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *, depth_noise: str = "kinect",
-                        rgb_noise: str = "d435", scene: str = "single", clutter_objects: tuple[int, int] = (4, 8),
-                        extra_specs=(), progress: bool = True, **run_kwargs) -> dict:
+                        rgb_noise: str = "d435", scenario=None, extra_specs=(), progress: bool = True,
+                        **run_kwargs) -> dict:
     """Run (or resume) the study into ``out`` round by round and write its report; returns the
     summary. ``extra_specs``: more episodes (other estimators on the same objects and seeds, for
-    the rank correlation), run with round 0. ``scene="clutter"``: ``obj_ids`` is the pool, each
-    seed a pile (:func:`clutter_round_specs`). ``run_kwargs`` go to
+    the rank correlation), run with round 0. ``scenario`` (``benchmark.scenarios``; default single
+    scenes, picks): with a pile, ``obj_ids`` is the pool, each seed a pile (:func:`clutter_round_specs`). ``run_kwargs`` go to
     ``benchmark.run.run_benchmark`` (workers, backend, ray_address, robot, gripper, models_dir,
     device)."""
     from benchmark.report import write_report
     from benchmark.runner import read_records
     from benchmark.run import run_benchmark
 
+    piles = scenario is not None and scenario.scene.many_objects
     keys: set[str] = set()  # the study's episodes: its report covers these, not other runs in ``out``
     for k in range(n_rounds()):
         done = [r for r in read_records(out) if r["key"] in keys]
-        if scene == "clutter":
+        if piles:
             specs = clutter_round_specs(done, obj_ids, seeds, k, depth_noise=depth_noise, rgb_noise=rgb_noise,
-                                        clutter_objects=clutter_objects)
+                                        scenario=scenario)
             by_object = {"piles": sorted({s.estimator for s in specs}, key=str)}
         else:
             by_object = round_estimators(done, obj_ids, k)
@@ -101,7 +102,7 @@ def run_tolerance_study(out: str | Path, obj_ids: list[int], seeds: list[int], *
             specs += [s for s in extra_specs if s not in specs]
         keys |= {s.key for s in specs}
         if progress:
-            grid = (f"{len(by_object['piles'])} estimators on piles" if scene == "clutter" else
+            grid = (f"{len(by_object['piles'])} estimators on piles" if piles else
                     f"{sum(map(len, by_object.values()))} (object, estimator) pairs x {len(seeds)} seeds")
             print(f"study round {k + 1}/{n_rounds()}: {len(specs)} episodes ({grid})", flush=True)
         if specs:

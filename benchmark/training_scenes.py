@@ -76,7 +76,7 @@ def bench_world_config(config: GenerateConfig, pile: bool = False) -> WorldConfi
     its piles of ``config.scene.n_objects`` objects (``t6d bench --clutter-objects``)."""
     extra = {}
     if pile:
-        extra = {"placement": "clutter", "clutter": ClutterConfig(n_objects=tuple(config.scene.n_objects))}
+        extra = {"scene_kind": "clutter", "clutter": ClutterConfig(n_objects=tuple(config.scene.n_objects))}
     return WorldConfig(shadows=config.shadows, depth_noise=config.depth_noise, rgb_noise=config.rgb_noise, **extra)
 
 

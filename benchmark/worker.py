@@ -49,38 +49,36 @@ def library():
     return _WORKER["library"]
 
 
-def task_env(depth_noise: str = "off", rgb_noise: str = "off", scene: str = "single",
-             clutter_objects: tuple[int, int] = (4, 8), obstacles: str | None = None, motion: str = "none",
+def task_env(depth_noise: str = "off", rgb_noise: str = "off", scene=None, motion=None, task=None,
              export: bool = False):
-    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label),
-    ``rgb_noise`` (a ``sim.rgb_noise`` label) and ``scene`` (``single``, or ``clutter`` with piles
-    of ``clutter_objects`` objects and the collision scene from ``obstacles``, ``envs.obstacles``)
-    and ``motion`` (the target's, an ``envs.motion.TargetMotion`` label), built once per (depth
-    noise, RGB noise, scene, motion, export); the episode sets its loop (``task.loop``). The
-    benchmark reads only ``info`` and the reward, so its env renders only what the estimator and
-    the planner read (``observe_images=False``); ``export``: every frame in full, images and
-    unoccluded silhouettes (what ``benchmark.export`` writes)."""
+    """The worker's task env for ``depth_noise`` (a ``sim.depth_noise`` label), ``rgb_noise`` (a
+    ``sim.rgb_noise`` label), the scene kind ``scene`` (``benchmark.scenarios``; default the single
+    scene: its ``world_options`` say what the world builds, a pile's collision scene included), the
+    target's ``motion`` (``benchmark.scenarios.motion.Motion``; default still) and the ``task``
+    (default the pick; its ``world_options``), built once per (depth noise, RGB noise, the scene's
+    and the task's ``env_key``, motion, export); the episode sets its loop
+    (``task.loop``). The benchmark reads only ``info`` and the reward, so its env renders only what
+    the estimator and the planner read (``observe_images=False``); ``export``: every frame in full,
+    images and unoccluded silhouettes (what ``benchmark.export`` writes)."""
+    from benchmark.scenarios.motion import Motion
+    from benchmark.scenarios.pick import Pick
+    from benchmark.scenarios.single import SingleObject
+
+    scene, motion, task = scene or SingleObject(), motion or Motion(), task or Pick()
     envs_by_noise = _WORKER.setdefault("envs", {})
-    key = (depth_noise, rgb_noise, export, scene, (tuple(clutter_objects), obstacles) if scene == "clutter" else None,
-           motion)
+    key = (depth_noise, rgb_noise, export, scene.env_key(), task.env_key(), motion.label)
     if key not in envs_by_noise:
         import gymnasium
 
         import envs  # noqa: F401  (registers the ids)
 
-        from envs.motion import TargetMotion
-        from envs.obstacles import ObstacleConfig
-        from envs.pile import ClutterConfig
         from envs.world import WorldConfig
         from sim.depth_noise import parse_depth_noise
         from sim.rgb_noise import parse_rgb_noise
 
         config = WorldConfig(robot=_WORKER.get("robot", "2f85"), gripper=_WORKER.get("gripper", "auto"),
                              depth_noise=parse_depth_noise(depth_noise), rgb_noise=parse_rgb_noise(rgb_noise),
-                             placement="clutter" if scene == "clutter" else "stable",
-                             clutter=ClutterConfig(n_objects=tuple(clutter_objects),
-                                                   obstacles=ObstacleConfig(obstacles) if obstacles else ObstacleConfig()),
-                             motion=TargetMotion.parse(motion))
+                             motion=motion.target_motion, **scene.world_options(), **task.world_options())
         envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v1", library=library(), estimator="oracle",
                                             config=config, observe_images=export, full_masks=export)
     return envs_by_noise[key]
@@ -137,14 +135,9 @@ class _TimedEstimator:
 
 
 def _reset_args(spec: EpisodeSpec) -> dict:
-    """The task env's ``reset`` keywords of the episode ``spec``: its seed and options (a single
-    scene's target; a pile's pool, and the pile a clearing run left with its own seed)."""
-    if spec.scene == "single":
-        return {"seed": spec.seed, "options": {"target_obj_id": spec.obj_id}}
-    from envs.pile import PileState
-
-    seed = PileState.from_json(spec.pile_state).rng_seed if spec.pile_state else spec.seed
-    return {"seed": seed, "options": {"pool": list(spec.pool), **({"pile_state": spec.pile_state} if spec.pile_state else {})}}
+    """The task env's ``reset`` keywords of the episode ``spec``: the scene's (its seed and options),
+    as the task changes them."""
+    return spec.task.reset_args(spec.scene.reset_args(spec.seed))
 
 
 def run_episode(spec: EpisodeSpec) -> dict:
@@ -152,18 +145,17 @@ def run_episode(spec: EpisodeSpec) -> dict:
     estimator learns the episode's BOP ids first (``Estimator.set_frame_id``: scene_id = obj_id,
     im_id = seed, the mapping of ``t6d bench export``; a clutter pile: scene_id 0); when it
     raises, the record's outcome is ``estimator_error``. A clutter episode draws its pile from
-    ``spec.pool``; an attempt of a clearing run starts from ``spec.pile_state`` and its record
-    says how the sequence goes on (``benchmark.clear.end_of_sequence``)."""
+    its pool; the task finishes the record (an attempt of a clearing run says how its sequence goes
+    on, ``benchmark.scenarios.clear``)."""
     from benchmark.record import EpisodeRecord
 
     if not _WORKER:
         init_worker()
-    env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, clutter_objects=spec.clutter_objects,
-                   obstacles=spec.obstacles, motion=spec.motion)
+    env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, motion=spec.motion, task=spec.task)
     task = env.unwrapped
     task.loop = spec.loop_config  # a wrist camera the robot has no mount for: the env's one-line error
     inner = _estimator(spec.estimator)
-    inner.set_frame_id(spec.obj_id if spec.scene == "single" else 0, spec.seed)
+    inner.set_frame_id(*spec.scene.frame_id(spec.seed))
     task.estimator = timed = _TimedEstimator(inner)
     start = time.perf_counter()
     _, reset_info = env.reset(**_reset_args(spec))
@@ -179,11 +171,7 @@ def run_episode(spec: EpisodeSpec) -> dict:
         record = EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
                                          wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
                                          plan_time=task.world.plan_time, render_time=task.world.render_time, **ident)
-    if spec.task == "clear":
-        from benchmark.clear import end_of_sequence
-
-        record = record.with_fields(**end_of_sequence(record.to_dict(), spec, task.world))
-    return record.to_dict()
+    return spec.task.finish(record, spec, task.world).to_dict()
 
 
 def measure_latency(spec: EpisodeSpec, calls: int = 5) -> list[float]:
@@ -194,17 +182,16 @@ def measure_latency(spec: EpisodeSpec, calls: int = 5) -> list[float]:
 
     if not _WORKER:
         init_worker()
-    env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, clutter_objects=spec.clutter_objects,
-                   obstacles=spec.obstacles, motion=spec.motion)
+    env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, motion=spec.motion, task=spec.task)
     task = env.unwrapped
     estimator = _estimator(spec.estimator)
-    estimator.set_frame_id(spec.obj_id, spec.seed)
+    estimator.set_frame_id(*spec.scene.frame_id(spec.seed))
     task.estimator = estimator
     env.reset(**_reset_args(spec))
     frame, world = task.frame, task.world
     times = []
     for i in range(calls + 1):
-        estimator.set_frame_context(FrameContext(frame.T_world_cam, 0.0, "scene", spec.loop == "closed"))
+        estimator.set_frame_context(FrameContext(frame.T_world_cam, 0.0, "scene", spec.loop.closed))
         estimator.set_ground_truth(world.ground_truth(frame))
         start = time.perf_counter()
         estimator.estimate(frame.rgb, frame.depth, frame.K)

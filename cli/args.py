@@ -1,73 +1,14 @@
-"""Argument types shared by the ``t6d`` verbs (``type=`` of ``argparse``): a bad value is
-refused by the parser in one line (``t6d bench: error: argument --seeds: ...``), before any
-work. Torch-free, so every verb (``cli.generate`` too) can use them."""
+"""Argument types of the ``t6d`` verbs (``type=`` of ``argparse``) that belong to the command line:
+the robot and gripper words, the target motion, the output folder; a bad value is refused by the
+parser in one line before any work. The numeric ones are ``sim.values``'s (re-exported here), so
+the options a type declares below ``cli`` parse with the same functions."""
 
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
-
-def int_range(lo: int | None = None, hi: int | None = None):
-    """An ``int`` type accepting ``lo <= value < hi`` (either bound None = open)."""
-
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, found {text!r}") from None
-        if (lo is not None and value < lo) or (hi is not None and value >= hi):
-            raise argparse.ArgumentTypeError(f"expected an integer in [{lo if lo is not None else '-inf'}, "
-                                             f"{hi if hi is not None else 'inf'}), found {value}")
-        return value
-
-    parse.__name__ = "integer"  # argparse names the type in its messages
-    return parse
-
-
-positive_int = int_range(1)
-non_negative_int = int_range(0)
-
-
-def positive_float(text: str) -> float:
-    """A finite ``float`` > 0 (a rate, a period)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, found {text!r}")
-    return value
-
-
-def target_motion(text: str) -> str:
-    """``--motion``: ``none``, ``slide:V`` or ``push:V`` (V >= 0 m/s) -> its label, or a one-line
-    ``argparse.ArgumentTypeError``."""
-    from envs.errors import EnvConfigError
-    from envs.motion import TargetMotion
-
-    try:
-        return TargetMotion.parse(text).label
-    except EnvConfigError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-
-
-def finite_float(lo: float | None = None):
-    """A finite ``float`` type accepting ``value >= lo`` (None: any finite value)."""
-
-    def parse(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
-        if not math.isfinite(value) or (lo is not None and value < lo):
-            raise argparse.ArgumentTypeError(f"expected a finite number{f' >= {lo:g}' if lo is not None else ''}, "
-                                             f"found {text!r}")
-        return value
-
-    parse.__name__ = "number"
-    return parse
+from sim.values import finite_float, int_pair, int_range, non_negative_int, positive_float, positive_int
 
 
 def rgb_noise_choice(text: str) -> str:
@@ -82,29 +23,6 @@ def rgb_noise_choice(text: str) -> str:
 
 
 rgb_noise_choice.__name__ = "RGB noise"
-
-
-def int_pair(lo: int, hi: int):
-    """A ``MIN,MAX`` type of two integers with ``lo <= MIN <= MAX <= hi`` (``--clutter-objects 4,8``;
-    one integer N means N,N)."""
-
-    def parse(text: str) -> tuple[int, int]:
-        parts = [p.strip() for p in text.split(",")]
-        try:
-            values = [int(p) for p in parts]
-        except ValueError:
-            values = []
-        if len(values) == 1:
-            values *= 2
-        if len(values) != 2:
-            raise argparse.ArgumentTypeError(f"expected MIN,MAX (two integers), found {text!r}")
-        a, b = values
-        if not lo <= a <= b <= hi:
-            raise argparse.ArgumentTypeError(f"expected {lo} <= MIN <= MAX <= {hi}, found {text!r}")
-        return a, b
-
-    parse.__name__ = "MIN,MAX"
-    return parse
 
 
 def writable_folder(path: str) -> Path:
@@ -127,7 +45,7 @@ def writable_folder(path: str) -> Path:
     return folder
 
 
-__all__ = ["finite_float", "writable_folder", "int_pair", "int_range", "non_negative_int", "positive_int"]
+__all__ = ["finite_float", "writable_folder", "int_pair", "int_range", "non_negative_int", "positive_float", "positive_int"]
 
 
 def deprecated(old: str, new: str) -> None:

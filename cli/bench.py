@@ -22,8 +22,9 @@ import sys
 import time
 
 from benchmark.grid import BENCH_SEED_LIMIT
-from cli.args import (finite_float, gripper_choice, gripper_source, int_pair, int_range, positive_float, positive_int,
-                      rgb_noise_choice, robot_choice, target_motion, writable_folder)
+from benchmark.scenarios.registry import add_options
+from cli.args import (finite_float, gripper_choice, gripper_source, int_range, positive_int, rgb_noise_choice,
+                      robot_choice, writable_folder)
 from envs.robots.gripper import GRIPPER_CHOICES, GRIPPER_MODELS
 
 
@@ -35,45 +36,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "--estimator bop:CSV -- open loop, one frame per episode (closed loop needs a plug-in "
                              "or t6d serve)")
     parser.add_argument("--out", default="runs/bench", help="output folder (a rerun resumes it)")
-    parser.add_argument("--scene", choices=["single", "clutter"], default="single",
-                        help="single (default): the target alone on the table in a stable pose, one episode per "
-                             "(estimator, object, seed); clutter: a pile of --clutter-objects objects drawn from "
-                             "--objects (the pool) and settled, the target drawn among those at least 30 %% visible "
-                             "that admit a collision-free grasp (envs.pile), the grasp planned among the neighbours "
-                             "(envs.obstacles); one episode per (estimator, seed)")
-    parser.add_argument("--clutter-objects", type=int_pair(1, 10), default=(4, 8), metavar="MIN,MAX",
-                        help="clutter: objects per pile (default 4,8; capped by the pool's size)")
-    parser.add_argument("--task", choices=["pick", "clear"], default="pick",
-                        help="pick (default): one attempt per episode; clear (clutter): pick the pile's objects one "
-                             "after another until the table is empty, two attempts in a row fail or --max-attempts "
-                             "are made -- one record per attempt (benchmark.clear)")
-    parser.add_argument("--obstacles", choices=["depth", "poses", "depth+poses"], default=None,
-                        help="clutter: what an estimated episode's grasp is planned around (envs.obstacles): the "
-                             "depth image's points but the target's (at its estimated pose), the estimated poses of "
-                             "the other objects (the default, SceneReplica's way; measured in envs.obstacles), or "
-                             "both; the oracle plans in the true scene")
-    parser.add_argument("--max-attempts", type=positive_int, default=None,
-                        help="clear: attempts per pile (default: its objects + 2)")
-    parser.add_argument("--loop", choices=["open", "closed"], default="open",
-                        help="open (default): the grasp is planned from the first image's estimate and executed "
-                             "blind; closed: during the reach a frame of --camera is estimated every 1/--replan-hz s "
-                             "of sim time (not faster than estimates return), and the grasp re-planned when the target "
-                             "moved (envs.closed_loop)")
-    parser.add_argument("--camera", choices=["scene", "wrist"], default="scene",
-                        help="closed loop: the fixed scene camera (default) or the RealSense D405 on the gripper "
-                             "(envs.robots.wrist_camera); the first estimate is always the scene camera's image")
-    parser.add_argument("--wrist-image", choices=["320x240", "640x480"], default=None,
-                        help="--camera wrist: the D405's image, binned 2x2 to 320x240 (default: a fifth of the "
-                             "full size's rendering time) or its full 640x480 stream")
-    parser.add_argument("--replan-hz", type=positive_float, default=None, metavar="H",
-                        help="closed loop: frames per second of sim time (default 10)")
-    parser.add_argument("--filter", choices=["none", "cv"], default="none",
-                        help="closed loop: none (the last estimate) or cv (a constant-velocity Kalman filter on the "
-                             "target's position, its rotation smoothed on SO(3), predicting over the latency)")
-    parser.add_argument("--motion", type=target_motion, default="none", metavar="none|slide:V|push:V",
-                        help="the target: still (default), carried by a belt at V m/s from the first image on "
-                             "(slide:V), or given V m/s once at a seeded moment of the approach (push:V); "
-                             "envs.motion; single scenes")
+    add_options(parser)  # --scene, --task, --loop and each type's own options (benchmark.scenarios)
     parser.add_argument("--latency", choices=["measured"], default="measured",
                         help="closed loop or moving target: an estimate of a frame taken at sim time t is applied "
                              "at t + latency; measured (default): each estimator's median wall time over a few "
@@ -219,13 +182,18 @@ def run(args: argparse.Namespace) -> int:
 
 def _checked_estimators(args: argparse.Namespace):
     """The estimators named (parsed), their names and plug-in labels, after every check that needs
-    no object library: the gripper's source, the scene options, the estimators themselves, what a
-    replay and the Panda need. ``_Refused`` or ``ValueError`` in one line otherwise."""
+    no object library: the gripper's source, the scenario (``args.scenario``, made from the options
+    its types declare: ``benchmark.scenarios.registry``) and what the action needs of it, the
+    estimators themselves, what a replay and the Panda need. ``_Refused`` or ``ValueError`` in one
+    line otherwise."""
     from benchmark.grid import BUILTIN_KINDS
     from t6d.estimators import check_known, parse_estimator_name
 
+    from benchmark.scenarios.registry import scenario_from_args
+
     args.gripper_source = gripper_source(args)
-    problem = _scene_problem(args)
+    args.scenario = scenario = scenario_from_args(args)
+    problem = _action_problem(args, scenario)
     if problem:
         raise _Refused(problem)
     estimator_names = args.estimator if args.estimator is not None else ("oracle" if args.study else "oracle,noisy")
@@ -234,7 +202,7 @@ def _checked_estimators(args: argparse.Namespace):
         raise _Refused("--estimator is empty; choose from oracle, noisy, t6d, a plug-in, bop:CSV, remote:URL")
     parsed = [check_known(parse_estimator_name(n), builtin=BUILTIN_KINDS) for n in names]
     displays = _check_sources(parsed, args.estimator_arg)
-    if (args.loop == "closed" or args.motion != "none") and any(p.kind == "bop" for p in parsed):
+    if (scenario.loop.closed or scenario.motion.moves) and any(p.kind == "bop" for p in parsed):
         raise _Refused("a bop: replay holds one pose per exported (still) episode: --loop closed and --motion need a "
                        "live estimator (a plug-in, or remote: served by t6d serve)")
     if args.robot == "panda" and not _panda_found():
@@ -278,20 +246,11 @@ def _seeds(args: argparse.Namespace) -> list[int]:
 
 
 def _specs(args: argparse.Namespace, estimators, obj_ids, seeds) -> list:
-    """The grid's episodes with the scene, task, obstacle and loop options."""
-    from dataclasses import replace
-
+    """The grid's episodes: the estimators on the scenario's scenes (``benchmark.grid.build_grid``)."""
     from benchmark.grid import build_grid
 
-    specs = build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
-                       scene=args.scene, clutter_objects=args.clutter_objects, task=args.task)
-    if args.max_attempts or args.obstacles:
-        specs = [replace(s, **({"max_attempts": args.max_attempts} if args.max_attempts else {}),
-                         **({"obstacles": args.obstacles} if args.obstacles else {})) for s in specs]
-    loop = dict(loop=args.loop, camera=args.camera, filter=args.filter, motion=args.motion,
-                **({"replan_hz": args.replan_hz} if args.replan_hz else {}),
-                **({"wrist_image": args.wrist_image} if args.wrist_image else {}))
-    return [replace(s, **loop) for s in specs]
+    return build_grid(estimators, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
+                      scenario=args.scenario)
 
 
 def _run_grid(args: argparse.Namespace, parsed, names, displays) -> dict | None:
@@ -311,7 +270,7 @@ def _run_grid(args: argparse.Namespace, parsed, names, displays) -> dict | None:
     seeds = _seeds(args)
     _warn_rows_outside(parsed, obj_ids, seeds)
     specs = _specs(args, estimators, obj_ids, seeds)
-    if args.camera == "wrist":
+    if args.scenario.loop.camera == "wrist":
         from envs.robots.wrist_camera import wrist_mount
 
         wrist_mount(args.robot)
@@ -334,12 +293,7 @@ def _run_grid(args: argparse.Namespace, parsed, names, displays) -> dict | None:
         return _run_study(args, obj_ids, seeds, specs, where, run_kwargs)
     from benchmark.run import run_benchmark
 
-    if args.scene == "single":
-        grid = f"{len(specs)} episodes: {len(estimators)} estimators x {len(obj_ids)} objects x {len(seeds)} seeds"
-    else:
-        grid = (f"{len(specs)} {'piles to clear' if args.task == 'clear' else 'episodes'}: {len(estimators)} "
-                f"estimators x {len(seeds)} piles of {min(args.clutter_objects[0], len(obj_ids))}-"
-                f"{min(args.clutter_objects[1], len(obj_ids))} objects from a pool of {len(obj_ids)}")
+    grid = args.scenario.scene.describe_grid(len(estimators), obj_ids, len(seeds), args.scenario.task)
     print(f"{grid} {where}, {args.backend} backend")
     return run_benchmark(specs, args.out, **run_kwargs)
 
@@ -348,15 +302,14 @@ def _run_study(args: argparse.Namespace, obj_ids, seeds, specs, where: str, run_
     from benchmark.tolerance_study import planned_episodes, run_tolerance_study
 
     sizes = (f"{planned_episodes(1, len(seeds))} episodes ({len(seeds)} piles of a pool of {len(obj_ids)}; no "
-             "families on a pile the oracle's grasp did not lift)" if args.scene == "clutter" else
+             "families on a pile the oracle's grasp did not lift)" if args.scenario.scene.many_objects else
              f"{planned_episodes(len(obj_ids), len(seeds))} episodes ({len(obj_ids)} objects x {len(seeds)} "
              "seeds; no families for an object the oracle never lifts)")
     print(f"tolerance study: at most {sizes}"
           + (f", and {sum(s.estimator.kind != 'oracle' for s in specs)} of --estimator {args.estimator}"
              if args.estimator else "") + f" {where}")
     return run_tolerance_study(args.out, obj_ids, seeds, depth_noise=args.depth_noise, rgb_noise=args.rgb_noise,
-                               scene=args.scene, clutter_objects=args.clutter_objects,
-                               extra_specs=specs if args.estimator else [], **run_kwargs)
+                               scenario=args.scenario, extra_specs=specs if args.estimator else [], **run_kwargs)
 
 
 def _with_latency(specs, args: argparse.Namespace):
@@ -373,26 +326,16 @@ def _with_latency(specs, args: argparse.Namespace):
     return specs
 
 
-def _scene_problem(args: argparse.Namespace) -> str | None:
-    """What is wrong with the scene options together (one line), or None."""
-    if args.task == "clear" and args.scene != "clutter":
-        return "--task clear clears a pile: add --scene clutter"
-    if args.max_attempts is not None and args.task != "clear":
-        return "--max-attempts is for --task clear"
-    if args.scene == "clutter" and args.action == "export":
-        return "export writes single-object episodes (scene_id = obj_id, im_id = seed); use --scene single"
-    if args.scene == "clutter" and args.study and args.task != "pick":
-        return "--study tolerance runs on picks (--task pick)"
-    if args.scene != "clutter" and (args.clutter_objects != (4, 8) or args.obstacles):
-        return "--clutter-objects and --obstacles are for --scene clutter"
-    if args.loop == "open" and (args.camera != "scene" or args.filter != "none" or args.replan_hz is not None):
-        return "--camera, --filter and --replan-hz are for --loop closed"
-    if args.wrist_image and args.camera != "wrist":
-        return "--wrist-image is for --camera wrist"
-    if (args.loop == "closed" or args.motion != "none") and args.scene != "single":
-        return "--loop closed and --motion are for --scene single"
-    if (args.loop == "closed" or args.motion != "none") and (args.study or args.action == "export"):
-        return "--loop closed and --motion run t6d bench's episodes (not --study or export)"
+def _action_problem(args: argparse.Namespace, scenario) -> str | None:
+    """What the action (``export``, ``--study``) cannot do with ``scenario`` (one line), or None: the
+    scenario's own rules were checked when it was made."""
+    if args.action == "export" and not scenario.still_single_frame:
+        return ("export writes still single-object episodes, one frame each (scene_id = obj_id, im_id = seed): "
+                "use --scene single, --loop open, --motion none")
+    if args.study and not scenario.task.single_attempt:
+        return f"--study tolerance runs single attempts (--task pick), not --task {scenario.task.name}"
+    if args.study and (scenario.loop.closed or scenario.motion.moves):
+        return "--study tolerance runs open-loop episodes of a still target (not --loop closed or --motion)"
     return None
 
 

@@ -91,7 +91,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     scene settles (velocity criterion of ``sim.scene``); the camera looks at the target from
     0.75-1.1 m, 30-75 deg elevation; the gripper is parked 0.8 m above the table.
 
-    With ``config=WorldConfig(placement="clutter")`` the scene is a pile instead
+    With ``config=WorldConfig(scene_kind="clutter")`` the scene is a pile instead
     (``envs.pile``): 4-8 objects of ``target_obj_ids`` (the pool; ``options["pool"]`` overrides
     it) dropped and settled, the camera aimed at the pile, the target drawn among the objects at
     least 30 % visible that admit a collision-free grasp (``options["target_obj_id"]`` is refused;
@@ -250,8 +250,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
 
     # -- Gymnasium API --------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        """A new scene. Single (``placement="stable"``): the target is ``options["target_obj_id"]``
-        or drawn from ``target_obj_ids``. Clutter (``placement="clutter"``): a pile drawn from the
+        """A new scene. Single (``scene_kind="single"``): the target is ``options["target_obj_id"]``
+        or drawn from ``target_obj_ids``. Clutter (``scene_kind="clutter"``): a pile drawn from the
         pool (``options["pool"]``, default ``target_obj_ids``), its target drawn by the pile's target
         rule (``envs.pile``); ``options["pile_state"]`` (an ``envs.pile.PileState`` or its JSON)
         rebuilds the pile a clearing run left instead."""

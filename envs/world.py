@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from typing import Any, Literal
 
 import numpy as np
@@ -45,20 +45,23 @@ from t6d.detection import Detection, target_estimate
 log = logging.getLogger(__name__)
 
 
+SCENE_KINDS = ("single", "clutter")  # WorldConfig.scene_kind: the benchmark's words (t6d bench --scene)
+
 
 @dataclass(frozen=True)
 class WorldConfig:
     """Scene, placement, planning and execution settings (lengths [m], times [s]).
 
-    placement: ``"stable"`` (the benchmark's ``single`` scene, the default: the target in one
-        of its stable resting poses that admit a 2F-85 grasp, distractors dropped around it) or
-        ``"clutter"`` (a pile, :mod:`envs.pile`: ``clutter.n_objects`` objects of the pool dropped
+    scene_kind: ``"single"`` (the default: the target in one of its stable resting poses that
+        admit a 2F-85 grasp, distractors dropped around it) or ``"clutter"`` (a pile, :mod:`envs.pile`: ``clutter.n_objects`` objects of the pool dropped
         and settled, the target drawn by the pile's target rule, the grasp planned among the
-        neighbours, :mod:`envs.obstacles`; :meth:`GraspWorld.build_pile`).
-    n_distractors: inclusive range of the number of other objects (``stable`` only).
+        neighbours, :mod:`envs.obstacles`; :meth:`GraspWorld.build_pile`); the words are the
+        benchmark's (``t6d bench --scene``, ``benchmark.scenarios``). ``placement`` is its old
+        name (``"stable"`` for ``"single"``), still read with a ``DeprecationWarning``.
+    n_distractors: inclusive range of the number of other objects (``single`` only).
     clutter: piles and planning among neighbours (``envs.pile.ClutterConfig``; ``clutter`` only).
     motion: the target's motion from the first image on (``envs.motion.TargetMotion``: none,
-        a belt sliding it, a push; ``stable`` only). A ``slide`` scene has the belt under the
+        a belt sliding it, a push; ``single`` only). A ``slide`` scene has the belt under the
         target, which rests ``envs.motion.BELT_THICKNESS`` higher.
     park_height: gripper start height above the table (out of the camera's view).
     robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
@@ -75,7 +78,7 @@ class WorldConfig:
     """
 
     scene: SceneConfig = field(default_factory=lambda: SceneConfig(n_objects=(1, 10)))
-    placement: Literal["stable", "clutter"] = "stable"
+    scene_kind: Literal["single", "clutter"] = "single"
     n_distractors: tuple[int, int] = (0, 0)
     distractor_clearance: float = 0.12
     viewpoint: ViewpointConfig = field(default_factory=ViewpointConfig)
@@ -97,18 +100,25 @@ class WorldConfig:
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     motion: TargetMotion = field(default_factory=TargetMotion)
+    placement: InitVar[str | None] = None
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, placement: str | None) -> None:
+        if placement is not None:
+            import warnings
+
+            warnings.warn("WorldConfig(placement=...) is deprecated: say scene_kind='single' or 'clutter'",
+                          DeprecationWarning, stacklevel=3)
+            object.__setattr__(self, "scene_kind", {"stable": "single"}.get(placement, placement))
         if self.gripper not in GRIPPER_CHOICES:
             raise EnvConfigError(f"gripper must be one of {GRIPPER_CHOICES}, found {self.gripper!r}")
         if self.robot not in ROBOT_CHOICES:
             raise EnvConfigError(f"robot must be one of {ROBOT_CHOICES}, found {self.robot!r}")
-        if self.placement not in ("stable", "clutter"):
-            raise EnvConfigError(f"placement must be 'stable' or 'clutter', found {self.placement!r}")
+        if self.scene_kind not in SCENE_KINDS:
+            raise EnvConfigError(f"scene_kind must be one of {SCENE_KINDS}, found {self.scene_kind!r}")
         if self.prep_cache_size < 1:
             raise EnvConfigError(f"prep_cache_size must be >= 1, found {self.prep_cache_size}")
-        if self.motion.moves and self.placement != "stable":
-            raise EnvConfigError("a moving target is a single-object scene's (placement 'stable'), not a pile's")
+        if self.motion.moves and self.scene_kind != "single":
+            raise EnvConfigError("a moving target is a single-object scene's (scene_kind 'single'), not a pile's")
         lo, hi = self.n_distractors
         if not 0 <= lo <= hi:
             raise EnvConfigError(f"n_distractors must satisfy 0 <= min <= max, found {self.n_distractors}")
@@ -175,10 +185,10 @@ class GraspWorld:
     # -- scene --------------------------------------------------------------------------
     def build(self, rng: np.random.Generator, target_obj_id: int, distractor_pool=None) -> Scene:
         """A settled scene with the target (and distractors), the camera aimed at the target
-        (``placement="stable"``; a clutter pile is :meth:`build_pile`)."""
+        (``scene_kind="single"``; a clutter pile is :meth:`build_pile`)."""
         self.close_scene()
         cfg = self.config
-        if cfg.placement == "clutter":
+        if cfg.scene_kind == "clutter":
             raise EnvConfigError("a clutter world builds piles (GraspWorld.build_pile): its target is drawn by the "
                                  "pile's target rule, not given")
         top = cfg.scene.table_top_z
@@ -258,8 +268,8 @@ class GraspWorld:
     # -- clutter piles ------------------------------------------------------------------
     @property
     def clutter(self) -> bool:
-        """Whether this world builds clutter piles (``config.placement == "clutter"``)."""
-        return self.config.placement == "clutter"
+        """Whether this world builds clutter piles (``config.scene_kind == "clutter"``)."""
+        return self.config.scene_kind == "clutter"
 
     def _pile_park(self) -> Pose:
         top = self.config.scene.table_top_z

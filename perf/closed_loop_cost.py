@@ -28,8 +28,9 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-LOOPS = (("open", dict()), ("closed scene", dict(loop="closed", camera="scene")),
-         ("closed wrist", dict(loop="closed", camera="wrist")))
+from benchmark.scenarios.loops import ClosedLoop, OpenLoop  # noqa: E402  (after the path above)
+
+LOOPS = (("open", OpenLoop()), ("closed scene", ClosedLoop(camera="scene")), ("closed wrist", ClosedLoop(camera="wrist")))
 
 
 def main() -> None:
@@ -40,6 +41,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from benchmark.grid import EpisodeSpec, EstimatorSpec
+    from benchmark.scenarios.motion import Motion
+    from benchmark.scenarios.single import SingleObject
     from benchmark.worker import init_worker, library, run_episode
 
     init_worker()
@@ -52,13 +55,13 @@ def main() -> None:
     else:
         ids = [i for i in library().obj_ids if i not in (1, 16)]  # the master chef can, the wood block: wider than the stroke
         estimator = EstimatorSpec("noisy", 10.0, 10.0) if args.estimator == "noisy" else EstimatorSpec("oracle")
-    base = dict(depth_noise="kinect", rgb_noise="d435", motion=args.motion)
+    base = dict(depth_noise="kinect", rgb_noise="d435", motion=Motion(args.motion))
     warmed = set()
     rows = {name: [] for name, _ in LOOPS}
     for n in range(args.episodes):
         obj = ids[n % len(ids)]
         for name, loop in LOOPS:
-            spec = replace(EpisodeSpec(estimator, obj, n, **base), **loop)
+            spec = EpisodeSpec(estimator, SingleObject(obj), n, loop=loop, **base)
             if (obj, name) not in warmed:
                 run_episode(replace(spec, seed=10_000 + n))
                 warmed.add((obj, name))

@@ -125,7 +125,7 @@ def candidates(n_piles: int = 4) -> None:
     from envs.obstacles import gripper_collides
     from envs.world import GraspWorld, WorldConfig
 
-    world = GraspWorld(config=WorldConfig(placement="clutter"))
+    world = GraspWorld(config=WorldConfig(scene_kind="clutter"))
     methods = {"einsum": [], "blas": [], "kdtree": [], "fcl": []}
     agree = {m: 0 for m in methods}
     total = 0
@@ -182,13 +182,16 @@ def main() -> int:
     if args.candidates_only:
         return 0
     from benchmark.grid import EpisodeSpec, EstimatorSpec
+    from benchmark.scenarios.pile import Pile
+    from benchmark.scenarios.single import SingleObject
     from benchmark.worker import init_worker, library, run_episode
 
     init_worker()
     est = EstimatorSpec("oracle") if args.estimator == "oracle" else EstimatorSpec("noisy", 10.0, 10.0)
     ids = library().obj_ids
-    single = lambda i: EpisodeSpec(est, ids[i % len(ids)], i, "kinect", "d435")  # noqa: E731
-    clutter = lambda i: EpisodeSpec(est, -1, i, "kinect", "d435", "clutter", tuple(ids))  # noqa: E731
+    noise = dict(depth_noise="kinect", rgb_noise="d435")
+    single = lambda i: EpisodeSpec(est, SingleObject(ids[i % len(ids)]), i, **noise)  # noqa: E731
+    clutter = lambda i: EpisodeSpec(est, Pile(tuple(ids)), i, **noise)  # noqa: E731
     run_episode(single(len(ids) - 1)), run_episode(clutter(10_000))  # warm: first-use preparation
     rows = {"single": [], "clutter": []}
     for i in range(args.episodes):

@@ -103,14 +103,14 @@ def child(args) -> None:
     import pstats
 
     from benchmark import worker as benchmark
-    from benchmark.grid import EpisodeSpec, EstimatorSpec
+    from benchmark.grid import EstimatorSpec, build_grid
     from envs.robots.gripper import resolve_gripper
 
     found = resolve_gripper(args.gripper)
     benchmark.init_worker(os.environ.get("T6D_MODELS_DIR"), gripper=found.kind)
     obj_ids = benchmark.library().select(args.objects)
-    specs = [EpisodeSpec(EstimatorSpec("oracle"), int(o), s, args.depth_noise) for o in obj_ids
-             for s in range(args.seeds)]
+    # build_grid: the one call both trees' grids answer alike, whatever their spec's fields
+    specs = build_grid([EstimatorSpec("oracle")], [int(o) for o in obj_ids], list(range(args.seeds)), args.depth_noise)
     world = benchmark.task_env(args.depth_noise).unwrapped.world
     world.config = dataclasses.replace(world.config, prep_cache_size=max(world.config.prep_cache_size, len(obj_ids)))
     for o in obj_ids:  # the per-object preparation, untimed: a benchmark worker makes it once per object

@@ -33,11 +33,12 @@ def _specs(args, library):
     """The grid as benchmark episodes: the oracle for level (0, 0), the noisy oracle otherwise;
     seed-major, so parallel workers start on different objects."""
     from benchmark.grid import EpisodeSpec, EstimatorSpec
+    from benchmark.scenarios.single import SingleObject
 
     def estimator(t_mm, r_deg):
         return EstimatorSpec("oracle") if t_mm == 0 and r_deg == 0 else EstimatorSpec("noisy", t_mm, r_deg)
 
-    return [EpisodeSpec(estimator(*lvl), library.by_name(name).obj_id, seed, "off")
+    return [EpisodeSpec(estimator(*lvl), SingleObject(library.by_name(name).obj_id), seed)
             for lvl in args.noise for seed in range(args.seeds) for name in args.objects]
 
 

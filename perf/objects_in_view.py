@@ -39,7 +39,7 @@ def frames_with(n: int, count: int, pool: list[int], library, seed: int):
     from sim.depth_noise import parse_depth_noise
     from sim.rgb_noise import parse_rgb_noise
 
-    config = WorldConfig(placement="clutter", depth_noise=parse_depth_noise("kinect"), rgb_noise=parse_rgb_noise("d435"),
+    config = WorldConfig(scene_kind="clutter", depth_noise=parse_depth_noise("kinect"), rgb_noise=parse_rgb_noise("d435"),
                          clutter=dataclasses.replace(ClutterConfig(), n_objects=(n, n), min_visib_fract=0.0,
                                                      min_grasps=0))
     world = GraspWorld(library, config)

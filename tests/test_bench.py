@@ -10,6 +10,7 @@ from benchmark.grid import TIMING_FIELDS, EstimatorSpec, build_grid, estimator_s
 from benchmark.report import success_by_error, summarise, write_report
 from benchmark.stats import clustered_median_ci, wilson_interval
 from benchmark.runner import RECORDS, read_records, run_grid
+from benchmark.scenarios.single import SingleObject
 
 from bench_fakes import fake_episode
 
@@ -193,8 +194,8 @@ def test_t6d_score_threshold_is_part_of_the_estimator_and_its_key():
     default = estimator_specs((), checkpoint="m.safetensors")[-1]
     low = estimator_specs((), checkpoint="m.safetensors", score_threshold=0.0)[-1]
     assert default.label == "t6d" and low.label == "t6d score>=0" and low.score_threshold == 0.0
-    assert EpisodeSpec(default, 4, 0).key != EpisodeSpec(low, 4, 0).key
-    assert EpisodeSpec.from_dict(EpisodeSpec(low, 4, 0).to_dict()) == EpisodeSpec(low, 4, 0)
+    assert EpisodeSpec(default, SingleObject(4), 0).key != EpisodeSpec(low, SingleObject(4), 0).key
+    assert EpisodeSpec.from_dict(EpisodeSpec(low, SingleObject(4), 0).to_dict()) == EpisodeSpec(low, SingleObject(4), 0)
 
 
 def test_a_bench_folder_holds_one_gripper(tmp_path):

@@ -77,7 +77,7 @@ def test_bench_clutter_mode_scene_is_the_clutter_benchmark_episode(tmp_path, mon
     record = json.loads((out / "t6d_generate.json").read_text())["config"]
     assert record["mode"] == "bench-clutter" and record["scene"]["n_objects"] == [3, 4]
     env = gymnasium.make("t6d/YCBGraspTask-v1", estimator="oracle",
-                         config=WorldConfig(rgb_noise=D435, placement="clutter", clutter=ClutterConfig(n_objects=(3, 4))))
+                         config=WorldConfig(rgb_noise=D435, scene_kind="clutter", clutter=ClutterConfig(n_objects=(3, 4))))
     try:
         sim_info = json.loads((out / "train_synt" / "000000" / "scene_sim.json").read_text())
         seed = dataset_episode_seed(3, 0)

@@ -6,6 +6,7 @@ import numpy as np
 
 from benchmark.grid import EpisodeSpec, EstimatorSpec
 from benchmark.record import EpisodeRecord
+from benchmark.scenarios.single import SingleObject
 from envs.outcome import OUTCOMES, Outcome
 from sim.pose import Pose
 from t6d.metrics import PoseErrors
@@ -29,9 +30,9 @@ def test_estimator_error_is_an_outcome():
 
 def test_a_record_round_trips_through_its_dict():
     class Obj:
-        name, symmetric, diameter = "can", False, 0.12
+        obj_id, name, symmetric, diameter = 4, "can", False, 0.12
 
-    spec = EpisodeSpec(EstimatorSpec("noisy", 10.0, 5.0), 4, 3)
+    spec = EpisodeSpec(EstimatorSpec("noisy", 10.0, 5.0), SingleObject(4), 3)
     info = {"outcome": "slipped", "errors": {"add": 0.02, "adds": 0.01, "rotation_error_deg": 3.0,
                                              "translation_error": 0.005},
             "score": 1.0, "detail": "lost it", "placement_admits_grasp": True, "n_feasible_grasps": 12, "sim_time": 5.0}
@@ -54,7 +55,7 @@ def test_an_episode_whose_estimator_raises_is_recorded_as_estimator_error(monkey
 
     benchmark.init_worker()
     obj_id = benchmark.library().obj_ids[0]
-    spec = EpisodeSpec(EstimatorSpec("oracle"), obj_id, 0)
+    spec = EpisodeSpec(EstimatorSpec("oracle"), SingleObject(obj_id), 0)
     monkeypatch.setattr(benchmark, "_estimator", lambda s: Broken())
     record = benchmark.run_episode(spec)
     assert record["outcome"] == "estimator_error" and "the estimator is gone" in record["detail"]
@@ -72,9 +73,9 @@ def test_a_record_is_a_tree_of_small_groups_flattened_with_its_schema():
     assert UNITS["trans_err_mm"] == "mm" and UNITS["add"] == "m" and UNITS["sim_time"] == "s"
 
     class Obj:
-        name, symmetric, diameter = "can", True, 0.1
+        obj_id, name, symmetric, diameter = 4, "can", True, 0.1
 
-    spec = EpisodeSpec(EstimatorSpec("oracle"), 4, 0)
+    spec = EpisodeSpec(EstimatorSpec("oracle"), SingleObject(4), 0)
     r = EpisodeRecord.from_info(spec, {"outcome": "success", "errors": {"add": 0.0, "adds": 0.0}}, 1.0, label="oracle",
                                 robot="2f85", gripper="g", obj=Obj(), estimate_time=0.0, wall_time=0.5)
     line = r.to_dict()

@@ -14,7 +14,7 @@ from envs.errors import EnvConfigError
 from envs.motion import TargetMotion
 from sim.pose import Pose
 
-from bench_cli import run_bench
+from bench_cli import bench_main, run_bench
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 SOUP = 4  # the stand-in tomato soup can: the scripted grasp lifts it
@@ -221,15 +221,16 @@ def test_a_bad_motion_is_one_line(text, words):
     (["--loop", "closed", "--replan-hz", "nan"], "expected a finite number > 0"),
     (["--motion", "slide:-0.02"], "the speed must be a finite number >= 0 m/s"),
     (["--latency-ms", "-1"], "expected a finite number >= 0, found '-1'"),
-    (["--camera", "wrist"], "--camera, --filter and --replan-hz are for --loop closed"),
+    (["--camera", "wrist", "--filter", "cv"], "--camera and --filter are for --loop closed"),
     (["--loop", "closed", "--wrist-image", "640x480"], "--wrist-image is for --camera wrist"),
-    (["--loop", "closed", "--scene", "clutter"], "--loop closed and --motion are for --scene single"),
+    (["--loop", "closed", "--scene", "clutter"], "loop closed is for scene single"),
+    (["--motion", "push:0.1", "--scene", "clutter"], "a moving target (motion) is for scene single"),
 ])
-def test_bad_loop_options_answer_in_one_line(tmp_path, args, message):
-    result = run_bench(tmp_path, "--estimator", "oracle", "--objects", str(SOUP), "--seeds", "1", *args)
-    assert result.returncode == 2
-    assert message in result.stderr
-    assert "Traceback" not in result.stderr
+def test_bad_loop_options_answer_in_one_line(tmp_path, capsys, monkeypatch, args, message):
+    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
+    code, _, err = bench_main(tmp_path, capsys, "--estimator", "oracle", "--objects", str(SOUP), "--seeds", "1", *args)
+    assert code == 2 and message in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) <= 2 and not (tmp_path / "out" / "records.jsonl").exists()
 
 
 def test_closed_loop_bench_records_are_identical_across_runs_and_report_the_loop(tmp_path):

@@ -16,7 +16,16 @@ from envs.world import GraspWorld
 from sim.pose import Pose
 from sim.scene import SceneConfig
 
-from bench_cli import run_bench
+from benchmark.scenarios.base import Scenario
+from benchmark.scenarios.clear import Clear
+from benchmark.scenarios.loops import OpenLoop
+from benchmark.scenarios.motion import Motion
+from benchmark.scenarios.pick import Pick
+from benchmark.scenarios.pile import Pile
+from benchmark.scenarios.single import SingleObject
+from bench_cli import bench_main, run_bench
+
+PILE = Scenario(Pile(), Pick(), OpenLoop(), Motion())  # the pile a clutter grid makes by default
 
 SUGAR, SOUP, GELATIN, WOOD, PUDDING, CRACKER = 3, 4, 8, 16, 7, 2
 DOWN = np.diag([1.0, -1.0, -1.0])  # a grasp frame approaching straight down, closing along world x
@@ -24,7 +33,7 @@ DOWN = np.diag([1.0, -1.0, -1.0])  # a grasp frame approaching straight down, cl
 
 @pytest.fixture
 def world(standin_library, fast_world):
-    w = GraspWorld(standin_library, dataclasses.replace(fast_world, placement="clutter", gripper="builtin"))
+    w = GraspWorld(standin_library, dataclasses.replace(fast_world, scene_kind="clutter", gripper="builtin"))
     yield w
     w.close()
 
@@ -221,7 +230,7 @@ def test_a_pile_that_never_settles_is_unstable_and_the_episode_ends(standin_libr
 
     import envs  # noqa: F401
 
-    cfg = dataclasses.replace(fast_world, placement="clutter", gripper="builtin", scene=SceneConfig(max_settle_time=0.01))
+    cfg = dataclasses.replace(fast_world, scene_kind="clutter", gripper="builtin", scene=SceneConfig(max_settle_time=0.01))
     env = gym.make("t6d/YCBGraspTask-v1", library=standin_library, estimator="oracle", config=cfg, observe_images=False)
     _, info = env.reset(seed=0)
     assert info["settled"] is False
@@ -238,13 +247,15 @@ def test_a_pile_that_never_settles_is_unstable_and_the_episode_ends(standin_libr
     (["--scene", "clutter", "--clutter-objects", "6,4"], "1 <= MIN <= MAX <= 10"),
     (["--scene", "clutter", "--clutter-objects", "4,11"], "1 <= MIN <= MAX <= 10"),
     (["--scene", "clutter", "--clutter-objects", "four"], "MIN,MAX"),
-    (["--task", "clear"], "--task clear clears a pile: add --scene clutter"),
+    (["--task", "clear"], "task clear clears a pile: it needs scene clutter"),
     (["--scene", "clutter", "--max-attempts", "3"], "--max-attempts is for --task clear"),
 ])
-def test_bad_scene_options_answer_in_one_line(tmp_path, args, message):
-    res = run_bench(tmp_path, *args)
-    assert res.returncode == 2 and message in res.stderr
-    assert len(res.stderr.strip().splitlines()) <= 3 and "Traceback" not in res.stderr
+def test_bad_scene_options_answer_in_one_line(tmp_path, capsys, monkeypatch, args, message):
+    monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
+    code, _, err = bench_main(tmp_path, capsys, *args)
+    assert code == 2 and message in err
+    assert len(err.strip().splitlines()) <= 3 and "Traceback" not in err
+    assert not (tmp_path / "out" / "records.jsonl").exists()
 
 
 def test_a_pool_without_a_graspable_object_answers_in_one_line(tmp_path):
@@ -292,9 +303,9 @@ def test_single_scene_records_are_unchanged(monkeypatch):
     monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
     init_worker(None, "cpu", 1, "2f85", "builtin")
     pinned = [
-        (EpisodeSpec(EstimatorSpec("oracle"), 6, 0, "kinect", "d435"), "success", 1.7349865187167666e-17, 2270),
-        (EpisodeSpec(EstimatorSpec("noisy", 10.0, 10.0), 2, 1, "kinect", "d435"), "slipped", 0.023273817462289504, 604),
-        (EpisodeSpec(EstimatorSpec("noisy", family="ray", level=20.0), 3, 2, "kinect", "d435"), "success",
+        (EpisodeSpec(EstimatorSpec("oracle"), SingleObject(6), 0, depth_noise="kinect", rgb_noise="d435"), "success", 1.7349865187167666e-17, 2270),
+        (EpisodeSpec(EstimatorSpec("noisy", 10.0, 10.0), SingleObject(2), 1, depth_noise="kinect", rgb_noise="d435"), "slipped", 0.023273817462289504, 604),
+        (EpisodeSpec(EstimatorSpec("noisy", family="ray", level=20.0), SingleObject(3), 2, depth_noise="kinect", rgb_noise="d435"), "success",
          0.01999999999999999, 1194),
     ]
     for spec, outcome, add, n_feasible in pinned:
@@ -312,18 +323,18 @@ def test_clutter_keys_name_the_pool_and_single_keys_stay_as_they_were():
     from benchmark.grid import EpisodeSpec, EstimatorSpec, build_grid
 
     oracle = EstimatorSpec("oracle")
-    assert EpisodeSpec(oracle, 5, 3, "kinect", "d435").key == "oracle|5|3|depth=kinect|rgb=d435"
+    assert EpisodeSpec(oracle, SingleObject(5), 3, depth_noise="kinect", rgb_noise="d435").key == "oracle|5|3|depth=kinect|rgb=d435"
     grid = build_grid([oracle, EstimatorSpec("noisy", 10.0, 10.0)], list(range(1, 22)), [0, 1], "kinect", "d435",
-                      scene="clutter")
+                      scenario=PILE)
     assert [s.key for s in grid[:2]] == ["oracle|clutter4-8:1-21|0|depth=kinect|rgb=d435",
                                          "noise t10mm r10deg|clutter4-8:1-21|0|depth=kinect|rgb=d435"]
-    clear = build_grid([oracle], [4, 5, 10, 14, 21], [7], scene="clutter", clutter_objects=(6, 6), task="clear")[0]
-    nxt = dataclasses.replace(clear, attempt=2, pile_state="{}", obstacles="depth")
+    clear = build_grid([oracle], [4, 5, 10, 14, 21], [7], scenario=Scenario(Pile(n_objects=(6, 6)), Clear(), OpenLoop(), Motion()))[0]
+    nxt = dataclasses.replace(clear, task=Clear(attempt=2, pile_state="{}"), scene=dataclasses.replace(clear.scene, obstacles="depth"))
     assert nxt.key == "oracle|clear6-6:4,5,10,14,21|7|attempt=2|obstacles=depth" and nxt.sequence_key == \
         "oracle|clear6-6:4,5,10,14,21|7|attempt=0|obstacles=depth"
     assert EpisodeSpec.from_dict(json.loads(json.dumps(nxt.to_dict()))) == nxt
-    with pytest.raises(ValueError, match="clutter task"):
-        build_grid([oracle], [4], [0], task="clear")
+    with pytest.raises(ValueError, match="task clear clears a pile: it needs scene clutter"):
+        build_grid([oracle], [4], [0], scenario=Scenario(SingleObject(), Clear(), OpenLoop(), Motion()))
 
 
 def _record(label, scene, seed, success, **kw):
@@ -368,10 +379,10 @@ def test_the_report_puts_single_and_clutter_side_by_side_and_sums_up_clearing(tm
 def test_the_tolerance_study_runs_on_piles_in_two_rounds():
     from benchmark.tolerance_study import STUDY_FAMILIES, clutter_round_specs, family_levels
 
-    first = clutter_round_specs([], [4, 5, 10], [0, 1, 2], 0, depth_noise="kinect", rgb_noise="d435")
-    assert [(s.estimator.kind, s.seed, s.scene) for s in first] == [("oracle", i, "clutter") for i in range(3)]
+    first = clutter_round_specs([], [4, 5, 10], [0, 1, 2], 0, depth_noise="kinect", rgb_noise="d435", scenario=PILE)
+    assert [(s.estimator.kind, s.seed, s.scene) for s in first] == [("oracle", i, Pile((4, 5, 10))) for i in range(3)]
     done = [{"kind": "oracle", "success": s != 1, "seed": s} for s in range(3)]
-    second = clutter_round_specs(done, [4, 5, 10], [0, 1, 2], 1)
+    second = clutter_round_specs(done, [4, 5, 10], [0, 1, 2], 1, scenario=PILE)
     assert sorted({s.seed for s in second}) == [0, 2]
     assert len(second) == 2 * sum(len(family_levels(f)) for f in STUDY_FAMILIES)
 
@@ -379,14 +390,11 @@ def test_the_tolerance_study_runs_on_piles_in_two_rounds():
 def test_clearing_ends_on_a_pile_left_with_nothing_graspable(world):
     """After a pick, a pile holding only the master chef can (wider than the stroke) has no target:
     the sequence ends there (``no_target``), with the can counted as left."""
-    from benchmark.clear import end_of_sequence
-    from benchmark.grid import EpisodeSpec, EstimatorSpec
 
     chef = world.library.by_id(1)
     _pile(world, [1], [_upright(chef, 0.0, 0.0)])
     world.target_k = 0
     world._finish_build(np.random.default_rng(0))
-    spec = EpisodeSpec(EstimatorSpec("oracle"), -1, 0, scene="clutter", pool=(1, 4), task="clear")
-    end = end_of_sequence({"success": True, "outcome": "success", "n_objects": 2}, spec, world)
+    end = Clear().sequence_fields({"success": True, "outcome": "success", "n_objects": 2}, 0, world)
     assert end["sequence_end"] == "no_target" and end["objects_left"] == 1 and end["pile_state"] is None
     assert end["failures"] == 0 and end["max_attempts"] == 4

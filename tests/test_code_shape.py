@@ -14,7 +14,7 @@ PACKAGES = ("envs", "benchmark", "cli")
 MAX_FIELDS, MAX_LINES = 25, 80
 # (module, function) -> its length when this test was written: to be cut below MAX_LINES
 STILL_LONG = {("envs/grasp_execution.py", "run"): 142, ("envs/world.py", "attempt"): 119,
-              ("benchmark/study/plots.py", "study_plots"): 92, ("cli/bench.py", "add_arguments"): 114}
+              ("benchmark/study/plots.py", "study_plots"): 92}
 
 
 def modules():

@@ -267,9 +267,8 @@ def test_oracle_grasp_lifts_real_ycb_objects(ycb_library, name, seed):
     env.close()
 
 
-@pytest.mark.parametrize("placement", ["stable"])
-def test_distractors_are_placed_and_classified(standin_library, placement, fast_world):
-    cfg = WorldConfig(grasp_set=fast_world.grasp_set, placement=placement, n_distractors=(2, 2))
+def test_distractors_are_placed_and_classified(standin_library, fast_world):
+    cfg = WorldConfig(grasp_set=fast_world.grasp_set, n_distractors=(2, 2))
     env = _make(standin_library, fast_world, config=cfg, include_mask=True)
     obs, info = env.reset(seed=5)
     scene = env.unwrapped.world.scene

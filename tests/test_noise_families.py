@@ -9,6 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from benchmark.grid import EpisodeSpec, EstimatorSpec, estimator_specs
+from benchmark.scenarios.single import SingleObject
 from sim.pose import Pose
 from t6d.detection import Detection
 from t6d.estimators import NOISE_FAMILIES, StructuredNoiseEstimator, make_estimator, parse_noise_family
@@ -128,11 +129,11 @@ def test_family_and_level_are_part_of_the_label_key_and_record():
     specs = estimator_specs((("ray", 10.0), ("rot_close", 20.0), (10.0, 0.0)), names=("noisy",))
     labels = [s.label for s in specs]
     assert labels == ["oracle", "noise ray 10mm", "noise rot_close 20deg", "noise t10mm r0deg"]
-    keys = {EpisodeSpec(s, 4, 0).key for s in specs}
+    keys = {EpisodeSpec(s, SingleObject(4), 0).key for s in specs}
     assert len(keys) == 4
     assert specs[1].noise == ("ray", 10.0) and specs[3].noise == ("iso_t", 10.0) and specs[0].noise == ("", 0.0)
     assert specs[1].name == "structured"
-    round_trip = EpisodeSpec.from_dict(json.loads(json.dumps(EpisodeSpec(specs[2], 4, 0).to_dict())))
+    round_trip = EpisodeSpec.from_dict(json.loads(json.dumps(EpisodeSpec(specs[2], SingleObject(4), 0).to_dict())))
     assert round_trip.estimator == specs[2]
     with pytest.raises(ValueError):
         EstimatorSpec("oracle", family="ray")
@@ -146,8 +147,8 @@ def test_every_record_carries_the_split():
 
     benchmark.init_worker()
     obj_id = benchmark.library().obj_ids[0]
-    oracle = benchmark.run_episode(EpisodeSpec(EstimatorSpec("oracle"), obj_id, 0))
-    ray = benchmark.run_episode(EpisodeSpec(EstimatorSpec("noisy", family="ray", level=8.0), obj_id, 0))
+    oracle = benchmark.run_episode(EpisodeSpec(EstimatorSpec("oracle"), SingleObject(obj_id), 0))
+    ray = benchmark.run_episode(EpisodeSpec(EstimatorSpec("noisy", family="ray", level=8.0), SingleObject(obj_id), 0))
     assert oracle["trans_ray_mm"] == 0.0 and oracle["pad_err_mm"] in (0.0, None)
     assert abs(abs(ray["trans_ray_mm"]) - 8.0) < 1e-6 and ray["trans_lateral_mm"] < 1e-6
     assert ray["noise_family"] == "ray" and ray["noise_level"] == 8.0 and ray["rot_axis_obj"] is None

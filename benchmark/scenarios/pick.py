@@ -1,0 +1,18 @@
+"""The pick: one grasp attempt per episode -- plan a grasp at the estimated pose, reach, close,
+lift the target 10 cm and hold it (``envs.grasp_execution``); success is the target held."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from benchmark.scenarios.base import Task
+
+
+@dataclass(frozen=True)
+class Pick(Task):
+    name: ClassVar[str] = "pick"
+    summary: ClassVar[str] = "one attempt per episode: lift the target 10 cm and hold it"
+
+    def record_fields(self) -> dict[str, Any]:
+        return {"task": self.name, "attempt": None}
