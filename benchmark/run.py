@@ -24,7 +24,7 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     """Run (or resume) the grid into ``out`` and write its report (``report=False``: not, and
     return {} -- the tolerance study's intermediate rounds); returns the summary.
 
-    ``gripper`` (``envs.world.WorldConfig.gripper``) is resolved here, once: the workers get the
+    ``gripper`` (``envs.world_config.WorldConfig.gripper``) is resolved here, once: the workers get the
     gripper found (no second lookup, no second fallback warning), and so is which objects have no
     grasp set (one warning per object and run, not one per worker). A folder holds one robot's
     and one gripper's records: resuming it with another is an error. ``library``: the object
@@ -55,7 +55,7 @@ def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None,
     cache for the workers. A driver that does not have the models (a Ray cluster whose nodes
     hold the data, ``docs/ray.md``) decides nothing: the workers do, and each says what it finds."""
     from envs.grasp_sets import ungraspable_objects
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
     from sim.errors import SimError
     from sim.objects import ObjectLibrary
 

@@ -36,7 +36,8 @@ from envs.errors import EnvConfigError
 from envs.grasp_execution import reach_duration, reach_pose
 from envs.pile import ClutterConfig
 from envs.robots.wrist_camera import WRIST_IMAGES
-from envs.world import GraspWorld, WorldConfig, choose_target, pile_generator
+from envs.world import GraspWorld, choose_target, pile_generator
+from envs.world_config import WorldConfig
 from sim.camera import Intrinsics
 from sim.generate import GenerateConfig
 from sim.objects import ObjectLibrary

@@ -19,7 +19,7 @@ _WORKER: dict = {}
 def init_worker(models_dir: str | None = None, device: str = "cpu", torch_threads: int = 1,
                 robot: str = "2f85", gripper: str = "auto", reported_ungraspable: tuple[str, ...] = ()) -> None:
     """Per-process setup: the object library, the device, the robot and the gripper
-    (``envs.world.WorldConfig.robot`` / ``.gripper``) and few torch threads -- the renderer and
+    (``envs.world_config.WorldConfig.robot`` / ``.gripper``) and few torch threads -- the renderer and
     the network share two cores, and oversubscribing them made a forward pass 3-15x slower.
     ``reported_ungraspable``:
     objects the parent process found without a grasp set and already warned about
@@ -72,7 +72,7 @@ def task_env(depth_noise: str = "off", rgb_noise: str = "off", scene=None, motio
 
         import envs  # noqa: F401  (registers the ids)
 
-        from envs.world import WorldConfig
+        from envs.world_config import WorldConfig
         from sim.depth_noise import parse_depth_noise
         from sim.rgb_noise import parse_rgb_noise
 

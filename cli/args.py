@@ -56,7 +56,7 @@ def deprecated(old: str, new: str) -> None:
 
 
 def robot_choice(text: str) -> str:
-    """``--robot floating|panda`` -> ``envs.world.WorldConfig.robot``; the old ``2f85`` (the
+    """``--robot floating|panda`` -> ``envs.world_config.WorldConfig.robot``; the old ``2f85`` (the
     floating hand) still works, with a notice."""
     from envs.robots.gripper import ROBOT_WORDS
 

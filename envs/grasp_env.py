@@ -14,7 +14,8 @@ from envs.outcome import RUNNING, SUCCESS_INFO_KEY, Outcome
 from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, MAX_OPENING
 from envs.rl_camera import depth_to_uint8
 from envs.task_env import image_spaces
-from envs.world import GraspWorld, WorldConfig, choose_target
+from envs.world import GraspWorld, choose_target
+from envs.world_config import WorldConfig
 from sim.camera import YCBV_INTRINSICS, mat_to_quat_wxyz
 from sim.pose import Pose
 
@@ -71,7 +72,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
     truncated by the ``TimeLimit`` of the registration (300 steps = 15 s).
 
     ## Arguments
-    ``library``, ``target_obj_ids``, ``config`` (``envs.world.WorldConfig``), ``control_dt`` [s],
+    ``library``, ``target_obj_ids``, ``config`` (``envs.world_config.WorldConfig``), ``control_dt`` [s],
     ``max_translation`` [m/step], ``max_rotation`` [rad/step], ``image_obs`` (render the scene
     camera every step), ``include_mask``, ``start_height`` [m], ``camera_size`` ((height, width)
     [px] of the learning images, None = the estimator's camera), ``render_mode`` (``"rgb_array"``:

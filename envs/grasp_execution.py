@@ -166,6 +166,14 @@ def reach_pose(T_start: Pose, T_world_grasp: Pose, time: float, cfg: GraspExecCo
     return T_world_grasp
 
 
+class _Diverged(Exception):
+    """Physics diverged during ``phase`` (a phase of :meth:`GraspExecutor.run`)."""
+
+    def __init__(self, phase: str) -> None:
+        super().__init__(phase)
+        self.phase = phase
+
+
 class GraspExecutor:
     """Runs attempts on a compiled scene with the gripper (``GripperHandles`` or ``PandaHandles``).
 
@@ -294,8 +302,12 @@ class GraspExecutor:
         step) while the loop takes its frames; None: the open loop's fixed paths.
         ``start_delay`` [s]: the hand waits this long at its start before it moves (the first
         estimate's latency). ``motion`` (an ``envs.motion.MotionDriver``): started now (the
-        first image), ticked every control step."""
-        cfg, d, h = self.cfg, self.d, self.h
+        first image), ticked every control step.
+
+        The phases, in order: wait, reach (move, pregrasp, approach), the approach's verdict
+        (``envs.outcome.approach_verdict``), close, lift and hold (``hold_verdict``); physics
+        diverging in any of them ends the attempt as ``unstable``, naming the phase."""
+        d = self.d
         t0 = float(d.time)
         self._motion = motion
         if motion is not None:
@@ -311,43 +323,65 @@ class GraspExecutor:
         self._neighbour_rest = d.xpos[self._neighbours].copy()
         on_table = self._on_table()
         self._watch_touch = True
-
-        def unstable(phase: str) -> GraspTrace:
-            trace.outcome, trace.detail = Outcome.UNSTABLE, f"physics diverged during {phase}"
+        try:
+            T_now = self._wait(start_delay, loop, t0)
+            trace.T_world_grasp_final = self._reach(T_now, T_world_grasp, loop, t0, trace)
+            trace.phase_end_time["approach"] = float(d.time) - t0
+            verdict = self._approach_verdict(target, rest, motion, trace)
+            if verdict is None:
+                closed_on_other = self._close(target, loop, t0, trace)
+                end = self._lift_and_hold(target, heights0, closed_on_other, t0, trace)
+                trace.outcome, detail, trace.held_instead = hold_verdict(end, self.cfg.success_height)
+                trace.detail = detail or trace.detail
+            else:
+                trace.outcome, trace.detail = verdict
+                trace.sim_time = float(d.time) - t0
+        except _Diverged as e:
+            trace.outcome, trace.detail = Outcome.UNSTABLE, f"physics diverged during {e.phase}"
             trace.sim_time = float(d.time) - t0 if np.isfinite(d.time) else float("nan")
-            self._neighbour_trace(trace, on_table)
-            return trace
+        self._neighbour_trace(trace, on_table)
+        return trace
 
+    def _wait(self, start_delay: float, loop, t0: float) -> Pose:
+        """The hand open at its start for ``start_delay`` [s] (the loop's clock ticking); its pose."""
+        cfg, d, h = self.cfg, self.d, self.h
         T_now = h.T_world_grasp(d)
         d.ctrl[h.actuator] = CTRL_OPEN
         for _ in range(int(round(start_delay / cfg.control_dt))):
             if loop is not None:
                 loop.tick(float(d.time) - t0)
             h.set_target(d, T_now)
-            if not self._step():
-                return unstable("wait")
-        if loop is None:
-            # unfloored, unlike _reach_steps: no approach step when pregrasp_distance rounds to none
-            n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
-            a = T_world_grasp.R[:, 2]
-            back = lambda dist: Pose(T_world_grasp.R, T_world_grasp.t - dist * a)  # noqa: E731
-            if not self._move(T_now, back(cfg.approach_start), cfg.move_time, CTRL_OPEN):
-                return unstable("move")
-            if not self._move(back(cfg.approach_start), back(cfg.pregrasp_distance), cfg.pregrasp_time):
-                return unstable("pregrasp")
-            trace.phase_end_time["pregrasp"] = float(d.time) - t0
-            T_from = back(cfg.pregrasp_distance)
-            for i in range(1, n_approach + 1):
-                self.h.set_target(d, self._target(T_from, T_world_grasp, i, n_approach))
-                if not self._step():
-                    return unstable("approach")
-        else:
+            self._checked_step("wait")
+        return T_now
+
+    def _reach(self, T_now: Pose, T_world_grasp: Pose, loop, t0: float, trace: GraspTrace) -> Pose:
+        """Move, pregrasp and approach: the open loop's fixed paths to ``T_world_grasp``, or the closed
+        loop's following of its goal; the grasp pose reached."""
+        cfg, d = self.cfg, self.d
+        if loop is not None:
             failed = self._reach_following(loop, T_now, t0, trace)
             if failed:
-                return unstable(failed)
-            T_world_grasp = loop.goal(float(d.time) - t0, cfg.control_dt)
-        trace.T_world_grasp_final = T_world_grasp
-        trace.phase_end_time["approach"] = float(d.time) - t0
+                raise _Diverged(failed)
+            return loop.goal(float(d.time) - t0, cfg.control_dt)
+        # unfloored, unlike _reach_steps: no approach step when pregrasp_distance rounds to none
+        n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
+        a = T_world_grasp.R[:, 2]
+        back = lambda dist: Pose(T_world_grasp.R, T_world_grasp.t - dist * a)  # noqa: E731
+        if not self._move(T_now, back(cfg.approach_start), cfg.move_time, CTRL_OPEN):
+            raise _Diverged("move")
+        if not self._move(back(cfg.approach_start), back(cfg.pregrasp_distance), cfg.pregrasp_time):
+            raise _Diverged("pregrasp")
+        trace.phase_end_time["pregrasp"] = float(d.time) - t0
+        T_from = back(cfg.pregrasp_distance)
+        for i in range(1, n_approach + 1):
+            self.h.set_target(d, self._target(T_from, T_world_grasp, i, n_approach))
+            self._checked_step("approach")
+        return T_world_grasp
+
+    def _approach_verdict(self, target: int, rest: Pose, motion, trace: GraspTrace):
+        """How far the approach pushed and tilted the target (a moving target: since the first touch,
+        less what the belt carried it), and the verdict that ends the attempt there, or None."""
+        cfg = self.cfg
         now = self._obj_pose(target)
         if motion is None:
             trace.target_push = float(np.linalg.norm(now.t - rest.t))
@@ -359,27 +393,22 @@ class GraspExecutor:
             trace.target_push = float(np.linalg.norm((now.t - ref.t) - (motion.carried() - carried_ref)))
             trace.target_tilt = float(np.deg2rad(rotation_error_deg(now.R, ref.R)))
         self._watch_touch = False
-        verdict = approach_verdict(trace.target_push, trace.target_tilt, cfg.push_tolerance, cfg.topple_angle,
-                                   self._touched_neighbour)
-        if verdict is not None:
-            trace.outcome, trace.detail = verdict
-            trace.sim_time = float(d.time) - t0
-            self._neighbour_trace(trace, on_table)
-            return trace
+        return approach_verdict(trace.target_push, trace.target_tilt, cfg.push_tolerance, cfg.topple_angle,
+                                self._touched_neighbour)
 
-        # Close: ramp, then wait for the fingers to stop.
+    def _close(self, target: int, loop, t0: float, trace: GraspTrace) -> bool:
+        """Close: ramp, then wait for the fingers to stop. Whether the pads closed on another object."""
+        cfg, d, h = self.cfg, self.d, self.h
         n_ramp = max(1, int(round(cfg.close_ramp / cfg.control_dt)))
         for i in range(1, n_ramp + 1):
             d.ctrl[h.actuator] = CTRL_OPEN + (CTRL_CLOSED - CTRL_OPEN) * i / n_ramp
             self._follow(loop, t0)
-            if not self._step():
-                return unstable("close")
+            self._checked_step("close")
         waited = 0.0
         prev = h.opening(d)
         while waited < cfg.close_max - cfg.close_ramp:
             self._follow(loop, t0)
-            if not self._step():
-                return unstable("close")
+            self._checked_step("close")
             waited += cfg.control_dt
             cur = h.opening(d)
             if abs(cur - prev) / cfg.control_dt < cfg.finger_still and waited >= 0.1:
@@ -389,23 +418,26 @@ class GraspExecutor:
         trace.opening_after_close = h.opening(d)
         touched = self._pad_touch()
         trace.closed_on_target = target in touched
-        closed_on_other = bool(touched - {target})
+        return bool(touched - {target})
 
-        # Lift and hold, sampling contacts.
+    def _lift_and_hold(self, target: int, heights0: np.ndarray, closed_on_other: bool, t0: float,
+                       trace: GraspTrace) -> AfterHold:
+        """Lift and hold, sampling contacts; what the hold verdict reads."""
+        cfg, d, h = self.cfg, self.d, self.h
         T_grip = h.T_world_grasp(d)
         T_lift = Pose(T_grip.R, T_grip.t + np.array([0.0, 0.0, cfg.lift_height]))
         held_steps = 0
         steps = 0
         self._offset = np.zeros(3)
         if not self._move(T_grip, T_lift, cfg.lift_time, compensate=True):
-            return unstable("lift")
+            raise _Diverged("lift")
         trace.phase_end_time["lift"] = float(d.time) - t0
         n_hold = max(1, int(round(cfg.hold_time / cfg.control_dt)))
         ever_held_target = trace.closed_on_target
         T_hold = Pose(T_lift.R, T_lift.t)
         for _ in range(n_hold):
             if not self._move(T_hold, T_hold, cfg.control_dt, compensate=True):
-                return unstable("hold")
+                raise _Diverged("hold")
             touched = self._pad_touch()
             steps += 1
             if target in touched:
@@ -417,15 +449,16 @@ class GraspExecutor:
         trace.target_final_height = height
         touched_end = self._pad_touch()
         lifted = np.array([d.xipos[b][2] for b in self.body_ids]) - heights0 >= cfg.success_height
-        end = AfterHold(target=target, height=height, target_in_gripper=target in (touched_end | self._any_gripper_touch()),
-                        pads_touch_at_end=frozenset(touched_end), lifted=tuple(int(k) for k in np.flatnonzero(lifted)),
-                        closed_on_target=trace.closed_on_target, closed_on_other=closed_on_other,
-                        ever_held_target=ever_held_target, held_steps=held_steps, steps=steps,
-                        opening_after_close=trace.opening_after_close)
-        trace.outcome, detail, trace.held_instead = hold_verdict(end, cfg.success_height)
-        trace.detail = detail or trace.detail
-        self._neighbour_trace(trace, on_table)
-        return trace
+        return AfterHold(target=target, height=height, target_in_gripper=target in (touched_end | self._any_gripper_touch()),
+                         pads_touch_at_end=frozenset(touched_end), lifted=tuple(int(k) for k in np.flatnonzero(lifted)),
+                         closed_on_target=trace.closed_on_target, closed_on_other=closed_on_other,
+                         ever_held_target=ever_held_target, held_steps=held_steps, steps=steps,
+                         opening_after_close=trace.opening_after_close)
+
+    def _checked_step(self, phase: str) -> None:
+        """One control step; :class:`_Diverged` naming ``phase`` when physics diverged."""
+        if not self._step():
+            raise _Diverged(phase)
 
     def _reach_following(self, loop, T_start: Pose, t0: float, trace: GraspTrace) -> str:
         """The closed loop's move, pregrasp and approach: each control step, the loop's clock

@@ -14,7 +14,8 @@ from envs.errors import ActionError, EnvConfigError
 from envs.outcome import SUCCESS_INFO_KEY, Outcome
 from envs.pile import PileState
 from envs.robots.wrist_camera import wrist_mount
-from envs.world import GraspWorld, WorldConfig, choose_target, pile_generator
+from envs.world import GraspWorld, choose_target, pile_generator
+from envs.world_config import WorldConfig
 from sim.camera import YCBV_INTRINSICS
 from sim.pose import Pose
 from t6d.detection import Detection, select_target_detection
@@ -117,7 +118,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     - ``estimator``: an ``Estimator``, ``"oracle"``, ``"noisy"``, ``"t6d"`` or None (pose via action).
     - ``estimator_kwargs``: passed to ``make_estimator`` for a name.
     - ``target_obj_ids``: targets drawn (uniformly, seeded) per episode; default all.
-    - ``config``: ``envs.world.WorldConfig`` (placement, distractors, planner, execution).
+    - ``config``: ``envs.world_config.WorldConfig`` (scene kind, distractors, planner, execution).
     - ``include_mask``: add the instance mask to the observation.
     - ``loop``: ``envs.closed_loop.LoopConfig`` (None: the open loop). ``closed``: during the
       reach a frame of ``loop.camera`` (the scene camera, or the D405 on the wrist,

@@ -8,120 +8,40 @@ to feed oracle estimators (explicitly, through ``Estimator.set_ground_truth``) a
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import os
-from dataclasses import InitVar, dataclass, field
-from typing import Any, Literal
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from envs.errors import EnvConfigError
+from envs.world_config import WorldConfig
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
-from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES, GripperHandles, resolve_gripper
+from envs.robots.gripper import GripperHandles, resolve_gripper
 from envs.closed_loop import ClosedLoop, LoopConfig
-from envs.grasp_execution import GraspExecConfig, GraspExecutor, GraspTrace
+from envs.grasp_execution import GraspExecutor, GraspTrace
 from envs.object_prep import ObjectPrep, ObjectPrepCache, prepare
-from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, TargetMotion, add_belt, draw_motion, motion_rng
+from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, add_belt
 from envs.outcome import Outcome
-from envs.grasp_sets import GraspSetConfig, RankConfig, rank_grasps
-from envs.obstacles import gripper_collides, observed_obstacles, truth_obstacles
-from envs.pile import ClutterConfig, PileState, flat, touching
-from envs.placement import PlacementConfig, grasps_within_moment, sample_placement
+from envs.grasp_sets import rank_grasps
+from envs.obstacles import gripper_collides, observed_obstacles
+from envs.pile_scenes import PileScenes
 from envs.renderers import RendererPool
 from envs.robot_scene import build_grasp_scene
+from envs.single_scenes import SingleScenes
 from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE, WRIST_DEPTH_NOISE, wrist_intrinsics, wrist_mount
 from sim.bop import bbox_xywh_to_xyxy
-from sim.camera import ViewpointConfig, sample_viewpoint
-from sim.depth_noise import DepthNoiseConfig, add_depth_noise, frame_with_depth
-from sim.rgb_noise import RgbNoiseConfig, RgbSensor, frame_with_rgb
+from sim.camera import sample_viewpoint
+from sim.depth_noise import add_depth_noise, frame_with_depth
+from sim.rgb_noise import RgbSensor, frame_with_rgb
 from sim.objects import ObjectLibrary
 from sim.pose import Pose
 from sim.render import SceneRenderer
 from sim.jsonsafe import non_finite_to_none
-from sim.scene import Scene, SceneConfig, drop_poses, over_table
+from sim.scene import Scene
 from t6d.detection import Detection, target_estimate
 
 log = logging.getLogger(__name__)
-
-
-SCENE_KINDS = ("single", "clutter")  # WorldConfig.scene_kind: the benchmark's words (t6d bench --scene)
-
-
-@dataclass(frozen=True)
-class WorldConfig:
-    """Scene, placement, planning and execution settings (lengths [m], times [s]).
-
-    scene_kind: ``"single"`` (the default: the target in one of its stable resting poses that
-        admit a 2F-85 grasp, distractors dropped around it) or ``"clutter"`` (a pile, :mod:`envs.pile`: ``clutter.n_objects`` objects of the pool dropped
-        and settled, the target drawn by the pile's target rule, the grasp planned among the
-        neighbours, :mod:`envs.obstacles`; :meth:`GraspWorld.build_pile`); the words are the
-        benchmark's (``t6d bench --scene``, ``benchmark.scenarios``). ``placement`` is its old
-        name (``"stable"`` for ``"single"``), still read with a ``DeprecationWarning``.
-    n_distractors: inclusive range of the number of other objects (``single`` only).
-    clutter: piles and planning among neighbours (``envs.pile.ClutterConfig``; ``clutter`` only).
-    motion: the target's motion from the first image on (``envs.motion.TargetMotion``: none,
-        a belt sliding it, a push; ``single`` only). A ``slide`` scene has the belt under the
-        target, which rests ``envs.motion.BELT_THICKNESS`` higher.
-    park_height: gripper start height above the table (out of the camera's view).
-    robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
-        with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
-        facing +x, starting from its home posture; grasps it cannot reach are skipped).
-    gripper: ``"auto"`` (Menagerie's 2F-85 when found, else the built-in parallel jaw, with a
-        warning), ``"menagerie"`` (or an error) or ``"builtin"``; see ``envs.robots.gripper.resolve_gripper``.
-    depth_noise: sensor noise added to every depth image the world renders
-        (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
-    rgb_noise: colour-sensor noise on every RGB image of the scene camera
-        (:mod:`sim.rgb_noise`; None = the renderer's exact image). Seeded per scene.
-    prep_cache_size: how many objects' :class:`ObjectPrep` (grasp set, stable poses) a world keeps, least recently used evicted: 32 holds all 21 YCB-Video objects
-        (a benchmark never recomputes one) and bounds a world's memory on larger libraries.
-    """
-
-    scene: SceneConfig = field(default_factory=lambda: SceneConfig(n_objects=(1, 10)))
-    scene_kind: Literal["single", "clutter"] = "single"
-    n_distractors: tuple[int, int] = (0, 0)
-    distractor_clearance: float = 0.12
-    viewpoint: ViewpointConfig = field(default_factory=ViewpointConfig)
-    force_limit: float | None = DEFAULT_FORCE_LIMIT
-    grasp_set: GraspSetConfig = field(default_factory=GraspSetConfig)
-    rank: RankConfig = field(default_factory=RankConfig)
-    execution: GraspExecConfig = field(default_factory=GraspExecConfig)
-    placement_config: PlacementConfig = field(default_factory=PlacementConfig)
-    park_height: float = 0.8
-    shadows: bool = True
-    menagerie_path: str | None = None
-    robot: Literal["2f85", "panda"] = "2f85"
-    gripper: Literal["auto", "menagerie", "builtin"] = "auto"
-    panda_base: tuple[float, float] = (-0.55, 0.0)
-    max_reach_checks: int = 200  # Panda: ranked grasps tried for reachability before giving up
-    reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
-    depth_noise: DepthNoiseConfig | None = None
-    rgb_noise: RgbNoiseConfig | None = None
-    prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
-    clutter: ClutterConfig = field(default_factory=ClutterConfig)
-    motion: TargetMotion = field(default_factory=TargetMotion)
-    placement: InitVar[str | None] = None
-
-    def __post_init__(self, placement: str | None) -> None:
-        if placement is not None:
-            import warnings
-
-            warnings.warn("WorldConfig(placement=...) is deprecated: say scene_kind='single' or 'clutter'",
-                          DeprecationWarning, stacklevel=3)
-            object.__setattr__(self, "scene_kind", {"stable": "single"}.get(placement, placement))
-        if self.gripper not in GRIPPER_CHOICES:
-            raise EnvConfigError(f"gripper must be one of {GRIPPER_CHOICES}, found {self.gripper!r}")
-        if self.robot not in ROBOT_CHOICES:
-            raise EnvConfigError(f"robot must be one of {ROBOT_CHOICES}, found {self.robot!r}")
-        if self.scene_kind not in SCENE_KINDS:
-            raise EnvConfigError(f"scene_kind must be one of {SCENE_KINDS}, found {self.scene_kind!r}")
-        if self.prep_cache_size < 1:
-            raise EnvConfigError(f"prep_cache_size must be >= 1, found {self.prep_cache_size}")
-        if self.motion.moves and self.scene_kind != "single":
-            raise EnvConfigError("a moving target is a single-object scene's (scene_kind 'single'), not a pile's")
-        lo, hi = self.n_distractors
-        if not 0 <= lo <= hi:
-            raise EnvConfigError(f"n_distractors must satisfy 0 <= min <= max, found {self.n_distractors}")
 
 
 @dataclass(frozen=True)
@@ -144,7 +64,7 @@ class ReferenceGrasp:
 _UNSET = object()  # GraspWorld._reference_grasp before it is computed for the scene
 
 
-class GraspWorld:
+class GraspWorld(SingleScenes, PileScenes):
     """One scene at a time; :meth:`build` replaces it.
 
     Args:
@@ -183,43 +103,6 @@ class GraspWorld:
                                                       cfg.rank, cfg.scene.collision), cfg.prep_cache_size)
 
     # -- scene --------------------------------------------------------------------------
-    def build(self, rng: np.random.Generator, target_obj_id: int, distractor_pool=None) -> Scene:
-        """A settled scene with the target (and distractors), the camera aimed at the target
-        (``scene_kind="single"``; a clutter pile is :meth:`build_pile`)."""
-        self.close_scene()
-        cfg = self.config
-        if cfg.scene_kind == "clutter":
-            raise EnvConfigError("a clutter world builds piles (GraspWorld.build_pile): its target is drawn by the "
-                                 "pile's target rule, not given")
-        top = cfg.scene.table_top_z
-        pool = [i for i in (distractor_pool or self.library.obj_ids) if i != target_obj_id]
-        lo, hi = cfg.n_distractors
-        n_d = min(int(rng.integers(lo, hi + 1)), len(pool))
-        others = [int(i) for i in rng.choice(pool, size=n_d, replace=False)] if n_d else []
-        obj_ids = [target_obj_id] + others
-        objects = [self.library.by_id(i) for i in obj_ids]
-        prep = self.prep(target_obj_id)
-        motion = cfg.motion
-        # the direction from a generator of its own, keyed off rng's seed without drawing from rng or
-        # spawning a child of it (the scene's look spawns one): the scene, its look and the
-        # direction are the same at every speed, and the scene is the still target's but the belt
-        self.motion_plan = draw_motion(motion_rng(rng), motion) if motion.moves else None
-        if motion.on_belt:
-            top = top + BELT_THICKNESS  # the target rests on the belt
-        T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
-        poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
-        self.placement_info = {"stable_pose_index": pose_index, "placement_admits_grasp": prep.admits_grasp,
-                               "stable_pose_probability": prep.poses[pose_index].probability}
-        park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], cfg.scene.table_top_z + cfg.park_height])
-        belt = (T_target.t[:2], self.motion_plan.direction) if motion.on_belt else None
-        scene = self._compile(rng, obj_ids, poses, park, belt=belt)
-        res = scene.settle()
-        self.placement_info["settled"] = bool(res.settled) if res is not None else False
-        self.scene, self.target_k, self._pile_scene = scene, 0, False
-        self.aim_camera(rng)
-        self._finish_build(rng)
-        return scene
-
     def _compile(self, rng: np.random.Generator, obj_ids, poses, park: Pose, belt=None) -> Scene:
         """The compiled scene with the robot, at its start posture (the look drawn from ``rng``);
         ``belt``: (centre (x, y) [m], direction (x, y)) of a conveyor belt (``envs.motion``)."""
@@ -264,167 +147,6 @@ class GraspWorld:
         """[m] height of the surface the target rests on: the table top, or the belt's top."""
         on_belt = self.motion_plan is not None and self.config.motion.on_belt  # a pile has no plan
         return self.config.scene.table_top_z + (BELT_THICKNESS if on_belt else 0.0)
-
-    # -- clutter piles ------------------------------------------------------------------
-    @property
-    def clutter(self) -> bool:
-        """Whether this world builds clutter piles (``config.scene_kind == "clutter"``)."""
-        return self.config.scene_kind == "clutter"
-
-    def _pile_park(self) -> Pose:
-        top = self.config.scene.table_top_z
-        return Pose(np.diag([1.0, -1.0, -1.0]), [0.0, 0.0, top + self.config.park_height])
-
-    def _settle_pile(self, rng_look_seed: int, obj_ids: list[int], poses: list[Pose]) -> bool:
-        """Compile the pile (the look from ``rng_look_seed``), settle it, and drop the objects that
-        fell off the table (the rest rebuilt where they lay and settled again). Sets
-        ``self.scene``; returns whether it settled."""
-        while True:
-            scene = self._compile(np.random.default_rng(rng_look_seed), obj_ids, poses, self._pile_park())
-            res = scene.settle()
-            self.scene = scene
-            geoms = np.flatnonzero(scene.geom_instance >= 0)  # the pile keeps the rolling friction it settled with
-            scene.model.geom_friction[geoms, 2] = np.maximum(scene.model.geom_friction[geoms, 2],
-                                                             self.config.clutter.rolling_friction)
-            fell = set(res.fell_off) if res is not None else set()
-            if not fell:
-                return bool(res.settled) if res is not None else False
-            keep = [k for k, o in enumerate(scene.objects) if o.obj_id not in fell]
-            obj_ids = [scene.objects[k].obj_id for k in keep]
-            poses = [scene.T_world_obj(k) for k in keep]
-            self._fell_off += len(fell)
-            if not obj_ids:
-                return bool(res.settled)
-
-    def build_pile(self, rng: np.random.Generator, pool, state: PileState | None = None) -> Scene:
-        """A settled clutter pile from the objects of ``pool`` (BOP ids), the camera aimed at it
-        and the target drawn by the target rule (:mod:`envs.pile`), redrawn until one qualifies
-        (``placement_info["redraws"]``); or, with ``state``, the pile a clearing run left
-        (its objects where they lay, its camera and look; its next target).
-
-        ``placement_info`` gains: ``scene`` ("clutter"), ``n_objects``, ``target_visib_fract``,
-        ``n_touching`` (objects in contact with the target), ``redraws``, ``fell_off`` (objects
-        dropped from the scene because they fell off the table), ``settled``."""
-        self.close_scene()
-        self.motion_plan = None
-        cc = self.config.clutter
-        pool = sorted({int(i) for i in pool})
-        unknown = [i for i in pool if i not in self.library]
-        if unknown or not pool:
-            raise EnvConfigError(f"clutter pool {unknown or pool} not in the library; available: {self.library.obj_ids}")
-        self._fell_off = 0
-        self._pile_scene = True
-        if state is not None:
-            settled = self._settle_pile(state.look_seed, list(state.obj_ids),
-                                        [state.pose(i) for i in range(len(state.obj_ids))])
-            self.scene.set_camera(state.camera)
-            self._look_seed, redraws = state.look_seed, 0
-            ids = [o.obj_id for o in self.scene.objects]
-            if state.target not in ids:
-                raise EnvConfigError(f"pile state: target {state.target} is not among the objects left {ids}")
-            self._make_renderer()
-            visib = self._visibility()
-            k = ids.index(state.target)
-        else:
-            self._look_seed = int(rng.integers(2**63 - 1))
-            scene_cfg = dataclasses.replace(self.config.scene, drop_half_extent=cc.half_extent)
-            lo, hi = cc.n_objects
-            for redraws in range(cc.max_redraws + 1):
-                n = min(int(rng.integers(lo, hi + 1)), len(pool))
-                ids = [int(i) for i in rng.choice(pool, size=n, replace=False)]
-                poses = drop_poses([self.library.by_id(i) for i in ids], rng, scene_cfg, pile=True)
-                settled = self._settle_pile(self._look_seed, ids, poses)
-                if not self.scene.objects:
-                    continue
-                self.aim_camera(rng)
-                self._make_renderer()
-                visib = self._visibility()
-                eligible = self.eligible_targets(visib)
-                if eligible:
-                    k = eligible[int(rng.integers(len(eligible)))]
-                    break
-            else:
-                raise EnvConfigError(
-                    f"no object of the pool {pool} qualified as a target (>= {cc.min_visib_fract:.0%} visible and "
-                    f"a collision-free grasp in its true pose) in {cc.max_redraws + 1} piles")
-        self.target_k = k
-        scene = self.scene
-        target = scene.objects[k]
-        prep = self.prep(target.obj_id)
-        self.placement_info = {
-            "scene": "clutter", "stable_pose_index": -1, "placement_admits_grasp": prep.grasps is not None,
-            "stable_pose_probability": None, "settled": settled, "n_objects": len(scene.objects),
-            "target_visib_fract": float(visib.get(k, 0.0)),
-            "n_touching": len(touching(scene.data, scene.model, scene.geom_instance, k)),
-            "redraws": int(redraws), "fell_off": int(self._fell_off)}
-        self._finish_build(rng)
-        return scene
-
-    def _visibility(self) -> dict[int, float]:
-        """Instance -> BOP ``visib_fract`` in the scene camera (``sim.render``)."""
-        frame = self.renderer.render(images=False)
-        by_id = {o.obj_id: k for k, o in enumerate(self.scene.objects)}
-        return {by_id[g.obj_id]: float(g.visib_fract) for g in frame.objects if g.obj_id in by_id}
-
-    def true_obstacles(self, k: int) -> np.ndarray:
-        """The truth's collision scene around instance ``k``: every other object's model points at
-        its current true pose [m] (the oracle's)."""
-        scene = self.scene
-        return truth_obstacles([(o, scene.T_world_obj(j)) for j, o in enumerate(scene.objects) if j != k],
-                               self.config.clutter.obstacles)
-
-    def eligible_targets(self, visib: dict[int, float]) -> list[int]:
-        """The target rule (:mod:`envs.pile`): instances at least ``min_visib_fract`` visible that
-        admit ``min_grasps`` collision-free grasps in their true pose within the centre-of-mass
-        moment bound."""
-        cc, scene = self.config.clutter, self.scene
-        out = []
-        for k, obj in enumerate(scene.objects):
-            if visib.get(k, 0.0) < cc.min_visib_fract:
-                continue
-            T = scene.T_world_obj(k)
-            idx, _, t, _ = self.plan(T, k=k, obstacles=self.true_obstacles(k))
-            if len(idx) == 0:
-                continue
-            n = grasps_within_moment(obj, T, self.prep(obj.obj_id).com, t, self.config.placement_config.max_com_moment)
-            if n >= cc.min_grasps:
-                out.append(k)
-        return out
-
-    def kept_after_attempt(self) -> list[int]:
-        """The instances still on the table after an attempt: every object lifted (its centre of
-        mass ``success_height`` above where it rested) or off the table is taken away."""
-        scene, cfg = self.scene, self.config
-        p = scene.data.xipos[list(scene.body_ids)]
-        lifted = p[:, 2] - self._rest_heights >= cfg.execution.success_height
-        on = over_table(p, cfg.scene.table_half_size, cfg.scene.table_top_z)
-        return [int(k) for k in np.flatnonzero(np.isfinite(p).all(axis=1) & on & ~lifted)]
-
-    def pile_state_after(self, seed, failures: int) -> PileState:
-        """The pile after an attempt, as the next pick of a clearing run starts from it: the
-        objects of :meth:`kept_after_attempt` rebuilt where they lay and settled, the next target
-        drawn by the target rule from ``numpy.random.default_rng(seed)`` (-1 when none qualifies
-        or none is left). Replaces the scene."""
-        scene = self.scene
-        keep = self.kept_after_attempt()
-        ids = [scene.objects[k].obj_id for k in keep]
-        poses = [scene.T_world_obj(k) for k in keep]
-        camera = scene.T_world_cam
-        rng = np.random.default_rng(seed)
-        target = -1
-        if ids:
-            self.close_scene()
-            self._fell_off = 0
-            self._settle_pile(self._look_seed, ids, poses)
-            self.scene.set_camera(camera)
-            self._make_renderer()
-            eligible = self.eligible_targets(self._visibility())
-            ids = [o.obj_id for o in self.scene.objects]
-            poses = [self.scene.T_world_obj(k) for k in range(len(ids))]
-            if eligible:
-                target = ids[eligible[int(rng.integers(len(eligible)))]]
-        return PileState(tuple(ids), tuple(flat(T) for T in poses), flat(camera), self._look_seed, target,
-                         int(rng.integers(2**63 - 1)), failures)
 
     def aim_camera(self, rng: np.random.Generator) -> None:
         """Put the scene camera at a viewpoint drawn from ``config.viewpoint``, aimed at the
@@ -480,21 +202,6 @@ class GraspWorld:
         if noise is None:
             return frame
         return frame_with_depth(frame, add_depth_noise(frame.depth, self._depth_rng, noise))
-
-    def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:
-        """Random drop poses for the distractors, pushed out of a disc around the target."""
-        cfg = self.config
-        poses = drop_poses(objects, rng, cfg.scene) if objects else []
-        out = []
-        for obj, T in zip(objects, poses):
-            d = T.t[:2] - target_pos[:2]
-            r = np.linalg.norm(d)
-            need = cfg.distractor_clearance + obj.bounding_sphere[1]
-            if r < need:
-                d = d / r if r > 1e-6 else np.array([1.0, 0.0])
-                T = Pose(T.R, np.array([*(target_pos[:2] + need * d), T.t[2]]))
-            out.append(T)
-        return out
 
     def close_scene(self) -> None:
         self.renderers.close_scene()
@@ -621,90 +328,120 @@ class GraspWorld:
                                 "T_cam_obj_gt": T_cam_gt.as_matrix(), "T_cam_obj_used": None,
                                 "n_detections": len(detections), **{k2: v for k2, v in self.placement_info.items()}}
         est = target_estimate(detections, obj.obj_id)
-        errs = metrics.PoseErrors.miss(float("nan")).as_info()  # misses: None in the info, inf in the AUCs
-        miss = dict(errors=errs, n_feasible_grasps=0, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
-                    target_final_height=0.0)
         self.plan_time = 0.0
         if self.clutter and not self.placement_info.get("settled", True):
-            info.update(outcome=Outcome.UNSTABLE.value, **miss,
-                        detail=f"the pile did not settle in {self.config.scene.max_settle_time:g} s; nothing executed")
-            return non_finite_to_none(info)
+            return _ended(info, Outcome.UNSTABLE,
+                          f"the pile did not settle in {self.config.scene.max_settle_time:g} s; nothing executed")
         if est.detection is None:
-            info.update(outcome=Outcome.NO_DETECTION.value, detail="the estimator returned no pose for the target",
-                        **miss)
-            return non_finite_to_none(info)
+            return _ended(info, Outcome.NO_DETECTION, "the estimator returned no pose for the target")
         info["score"] = float(est.detection.score)
         if not est.usable:
             log.info("invalid estimate of object %d: %s; nothing executed", obj.obj_id, est.problem)
-            info.update(outcome=Outcome.INVALID_ESTIMATE.value, detail=f"invalid estimate: {est.problem}", **miss)
-            return non_finite_to_none(info)
+            return _ended(info, Outcome.INVALID_ESTIMATE, f"invalid estimate: {est.problem}")
         T_est = est.T_cam_obj
         info["T_cam_obj_used"] = T_est.as_matrix()
         ref = self.reference_grasp()
-        info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points,
-                                                    None if ref is None else ref.pad_points).as_info()
+        pads = None if ref is None else ref.pad_points
+        info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points, pads).as_info()
         start = time.perf_counter()
         obstacles = self.collision_scene(frame, detections, truth_scene)
         if obstacles is not None:
             info["n_obstacle_points"] = int(len(obstacles))
         idx, R, t, _ = self.plan(T_world_cam @ T_est, obstacles=obstacles)
         self.plan_time = time.perf_counter() - start
-        info["n_feasible_grasps"] = int(len(idx))
         if len(idx) == 0:
-            info.update(outcome=Outcome.MISSED.value, grasp_width=float("nan"), T_world_grasp=None, sim_time=0.0,
-                        target_final_height=0.0,
-                        detail="no feasible grasp for the estimated pose (nothing closed)" if not self.clutter else
-                        "no collision-free grasp for the estimated pose among the neighbours (nothing closed)")
-            return non_finite_to_none(info)
-        prep = self.prep(obj.obj_id)
-        info["grasp_width"] = float(prep.grasps.width[idx[0]])
+            return _ended(info, Outcome.MISSED, "no feasible grasp for the estimated pose (nothing closed)"
+                          if not self.clutter else
+                          "no collision-free grasp for the estimated pose among the neighbours (nothing closed)",
+                          errors=info["errors"])
+        info["n_feasible_grasps"] = int(len(idx))
+        info["grasp_width"] = float(self.prep(obj.obj_id).grasps.width[idx[0]])
         T_grasp = Pose(R[0], t[0])
         info["T_world_grasp"] = T_grasp.as_matrix()
         loop = loop or LoopConfig()
+        closed = (self._closed_loop(loop, observe, obstacles, T_world_cam @ T_est, T_grasp, int(idx[0]))
+                  if loop.closed and observe is not None else None)
+        trace = self._execute(T_grasp, loop, closed, on_control_step, info)
+        info.update(outcome=Outcome(trace.outcome).value, detail=trace.detail, sim_time=trace.sim_time,
+                    target_final_height=trace.target_final_height, target_push=trace.target_push,
+                    closed_on_target=trace.closed_on_target,
+                    T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None,
+                    time_to_grasp=trace.phase_end_time.get("close"))
+        info.update(_loop_info(closed, info["errors"], T_world_cam, obj.points, pads))
+        if self.clutter:
+            info.update(self._neighbour_info(trace, obj))
+        return non_finite_to_none(info)
+
+    def _execute(self, T_grasp: Pose, loop: LoopConfig, closed: ClosedLoop | None, on_control_step,
+                 info: dict[str, Any]) -> GraspTrace:
+        """Run the grasp at ``T_grasp`` (``envs.grasp_execution``): the target's motion started now, the
+        hand waiting the first estimate's latency when a loop or a motion makes it matter; a moving
+        target's direction and push time go into ``info``."""
+        scene, k = self.scene, self.target_k
         motion = (MotionDriver(scene.model, scene.data, self.config.motion, self.motion_plan, scene.body_ids[k])
                   if self.motion_plan is not None else None)
-        closed = None
-        if loop.closed and observe is not None:
-            def replan(T_world_obj: Pose):
-                idx2, R2, t2, _ = self.plan(T_world_obj, obstacles=obstacles)
-                return (int(idx2[0]), Pose(R2[0], t2[0])) if len(idx2) else None
-
-            closed = ClosedLoop(loop, observe, replan, lambda: scene.T_world_obj(k), T_world_cam @ T_est, T_grasp,
-                                int(idx[0]), 0.0)
         delay = loop.latency if (closed is not None or motion is not None) else 0.0
         if motion is not None:
             info.update(motion_direction_deg=float(np.rad2deg(np.arctan2(*self.motion_plan.direction[::-1]))),
                         push_time=self.motion_plan.push_time if self.config.motion.kind == "push" else None)
         ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
                            self.config.execution, on_control_step=on_control_step)
-        trace: GraspTrace = ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion)
-        info.update(outcome=Outcome(trace.outcome).value, detail=trace.detail, sim_time=trace.sim_time,
-                    target_final_height=trace.target_final_height, target_push=trace.target_push,
-                    closed_on_target=trace.closed_on_target,
-                    T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None,
-                    time_to_grasp=trace.phase_end_time.get("close"))
-        if closed is not None:
-            lt = closed.trace
-            T_cam_world = T_world_cam.inverse()
-            info.update(n_estimates=lt.n_estimates, n_replans=lt.n_replans, grasp_switches=lt.grasp_switches,
-                        last_errors=metrics.PoseErrors.between(T_cam_world @ lt.T_plan, T_cam_world @ lt.T_plan_true,
-                                                               obj.points,
-                                                               None if ref is None else ref.pad_points).as_info(),
-                        loop_applied=[(a.frame_time, a.apply_time,
-                                       None if a.T_world_obj is None else float(np.linalg.norm(a.T_world_obj.t
-                                                                                               - a.T_world_obj_true.t)))
-                                      for a in lt.applied])
-        else:
-            info.update(n_estimates=1, n_replans=0, grasp_switches=0, last_errors=info["errors"])
-        if self.clutter:
-            info.update(neighbour_max_push=trace.neighbour_max_push, neighbours_off_table=trace.neighbours_off_table,
-                        touched_neighbour=trace.touched_neighbour,
-                        collision_with=(("neighbour" if trace.touched_neighbour else "target")
-                                        if trace.outcome == Outcome.COLLISION else None))
-            if trace.outcome == Outcome.WRONG_OBJECT:
-                held = [scene.objects[j].name for j in trace.held_instead]
-                info["detail"] = f"lifted or held {', '.join(held) or 'another object'} instead of {obj.name}"
-        return non_finite_to_none(info)
+        return ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion)
+
+    def _closed_loop(self, loop: LoopConfig, observe, obstacles, T_world_obj_est: Pose, T_grasp: Pose,
+                     grasp_index: int) -> ClosedLoop:
+        """The closed loop of an attempt (``envs.closed_loop.ClosedLoop``): its re-plans among the same
+        obstacles as the first plan."""
+        scene, k = self.scene, self.target_k
+
+        def replan(T_world_obj: Pose):
+            idx2, R2, t2, _ = self.plan(T_world_obj, obstacles=obstacles)
+            return (int(idx2[0]), Pose(R2[0], t2[0])) if len(idx2) else None
+
+        return ClosedLoop(loop, observe, replan, lambda: scene.T_world_obj(k), T_world_obj_est, T_grasp, grasp_index,
+                          0.0)
+
+    def _neighbour_info(self, trace: GraspTrace, obj) -> dict[str, Any]:
+        """A pile's attempt: what happened to the neighbours, what the gripper hit, what it held instead."""
+        out = dict(neighbour_max_push=trace.neighbour_max_push, neighbours_off_table=trace.neighbours_off_table,
+                   touched_neighbour=trace.touched_neighbour,
+                   collision_with=(("neighbour" if trace.touched_neighbour else "target")
+                                   if trace.outcome == Outcome.COLLISION else None))
+        if trace.outcome == Outcome.WRONG_OBJECT:
+            held = [self.scene.objects[j].name for j in trace.held_instead]
+            out["detail"] = f"lifted or held {', '.join(held) or 'another object'} instead of {obj.name}"
+        return out
+
+
+def _ended(info: dict[str, Any], outcome: Outcome, detail: str, errors=None) -> dict[str, Any]:
+    """The info of an attempt that ended before the hand moved: ``outcome`` and ``detail``, no grasp,
+    no sim time; ``errors``: the estimate's (None: the misses of no usable estimate -- None in the
+    info, inf in the AUCs)."""
+    from t6d import metrics
+
+    info.update(outcome=outcome.value, detail=detail, n_feasible_grasps=0, grasp_width=float("nan"),
+                T_world_grasp=None, sim_time=0.0, target_final_height=0.0,
+                errors=errors if errors is not None else metrics.PoseErrors.miss(float("nan")).as_info())
+    return non_finite_to_none(info)
+
+
+def _loop_info(closed: ClosedLoop | None, errors: dict, T_world_cam: Pose, points: np.ndarray, pads) -> dict[str, Any]:
+    """The loop's part of the info: its estimates, re-plans and switches, the errors of the last pose a
+    grasp was planned from (an open loop's: the first estimate's ``errors``) and each applied estimate
+    (frame time, apply time, translation error [m]; not for records)."""
+    if closed is None:
+        return dict(n_estimates=1, n_replans=0, grasp_switches=0, last_errors=errors)
+    from t6d import metrics
+
+    lt = closed.trace
+    T_cam_world = T_world_cam.inverse()
+    return dict(n_estimates=lt.n_estimates, n_replans=lt.n_replans, grasp_switches=lt.grasp_switches,
+                last_errors=metrics.PoseErrors.between(T_cam_world @ lt.T_plan, T_cam_world @ lt.T_plan_true, points,
+                                                       pads).as_info(),
+                loop_applied=[(a.frame_time, a.apply_time,
+                               None if a.T_world_obj is None else float(np.linalg.norm(a.T_world_obj.t
+                                                                                       - a.T_world_obj_true.t)))
+                              for a in lt.applied])
 
 
 def choose_target(np_random: np.random.Generator, target_obj_ids: list[int],

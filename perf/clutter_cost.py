@@ -123,7 +123,8 @@ def candidates(n_piles: int = 4) -> None:
 
     from envs.grasp_sets import rank_grasps
     from envs.obstacles import gripper_collides
-    from envs.world import GraspWorld, WorldConfig
+    from envs.world import GraspWorld
+    from envs.world_config import WorldConfig
 
     world = GraspWorld(config=WorldConfig(scene_kind="clutter"))
     methods = {"einsum": [], "blas": [], "kdtree": [], "fcl": []}

@@ -38,7 +38,7 @@ def measure(seeds: list[int], objects: str, save: str | None = None) -> list[dic
 
     import envs  # noqa: F401  (registers the ids)
     from benchmark.worker import library
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
 
     lib = library()
     obj_ids = lib.obj_ids if objects == "all" else [int(x) for x in objects.split(",")]

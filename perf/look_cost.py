@@ -37,7 +37,7 @@ def child(seeds: list[int], frames: int) -> dict:
 
     import envs  # noqa: F401  (registers the ids)
     from benchmark.worker import library
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
     from sim.depth_noise import KINECT
 
     extra = {}

@@ -35,7 +35,8 @@ def frames_with(n: int, count: int, pool: list[int], library, seed: int):
     import numpy as np
 
     from envs.pile import ClutterConfig
-    from envs.world import GraspWorld, WorldConfig
+    from envs.world import GraspWorld
+    from envs.world_config import WorldConfig
     from sim.depth_noise import parse_depth_noise
     from sim.rgb_noise import parse_rgb_noise
 

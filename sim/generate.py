@@ -14,7 +14,7 @@ What a scene is comes from a *scene source* (:class:`SceneSource`): :class:`Clut
 (1-10 objects dropped and settled, the camera aimed at the clutter, all from
 :class:`GenerateConfig`; the default) or one passed to :func:`generate` -- ``t6d generate --mode
 bench`` passes ``benchmark.training_scenes.BenchScenes``, the grasp benchmark's own scenes, whose
-scene, viewpoints and intrinsics are the benchmark's (``envs.world.WorldConfig``), not the
+scene, viewpoints and intrinsics are the benchmark's (``envs.world_config.WorldConfig``), not the
 config's.
 """
 

@@ -82,6 +82,6 @@ def fast_grasp_set():
 
 @pytest.fixture(scope="session")
 def fast_world(fast_grasp_set):
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
 
     return WorldConfig(grasp_set=fast_grasp_set)

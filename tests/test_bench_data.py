@@ -33,7 +33,7 @@ def test_bench_mode_scene_is_the_benchmark_episode(tmp_path, monkeypatch):
                  "--seed", "3"]) == 0
     ds = BopDataset(out)
     assert ds.scene_ids == [0, 1] and len(ds) == 4
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
     from sim.rgb_noise import D435
 
     # the benchmark's colour noise, the generator's default (its depth noise is off by default)
@@ -66,7 +66,7 @@ def test_bench_clutter_mode_scene_is_the_clutter_benchmark_episode(tmp_path, mon
 
     import envs  # noqa: F401
     from envs.pile import ClutterConfig
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
     from sim.rgb_noise import D435
 
     out = tmp_path / "piles"
@@ -130,7 +130,8 @@ def test_depth_noise_grows_with_distance_squared_and_drops_edges():
 
 def test_world_depth_noise_is_seeded_and_leaves_the_scene_unchanged(monkeypatch):
     monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
-    from envs.world import GraspWorld, WorldConfig
+    from envs.world import GraspWorld
+    from envs.world_config import WorldConfig
 
     frames = {}
     for noise in (None, KINECT, KINECT):

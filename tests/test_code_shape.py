@@ -1,5 +1,5 @@
-"""The shape issue 50 asks of envs/, benchmark/ and cli/, checked on every run: no dataclass over
-25 fields, no function over 80 lines but the ones still to be cut (each capped at its length
+"""The shape issue 50 asks of envs/, benchmark/ and cli/, checked on every run: no module over ~500
+lines (550), no dataclass over 25 fields, no function over 80 lines but the ones still to be cut (each capped at its length
 today, so none grows and none joins them), and no test of an estimator's type (an estimator
 declares what it needs: ``Estimator.reads_images``, ``plans_in_truth``, ``uses_ground_truth``)."""
 
@@ -11,10 +11,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("envs", "benchmark", "cli")
-MAX_FIELDS, MAX_LINES = 25, 80
+MAX_FIELDS, MAX_LINES, MAX_MODULE_LINES = 25, 80, 550
 # (module, function) -> its length when this test was written: to be cut below MAX_LINES
-STILL_LONG = {("envs/grasp_execution.py", "run"): 142, ("envs/world.py", "attempt"): 119,
-              ("benchmark/study/plots.py", "study_plots"): 92}
+STILL_LONG = {("benchmark/study/plots.py", "study_plots"): 92}
 
 
 def modules():
@@ -30,6 +29,12 @@ def is_dataclass(node: ast.ClassDef) -> bool:
                 isinstance(target, ast.Attribute) and target.attr == "dataclass"):
             return True
     return False
+
+
+def test_no_module_is_over_550_lines():
+    big = {p: n for p in (p.relative_to(ROOT).as_posix() for pkg in PACKAGES for p in (ROOT / pkg).rglob("*.py"))
+           if (n := len((ROOT / p).read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert not big, big
 
 
 def test_no_dataclass_has_more_than_25_fields():

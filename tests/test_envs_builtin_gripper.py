@@ -15,7 +15,7 @@ from envs.robots.gripper import (CTRL_CLOSED, CTRL_OPEN, MAX_OPENING, GripperHan
                           add_floating_gripper, resolve_gripper)
 from envs.robots.menagerie import MENAGERIE_ENV_VAR
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
-from envs.world import WorldConfig
+from envs.world_config import WorldConfig
 from sim.pose import Pose
 
 BUILTIN = GripperModel("builtin")

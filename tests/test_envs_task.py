@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 import envs  # noqa: F401  (registers)
 from envs.grasp_execution import GraspExecConfig
 from envs.outcome import OUTCOMES
-from envs.world import WorldConfig
+from envs.world_config import WorldConfig
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 SOUP, SUGAR, BRICK = 4, 3, 21  # stand-in obj_ids

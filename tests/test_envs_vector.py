@@ -22,7 +22,7 @@ SCRIPT = textwrap.dedent("""
 
     import envs
     from envs.grasp_sets import GraspSetConfig
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
     from sim.objects import ObjectLibrary
 
     lib = ObjectLibrary.standins()
@@ -75,7 +75,7 @@ FORKED = textwrap.dedent("""
 
     import envs
     from envs.grasp_sets import GraspSetConfig
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
     from sim.objects import ObjectLibrary
 
     kw = dict(library=ObjectLibrary.standins(), target_obj_ids=[4], image_obs=False,

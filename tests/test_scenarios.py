@@ -162,7 +162,7 @@ def test_a_new_task_adds_its_flags_and_rules_through_the_registry_alone(monkeypa
 
 
 def test_the_old_placement_word_still_builds_a_world_config_with_a_notice():
-    from envs.world import WorldConfig
+    from envs.world_config import WorldConfig
 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

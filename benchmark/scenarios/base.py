@@ -1,7 +1,7 @@
 """The parts a benchmark episode is made of, each a type that owns its rules.
 
 - a **scene kind** (:class:`SceneKind`): what is on the table and which object is the target --
-  it says which worlds build it (``envs.world.WorldConfig``'s scene options, the collision scene
+  it says which worlds build it (``envs.world_config.WorldConfig``'s scene options, the collision scene
   among them), how the env is reset for an episode, which BOP ids the estimator is told, which
   objects its grid covers, and which record fields it fills;
 - a **task** (:class:`Task`): what the robot does with the target -- how an episode's reset and
@@ -110,7 +110,7 @@ class SceneKind(Part):
         raise NotImplementedError
 
     def world_options(self) -> dict[str, Any]:
-        """The ``envs.world.WorldConfig`` fields a world that builds this scene has."""
+        """The ``envs.world_config.WorldConfig`` fields a world that builds this scene has."""
         raise NotImplementedError
 
     def env_key(self) -> tuple:
@@ -152,7 +152,7 @@ class Task(Part):
     key_word: ClassVar[str | None] = None
 
     def world_options(self) -> dict[str, Any]:
-        """The ``envs.world.WorldConfig`` fields this task needs of the world (none for a pick)."""
+        """The ``envs.world_config.WorldConfig`` fields this task needs of the world (none for a pick)."""
         return {}
 
     def env_key(self) -> tuple:

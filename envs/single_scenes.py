@@ -1,0 +1,71 @@
+"""The single scene kind's builder (``WorldConfig.scene_kind == "single"``): the target in one of
+its stable resting poses that admit a 2F-85 grasp (``envs.placement``), distractors dropped around
+it, a belt under it when it slides (``envs.motion``). A mixin of ``envs.world.GraspWorld``, as the
+pile's builder (``envs.pile_scenes``) is.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from envs.errors import EnvConfigError
+from envs.motion import BELT_THICKNESS, draw_motion, motion_rng
+from envs.placement import sample_placement
+from sim.pose import Pose
+from sim.scene import Scene, drop_poses
+
+
+class SingleScenes:
+    """One target at rest: :meth:`build`."""
+
+    def build(self, rng: np.random.Generator, target_obj_id: int, distractor_pool=None) -> Scene:
+        """A settled scene with the target (and distractors), the camera aimed at the target
+        (``scene_kind="single"``; a clutter pile is :meth:`build_pile`)."""
+        self.close_scene()
+        cfg = self.config
+        if cfg.scene_kind == "clutter":
+            raise EnvConfigError("a clutter world builds piles (GraspWorld.build_pile): its target is drawn by the "
+                                 "pile's target rule, not given")
+        top = cfg.scene.table_top_z
+        pool = [i for i in (distractor_pool or self.library.obj_ids) if i != target_obj_id]
+        lo, hi = cfg.n_distractors
+        n_d = min(int(rng.integers(lo, hi + 1)), len(pool))
+        others = [int(i) for i in rng.choice(pool, size=n_d, replace=False)] if n_d else []
+        obj_ids = [target_obj_id] + others
+        objects = [self.library.by_id(i) for i in obj_ids]
+        prep = self.prep(target_obj_id)
+        motion = cfg.motion
+        # the direction from a generator of its own, keyed off rng's seed without drawing from rng or
+        # spawning a child of it (the scene's look spawns one): the scene, its look and the
+        # direction are the same at every speed, and the scene is the still target's but the belt
+        self.motion_plan = draw_motion(motion_rng(rng), motion) if motion.moves else None
+        if motion.on_belt:
+            top = top + BELT_THICKNESS  # the target rests on the belt
+        T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
+        poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
+        self.placement_info = {"stable_pose_index": pose_index, "placement_admits_grasp": prep.admits_grasp,
+                               "stable_pose_probability": prep.poses[pose_index].probability}
+        park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], cfg.scene.table_top_z + cfg.park_height])
+        belt = (T_target.t[:2], self.motion_plan.direction) if motion.on_belt else None
+        scene = self._compile(rng, obj_ids, poses, park, belt=belt)
+        res = scene.settle()
+        self.placement_info["settled"] = bool(res.settled) if res is not None else False
+        self.scene, self.target_k, self._pile_scene = scene, 0, False
+        self.aim_camera(rng)
+        self._finish_build(rng)
+        return scene
+
+    def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:
+        """Random drop poses for the distractors, pushed out of a disc around the target."""
+        cfg = self.config
+        poses = drop_poses(objects, rng, cfg.scene) if objects else []
+        out = []
+        for obj, T in zip(objects, poses):
+            d = T.t[:2] - target_pos[:2]
+            r = np.linalg.norm(d)
+            need = cfg.distractor_clearance + obj.bounding_sphere[1]
+            if r < need:
+                d = d / r if r > 1e-6 else np.array([1.0, 0.0])
+                T = Pose(T.R, np.array([*(target_pos[:2] + need * d), T.t[2]]))
+            out.append(T)
+        return out
