@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("envs", "benchmark", "cli")
 MAX_FIELDS, MAX_LINES, MAX_MODULE_LINES = 25, 80, 550
 # (module, function) -> its length when this test was written: to be cut below MAX_LINES
-STILL_LONG = {("benchmark/study/plots.py", "study_plots"): 92}
+STILL_LONG: dict[tuple[str, str], int] = {}
 
 
 def modules():

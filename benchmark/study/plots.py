@@ -54,34 +54,9 @@ def study_plots(study: dict, records: list[dict], out_dir: str | Path) -> list[P
             ax.axis("off")
         axes = list(grid[0, :len(groups)]) + (list(grid[1, :len(COMPONENTS)]) if used else [])
         for ax, (unit, fams) in zip(axes, sorted(groups.items())):
-            for family in fams:
-                rows = o["families"][family]["levels"]
-                rates = [row["success_rate"] for row in rows]
-                ax.errorbar([row["level"] for row in rows], rates,
-                            yerr=wilson_yerr(rates, [row["ci95"] for row in rows]),
-                            capsize=3, marker="o", ms=3, label=family)
-            if o["threshold"] is not None:
-                ax.axhline(o["threshold"], color="gray", ls="--", lw=1, label=f"{FRACTION:g} x oracle")
-            ax.set_xlabel(f"noise level [{unit}]", fontsize=8)
-            ax.set_title("success vs noise level", fontsize=9)
-            ax.legend(fontsize=7)
+            _success_vs_level(ax, o, unit, fams)
         if used:
-            comps = np.array([c for c, _ in used])
-            success = np.array([s for _, s in used])
-            fit = logi.get(name, {})
-            for j, (ax, comp) in enumerate(zip(axes[len(groups):], COMPONENTS)):
-                bins = success_in_bins(comps[:, j], success, EDGES[COMPONENT_UNITS[comp]])
-                x = np.arange(len(bins))
-                rates = [b["rate"] for b in bins]
-                ax.bar(x, rates, yerr=wilson_yerr(rates, [b["ci95"] for b in bins]), capsize=3, color="tab:blue",
-                       alpha=0.8)
-                if fit.get("fitted"):
-                    ax.plot(x, [float(predict(fit, comps[b["mask"]]).mean()) for b in bins], "kx", label="logistic fit")
-                    ax.legend(fontsize=7)
-                ax.set_xticks(x, [f"<{b['hi']:g}" if np.isfinite(b["hi"]) else f">{b['lo']:g}" for b in bins],
-                              rotation=45, fontsize=7)
-                ax.set_xlabel(COMPONENT_TITLES[comp], fontsize=8)
-                ax.set_title("success vs error component", fontsize=9)
+            _success_vs_components(axes[len(groups):], used, logi.get(name, {}))
         for ax in axes:
             ax.set_ylim(0, 1.05)
         for row in grid:
@@ -93,21 +68,61 @@ def study_plots(study: dict, records: list[dict], out_dir: str | Path) -> list[P
         plt.close(fig)
 
     if records:
-        point = study["rank_correlation"]["overall"]
-        fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.4), sharey=True)
-        for ax, metric in zip(axes, METRICS):
-            pts = [(m[metric], m["success_rate"]) for m in point["estimators"].values() if m[metric] is not None]
-            if pts:
-                ax.scatter([100 * a for a, _ in pts], [b for _, b in pts], s=14, color="tab:blue")
-            tau = point["tau"][metric]["tau"]
-            tau_text = "-" if tau is None else f"{tau:.2g}"
-            ax.set_title(f"{METRIC_NAMES[metric]} (tau-b {tau_text})", fontsize=9)
-            ax.set_xlabel(f"{METRIC_NAMES[metric]} [%]", fontsize=8)
-            ax.set_ylim(0, 1.05)
-        axes[0].set_ylabel("grasp success rate")
-        fig.suptitle("Pose metric vs. grasp success, one point per estimator (all objects)")
-        fig.tight_layout(rect=(0, 0, 1, 0.94))
-        paths.append(out / "rank_correlation.png")
-        fig.savefig(paths[-1], dpi=110)
-        plt.close(fig)
+        paths.append(_rank_plot(study, out, plt))
     return paths
+
+
+def _success_vs_level(ax, o: dict, unit: str, families: list[str]) -> None:
+    """One axis of an object's study plot: success vs noise level [``unit``] of each family, with 95 %
+    Wilson intervals and the 0.9 x oracle line."""
+    for family in families:
+        rows = o["families"][family]["levels"]
+        rates = [row["success_rate"] for row in rows]
+        ax.errorbar([row["level"] for row in rows], rates, yerr=wilson_yerr(rates, [row["ci95"] for row in rows]),
+                    capsize=3, marker="o", ms=3, label=family)
+    if o["threshold"] is not None:
+        ax.axhline(o["threshold"], color="gray", ls="--", lw=1, label=f"{FRACTION:g} x oracle")
+    ax.set_xlabel(f"noise level [{unit}]", fontsize=8)
+    ax.set_title("success vs noise level", fontsize=9)
+    ax.legend(fontsize=7)
+
+
+def _success_vs_components(axes, used: list, fit: dict) -> None:
+    """The bottom row of an object's study plot: success vs each error component (binned), with the
+    logistic fit's mean prediction per bin; ``used``: (components, success) per record."""
+    comps = np.array([c for c, _ in used])
+    success = np.array([s for _, s in used])
+    for j, (ax, comp) in enumerate(zip(axes, COMPONENTS)):
+        bins = success_in_bins(comps[:, j], success, EDGES[COMPONENT_UNITS[comp]])
+        x = np.arange(len(bins))
+        rates = [b["rate"] for b in bins]
+        ax.bar(x, rates, yerr=wilson_yerr(rates, [b["ci95"] for b in bins]), capsize=3, color="tab:blue", alpha=0.8)
+        if fit.get("fitted"):
+            ax.plot(x, [float(predict(fit, comps[b["mask"]]).mean()) for b in bins], "kx", label="logistic fit")
+            ax.legend(fontsize=7)
+        ax.set_xticks(x, [f"<{b['hi']:g}" if np.isfinite(b["hi"]) else f">{b['lo']:g}" for b in bins],
+                      rotation=45, fontsize=7)
+        ax.set_xlabel(COMPONENT_TITLES[comp], fontsize=8)
+        ax.set_title("success vs error component", fontsize=9)
+
+
+def _rank_plot(study: dict, out: Path, plt) -> Path:
+    """``rank_correlation.png``: each pose metric vs success, one point per estimator (all objects)."""
+    point = study["rank_correlation"]["overall"]
+    fig, axes = plt.subplots(1, len(METRICS), figsize=(4 * len(METRICS), 3.4), sharey=True)
+    for ax, metric in zip(axes, METRICS):
+        pts = [(m[metric], m["success_rate"]) for m in point["estimators"].values() if m[metric] is not None]
+        if pts:
+            ax.scatter([100 * a for a, _ in pts], [b for _, b in pts], s=14, color="tab:blue")
+        tau = point["tau"][metric]["tau"]
+        tau_text = "-" if tau is None else f"{tau:.2g}"
+        ax.set_title(f"{METRIC_NAMES[metric]} (tau-b {tau_text})", fontsize=9)
+        ax.set_xlabel(f"{METRIC_NAMES[metric]} [%]", fontsize=8)
+        ax.set_ylim(0, 1.05)
+    axes[0].set_ylabel("grasp success rate")
+    fig.suptitle("Pose metric vs. grasp success, one point per estimator (all objects)")
+    fig.tight_layout(rect=(0, 0, 1, 0.94))
+    path = out / "rank_correlation.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
