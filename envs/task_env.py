@@ -308,7 +308,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
                 self._grab()
 
         info = w.attempt(dets, on_control_step=on_step if self.render_mode == "rgb_array_list" else None,
-                         frame=frame, truth_scene=plans_in_truth(self.estimator), loop=self.loop, observe=observe)
+                         frame=frame, truth_scene=plans_in_truth(self.estimator), loop=self.loop,
+                         observe=observe).as_info()
         reward = 1.0 if info["outcome"] == Outcome.SUCCESS else 0.0
         info["reward_success"] = reward
         info[SUCCESS_INFO_KEY] = bool(reward)

@@ -8,6 +8,7 @@ to feed oracle estimators (explicitly, through ``Estimator.set_ground_truth``) a
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import os
 from dataclasses import dataclass
@@ -18,6 +19,8 @@ import numpy as np
 from envs.world_config import WorldConfig
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GripperHandles, resolve_gripper
+from envs.attempt_result import (AttemptResult, EstimateFacts, ExecutionFacts, LoopFacts, MotionFacts,
+                                  NeighbourFacts, PlanFacts)
 from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecutor, GraspTrace
 from envs.object_prep import ObjectPrep, ObjectPrepCache, prepare
@@ -37,7 +40,6 @@ from sim.rgb_noise import RgbSensor, frame_with_rgb
 from sim.objects import ObjectLibrary
 from sim.pose import Pose
 from sim.render import SceneRenderer
-from sim.jsonsafe import non_finite_to_none
 from sim.scene import Scene
 from t6d.detection import Detection, target_estimate
 
@@ -294,28 +296,24 @@ class GraspWorld(SingleScenes, PileScenes):
                                   self.library, self.config.scene.table_top_z, self.config.clutter.obstacles)
 
     def attempt(self, detections: list[Detection], on_control_step=None, frame=None, truth_scene: bool = False,
-                loop: LoopConfig | None = None, observe=None) -> dict[str, Any]:
+                loop: LoopConfig | None = None, observe=None) -> AttemptResult:
         """Pick the target's estimate (``t6d.detection.target_estimate``), plan from it, execute,
-        classify; the info dict. An estimate that is not a usable pose
-        (``t6d.detection.pose_problem``) ends as ``invalid_estimate`` with its errors as misses.
+        classify: what the attempt measured (``envs.attempt_result.AttemptResult``; its ``as_info()``
+        is the task env's info). An estimate that is not a usable pose (``t6d.detection.pose_problem``)
+        ends as ``invalid_estimate`` with its errors as misses.
 
         In clutter the grasp is planned among the neighbours (:mod:`envs.obstacles`): with
         ``truth_scene`` (the oracle) in the true collision scene, else in the one made from
         ``frame``'s depth image and the detections alone (``config.clutter.obstacles``). A pile
         that did not settle ends as ``unstable``, nothing executed. ``self.plan_time`` is then the
-        wall time of making the collision scene and planning [s] (kept out of ``info``, which is a
+        wall time of making the collision scene and planning [s] (kept out of the result, which is a
         function of the episode).
 
         ``loop`` (``envs.closed_loop.LoopConfig``, None: the open loop without latency): a closed
         loop re-estimates during the reach through ``observe()`` (a frame of the loop's camera
         now -> the target's world pose or None) and re-plans (``envs.closed_loop.ClosedLoop``);
         the hand first waits the loop's latency for the first estimate (an open loop too when
-        the target moves, ``config.motion``, which starts now). The info then carries
-        ``n_estimates``, ``n_replans``, ``grasp_switches``, ``time_to_grasp`` (sim time from the
-        first image to the fingers closed [s]), a moving target's ``motion_direction_deg`` (of its
-        seeded direction, from world x about z) and ``push_time`` [s], ``last_errors`` (the errors of the last pose a
-        grasp was planned from, against the true pose then) and ``loop_applied`` (each applied
-        estimate's frame time, apply time and translation error then [m]: not for records)."""
+        the target moves, ``config.motion``, which starts now)."""
         import time
 
         from t6d import metrics
@@ -324,69 +322,69 @@ class GraspWorld(SingleScenes, PileScenes):
         obj = scene.objects[k]
         T_world_cam = scene.T_world_cam
         T_cam_gt = T_world_cam.inverse() @ self.T_world_target_rest
-        info: dict[str, Any] = {"target_obj_id": obj.obj_id, "target_name": obj.name,
-                                "T_cam_obj_gt": T_cam_gt.as_matrix(), "T_cam_obj_used": None,
-                                "n_detections": len(detections), **{k2: v for k2, v in self.placement_info.items()}}
+        head = dict(target_obj_id=obj.obj_id, target_name=obj.name, T_cam_obj_gt=T_cam_gt.as_matrix(),
+                    scene=dict(self.placement_info))
+        miss = EstimateFacts(len(detections), metrics.PoseErrors.miss(float("nan")).as_info())
         est = target_estimate(detections, obj.obj_id)
         self.plan_time = 0.0
         if self.clutter and not self.placement_info.get("settled", True):
-            return _ended(info, Outcome.UNSTABLE,
-                          f"the pile did not settle in {self.config.scene.max_settle_time:g} s; nothing executed")
+            return AttemptResult(Outcome.UNSTABLE, f"the pile did not settle in {self.config.scene.max_settle_time:g} "
+                                 "s; nothing executed", estimate=miss, **head)
         if est.detection is None:
-            return _ended(info, Outcome.NO_DETECTION, "the estimator returned no pose for the target")
-        info["score"] = float(est.detection.score)
+            return AttemptResult(Outcome.NO_DETECTION, "the estimator returned no pose for the target", estimate=miss,
+                                 **head)
         if not est.usable:
             log.info("invalid estimate of object %d: %s; nothing executed", obj.obj_id, est.problem)
-            return _ended(info, Outcome.INVALID_ESTIMATE, f"invalid estimate: {est.problem}")
+            return AttemptResult(Outcome.INVALID_ESTIMATE, f"invalid estimate: {est.problem}",
+                                 estimate=dataclasses.replace(miss, score=float(est.detection.score)), **head)
         T_est = est.T_cam_obj
-        info["T_cam_obj_used"] = T_est.as_matrix()
         ref = self.reference_grasp()
         pads = None if ref is None else ref.pad_points
-        info["errors"] = metrics.PoseErrors.between(T_est, T_cam_gt, obj.points, pads).as_info()
+        estimate = EstimateFacts(len(detections), metrics.PoseErrors.between(T_est, T_cam_gt, obj.points, pads).as_info(),
+                                 float(est.detection.score), T_est.as_matrix())
         start = time.perf_counter()
         obstacles = self.collision_scene(frame, detections, truth_scene)
-        if obstacles is not None:
-            info["n_obstacle_points"] = int(len(obstacles))
+        n_obstacles = None if obstacles is None else int(len(obstacles))
         idx, R, t, _ = self.plan(T_world_cam @ T_est, obstacles=obstacles)
         self.plan_time = time.perf_counter() - start
         if len(idx) == 0:
-            return _ended(info, Outcome.MISSED, "no feasible grasp for the estimated pose (nothing closed)"
-                          if not self.clutter else
-                          "no collision-free grasp for the estimated pose among the neighbours (nothing closed)",
-                          errors=info["errors"])
-        info["n_feasible_grasps"] = int(len(idx))
-        info["grasp_width"] = float(self.prep(obj.obj_id).grasps.width[idx[0]])
+            return AttemptResult(Outcome.MISSED, "no feasible grasp for the estimated pose (nothing closed)"
+                                 if not self.clutter else
+                                 "no collision-free grasp for the estimated pose among the neighbours (nothing closed)",
+                                 estimate=estimate, plan=PlanFacts(n_obstacle_points=n_obstacles), **head)
         T_grasp = Pose(R[0], t[0])
-        info["T_world_grasp"] = T_grasp.as_matrix()
+        plan = PlanFacts(int(len(idx)), float(self.prep(obj.obj_id).grasps.width[idx[0]]), T_grasp.as_matrix(),
+                         n_obstacles)
         loop = loop or LoopConfig()
         closed = (self._closed_loop(loop, observe, obstacles, T_world_cam @ T_est, T_grasp, int(idx[0]))
                   if loop.closed and observe is not None else None)
-        trace = self._execute(T_grasp, loop, closed, on_control_step, info)
-        info.update(outcome=Outcome(trace.outcome).value, detail=trace.detail, sim_time=trace.sim_time,
-                    target_final_height=trace.target_final_height, target_push=trace.target_push,
-                    closed_on_target=trace.closed_on_target,
-                    T_world_grasp_final=trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None,
-                    time_to_grasp=trace.phase_end_time.get("close"))
-        info.update(_loop_info(closed, info["errors"], T_world_cam, obj.points, pads))
-        if self.clutter:
-            info.update(self._neighbour_info(trace, obj))
-        return non_finite_to_none(info)
+        trace = self._execute(T_grasp, loop, closed, on_control_step)
+        execution = ExecutionFacts(trace.target_push, trace.closed_on_target,
+                                   trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None,
+                                   trace.phase_end_time.get("close"))
+        neighbours, detail = (self._neighbour_facts(trace, obj) if self.clutter else (None, trace.detail))
+        return AttemptResult(Outcome(trace.outcome), detail, estimate=estimate, plan=plan, sim_time=trace.sim_time,
+                             target_final_height=trace.target_final_height, execution=execution,
+                             loop=_loop_facts(closed, estimate.errors, T_world_cam, obj.points, pads),
+                             motion=self._motion_facts(), neighbours=neighbours, **head)
 
-    def _execute(self, T_grasp: Pose, loop: LoopConfig, closed: ClosedLoop | None, on_control_step,
-                 info: dict[str, Any]) -> GraspTrace:
+    def _execute(self, T_grasp: Pose, loop: LoopConfig, closed: ClosedLoop | None, on_control_step) -> GraspTrace:
         """Run the grasp at ``T_grasp`` (``envs.grasp_execution``): the target's motion started now, the
-        hand waiting the first estimate's latency when a loop or a motion makes it matter; a moving
-        target's direction and push time go into ``info``."""
+        hand waiting the first estimate's latency when a loop or a motion makes it matter."""
         scene, k = self.scene, self.target_k
         motion = (MotionDriver(scene.model, scene.data, self.config.motion, self.motion_plan, scene.body_ids[k])
                   if self.motion_plan is not None else None)
         delay = loop.latency if (closed is not None or motion is not None) else 0.0
-        if motion is not None:
-            info.update(motion_direction_deg=float(np.rad2deg(np.arctan2(*self.motion_plan.direction[::-1]))),
-                        push_time=self.motion_plan.push_time if self.config.motion.kind == "push" else None)
         ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
                            self.config.execution, on_control_step=on_control_step)
         return ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion)
+
+    def _motion_facts(self) -> MotionFacts | None:
+        """A moving target's direction and push time (None: it stays still)."""
+        if self.motion_plan is None:
+            return None
+        return MotionFacts(float(np.rad2deg(np.arctan2(*self.motion_plan.direction[::-1]))),
+                           self.motion_plan.push_time if self.config.motion.kind == "push" else None)
 
     def _closed_loop(self, loop: LoopConfig, observe, obstacles, T_world_obj_est: Pose, T_grasp: Pose,
                      grasp_index: int) -> ClosedLoop:
@@ -401,47 +399,32 @@ class GraspWorld(SingleScenes, PileScenes):
         return ClosedLoop(loop, observe, replan, lambda: scene.T_world_obj(k), T_world_obj_est, T_grasp, grasp_index,
                           0.0)
 
-    def _neighbour_info(self, trace: GraspTrace, obj) -> dict[str, Any]:
-        """A pile's attempt: what happened to the neighbours, what the gripper hit, what it held instead."""
-        out = dict(neighbour_max_push=trace.neighbour_max_push, neighbours_off_table=trace.neighbours_off_table,
-                   touched_neighbour=trace.touched_neighbour,
-                   collision_with=(("neighbour" if trace.touched_neighbour else "target")
-                                   if trace.outcome == Outcome.COLLISION else None))
-        if trace.outcome == Outcome.WRONG_OBJECT:
-            held = [self.scene.objects[j].name for j in trace.held_instead]
-            out["detail"] = f"lifted or held {', '.join(held) or 'another object'} instead of {obj.name}"
-        return out
+    def _neighbour_facts(self, trace: GraspTrace, obj) -> tuple[NeighbourFacts, str]:
+        """A pile's attempt: what happened to the neighbours and what the gripper hit; and the detail,
+        naming what it held instead of the target when it held another object."""
+        facts = NeighbourFacts(trace.neighbour_max_push, trace.neighbours_off_table, trace.touched_neighbour,
+                               ("neighbour" if trace.touched_neighbour else "target")
+                               if trace.outcome == Outcome.COLLISION else None)
+        if trace.outcome != Outcome.WRONG_OBJECT:
+            return facts, trace.detail
+        held = [self.scene.objects[j].name for j in trace.held_instead]
+        return facts, f"lifted or held {', '.join(held) or 'another object'} instead of {obj.name}"
 
 
-def _ended(info: dict[str, Any], outcome: Outcome, detail: str, errors=None) -> dict[str, Any]:
-    """The info of an attempt that ended before the hand moved: ``outcome`` and ``detail``, no grasp,
-    no sim time; ``errors``: the estimate's (None: the misses of no usable estimate -- None in the
-    info, inf in the AUCs)."""
-    from t6d import metrics
-
-    info.update(outcome=outcome.value, detail=detail, n_feasible_grasps=0, grasp_width=float("nan"),
-                T_world_grasp=None, sim_time=0.0, target_final_height=0.0,
-                errors=errors if errors is not None else metrics.PoseErrors.miss(float("nan")).as_info())
-    return non_finite_to_none(info)
-
-
-def _loop_info(closed: ClosedLoop | None, errors: dict, T_world_cam: Pose, points: np.ndarray, pads) -> dict[str, Any]:
-    """The loop's part of the info: its estimates, re-plans and switches, the errors of the last pose a
-    grasp was planned from (an open loop's: the first estimate's ``errors``) and each applied estimate
-    (frame time, apply time, translation error [m]; not for records)."""
+def _loop_facts(closed: ClosedLoop | None, errors: dict, T_world_cam: Pose, points: np.ndarray, pads) -> LoopFacts:
+    """The loop's estimates, re-plans and switches, the errors of the last pose a grasp was planned
+    from (an open loop's: the first estimate's ``errors``) and each applied estimate."""
     if closed is None:
-        return dict(n_estimates=1, n_replans=0, grasp_switches=0, last_errors=errors)
+        return LoopFacts(errors)
     from t6d import metrics
 
     lt = closed.trace
     T_cam_world = T_world_cam.inverse()
-    return dict(n_estimates=lt.n_estimates, n_replans=lt.n_replans, grasp_switches=lt.grasp_switches,
-                last_errors=metrics.PoseErrors.between(T_cam_world @ lt.T_plan, T_cam_world @ lt.T_plan_true, points,
-                                                       pads).as_info(),
-                loop_applied=[(a.frame_time, a.apply_time,
-                               None if a.T_world_obj is None else float(np.linalg.norm(a.T_world_obj.t
-                                                                                       - a.T_world_obj_true.t)))
-                              for a in lt.applied])
+    last = metrics.PoseErrors.between(T_cam_world @ lt.T_plan, T_cam_world @ lt.T_plan_true, points, pads).as_info()
+    applied = [(a.frame_time, a.apply_time,
+                None if a.T_world_obj is None else float(np.linalg.norm(a.T_world_obj.t - a.T_world_obj_true.t)))
+               for a in lt.applied]
+    return LoopFacts(last, lt.n_estimates, lt.n_replans, lt.grasp_switches, applied)
 
 
 def choose_target(np_random: np.random.Generator, target_obj_ids: list[int],

@@ -220,9 +220,11 @@ def test_wrong_object_when_the_gripper_lifts_a_neighbour(world):
         world.config.clutter, obstacles=dataclasses.replace(world.config.clutter.obstacles, source="poses")))
     # the pudding box's "estimate": the sugar box's true pose with the pudding's label
     T_cam_sugar = world.scene.T_world_cam.inverse() @ world.scene.T_world_obj(1)
-    info = world.attempt([Detection(PUDDING, 1.0, T_cam_sugar)], truth_scene=False)
-    assert info["outcome"] == "wrong_object", info["detail"]
-    assert sugar.name in info["detail"] and info["neighbour_max_push"] > 0.1
+    result = world.attempt([Detection(PUDDING, 1.0, T_cam_sugar)], truth_scene=False)
+    assert result.outcome == "wrong_object", result.detail
+    assert sugar.name in result.detail and result.neighbours.neighbour_max_push > 0.1
+    info = result.as_info()
+    assert info["outcome"] == "wrong_object" and info["detail"] == result.detail and info["touched_neighbour"] is not None
 
 
 def test_a_pile_that_never_settles_is_unstable_and_the_episode_ends(standin_library, fast_world):

@@ -1,0 +1,143 @@
+"""What one grasp attempt measured (``envs.world.GraspWorld.attempt``), as a small tree: the
+estimate and its errors, the plan, the execution, the loop, the target's motion and, in a pile, the
+neighbours; :meth:`AttemptResult.as_info` flattens it into the task env's ``info`` (the keys
+``benchmark.record`` reads), non-finite numbers as None.
+
+Lengths [m], times [s] of sim time, angles [deg] where named so; poses as 4 x 4 matrices in the
+frame their name says (``T_cam_obj``: camera <- object, ``T_world_grasp``: world <- grasp frame).
+A part the attempt never reached is None and leaves its keys out of ``info``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from envs.outcome import Outcome
+from sim.jsonsafe import non_finite_to_none
+
+
+@dataclass(frozen=True)
+class EstimateFacts:
+    """``n_detections`` the estimator returned; the target's ``score`` (None: no detection of it),
+    the pose used ``T_cam_obj_used`` (None: none usable) and its ``errors`` against the truth
+    (``t6d.metrics.PoseErrors.as_info``; the misses' when there is no usable estimate)."""
+
+    n_detections: int
+    errors: dict
+    score: float | None = None
+    T_cam_obj_used: np.ndarray | None = None
+
+    def as_info(self) -> dict[str, Any]:
+        out = {"n_detections": self.n_detections, "errors": self.errors, "T_cam_obj_used": self.T_cam_obj_used}
+        if self.score is not None:
+            out["score"] = self.score
+        return out
+
+
+@dataclass(frozen=True)
+class PlanFacts:
+    """``n_feasible_grasps`` at the estimated pose; the chosen one's ``grasp_width`` and
+    ``T_world_grasp`` (NaN / None when none); ``n_obstacle_points`` of the collision scene it was
+    planned in (None: no neighbours)."""
+
+    n_feasible_grasps: int = 0
+    grasp_width: float = float("nan")
+    T_world_grasp: np.ndarray | None = None
+    n_obstacle_points: int | None = None
+
+    def as_info(self) -> dict[str, Any]:
+        out = {"n_feasible_grasps": self.n_feasible_grasps, "grasp_width": self.grasp_width,
+               "T_world_grasp": self.T_world_grasp}
+        if self.n_obstacle_points is not None:
+            out["n_obstacle_points"] = self.n_obstacle_points
+        return out
+
+
+@dataclass(frozen=True)
+class ExecutionFacts:
+    """The executed grasp (``envs.grasp_execution.GraspTrace``): ``target_push`` [m] by the approach,
+    whether the pads ``closed_on_target``, the grasp frame at the end of the reach, ``time_to_grasp``
+    (sim time from the first image to the fingers closed; None when not reached)."""
+
+    target_push: float
+    closed_on_target: bool
+    T_world_grasp_final: np.ndarray | None
+    time_to_grasp: float | None
+
+
+@dataclass(frozen=True)
+class LoopFacts:
+    """How the attempt used its estimator: ``n_estimates`` (the first included), ``n_replans``,
+    ``grasp_switches``, the errors of the last pose a grasp was planned from (``last_errors``; an
+    open loop's: the first estimate's) and, in a closed loop, each applied estimate's (frame time,
+    apply time, translation error then [m]) in ``loop_applied`` (not for records)."""
+
+    last_errors: dict
+    n_estimates: int = 1
+    n_replans: int = 0
+    grasp_switches: int = 0
+    loop_applied: list | None = None
+
+    def as_info(self) -> dict[str, Any]:
+        out = asdict(self)
+        if self.loop_applied is None:
+            out.pop("loop_applied")
+        return out
+
+
+@dataclass(frozen=True)
+class MotionFacts:
+    """A moving target's seeded direction over the table (``motion_direction_deg``, from world x
+    about z) and a push's moment after the first image (``push_time`` [s]; None for a slide)."""
+
+    motion_direction_deg: float
+    push_time: float | None
+
+
+@dataclass(frozen=True)
+class NeighbourFacts:
+    """In a pile: the largest displacement of any other object [m], how many fell off the table,
+    whether the gripper touched one before closing, what it hit first in a ``collision``."""
+
+    neighbour_max_push: float
+    neighbours_off_table: int
+    touched_neighbour: bool
+    collision_with: str | None
+
+
+@dataclass(frozen=True)
+class AttemptResult:
+    """One attempt: its ``outcome`` and ``detail``; the target (BOP id, name, true pose in the
+    camera at rest); the scene's facts (``GraspWorld.placement_info``: a pile's size, the target's
+    visibility ...); and the parts, None where the attempt never got."""
+
+    outcome: Outcome
+    detail: str
+    target_obj_id: int
+    target_name: str
+    T_cam_obj_gt: np.ndarray
+    estimate: EstimateFacts
+    scene: dict = field(default_factory=dict)
+    plan: PlanFacts = field(default_factory=PlanFacts)
+    sim_time: float = 0.0
+    target_final_height: float = 0.0
+    execution: ExecutionFacts | None = None
+    loop: LoopFacts | None = None
+    motion: MotionFacts | None = None
+    neighbours: NeighbourFacts | None = None
+
+    def as_info(self) -> dict[str, Any]:
+        """The task env's ``info``: every part's keys, flat, non-finite numbers as None."""
+        info: dict[str, Any] = {"target_obj_id": self.target_obj_id, "target_name": self.target_name,
+                                "T_cam_obj_gt": self.T_cam_obj_gt, **self.scene, **self.estimate.as_info(),
+                                **self.plan.as_info(), "outcome": Outcome(self.outcome).value, "detail": self.detail,
+                                "sim_time": self.sim_time, "target_final_height": self.target_final_height}
+        for part in (self.execution, self.motion, self.neighbours):
+            if part is not None:
+                info.update(asdict(part))
+        if self.loop is not None:
+            info.update(self.loop.as_info())
+        return non_finite_to_none(info)
