@@ -40,7 +40,7 @@ class Clear(Task):
     single_attempt: ClassVar[bool] = False
     key_word: ClassVar[str | None] = "clear"
     options: ClassVar[tuple[Option, ...]] = (
-        Option("--max-attempts", type=positive_int, help="clear: attempts per pile (default: its objects + 2)"),)
+        Option("--max-attempts", type=positive_int, metavar="N", help="clear: attempts per pile (default: its objects + 2)"),)
 
     attempt: int = 0
     pile_state: str = ""

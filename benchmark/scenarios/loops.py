@@ -45,7 +45,7 @@ class ClosedLoop(Loop):
         Option("--camera", choices=CAMERAS,
                help="closed loop: the fixed scene camera (default) or the RealSense D405 on the gripper "
                     "(envs.robots.wrist_camera); the first estimate is always the scene camera's image"),
-        Option("--wrist-image", choices=tuple(WRIST_IMAGES),
+        Option("--wrist-image", choices=tuple(sorted(WRIST_IMAGES)),
                help="--camera wrist: the D405's image, binned 2x2 to 320x240 (default: a fifth of the full "
                     "size's rendering time) or its full 640x480 stream"),
         Option("--replan-hz", type=positive_float, metavar="H",
