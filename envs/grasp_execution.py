@@ -126,40 +126,46 @@ def _interp_path(T0: Pose, T1: Pose, n: int) -> list[Pose]:
     return [Pose(R, (1 - si) * T0.t + si * T1.t) for R, si in zip(Rs, s)]
 
 
-def _reach_steps(cfg: GraspExecConfig) -> tuple[int, int, int]:
-    """Control steps of the reach's ``move``, ``pregrasp`` and ``approach``, each at least one, as
-    :meth:`GraspExecutor.run` counts them (the closed loop's reach uses these; the open loop's
-    approach alone is not floored)."""
+def _reach_steps(cfg: GraspExecConfig, floor_approach: bool = True) -> tuple[int, int, int]:
+    """Control steps of the reach's ``move``, ``pregrasp`` and ``approach``, each at least one --
+    but the approach of an open loop's reach (``floor_approach=False``), which has none when
+    ``pregrasp_distance`` rounds to none."""
     dt = cfg.control_dt
+    n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / dt))
     return (max(1, int(round(cfg.move_time / dt))), max(1, int(round(cfg.pregrasp_time / dt))),
-            max(1, int(round(cfg.pregrasp_distance / cfg.approach_speed / dt))))
+            max(1, n_approach) if floor_approach else n_approach)
+
+
+def reach_phases(T_start: Pose, goal: Pose, cfg: GraspExecConfig,
+                 floor_approach: bool = True) -> tuple[tuple[str, int, Pose, Pose], ...]:
+    """The reach as one table, ``(phase, control steps, from, to)``: ``move`` from ``T_start`` to
+    ``approach_start`` behind the grasp ``goal`` (along its approach axis, the grasp frame's z),
+    ``pregrasp`` to ``pregrasp_distance`` behind, ``approach`` to the goal; each a min-jerk path
+    (world frame, metres). The open loop draws it once for its fixed goal, the closed loop every
+    control step for the goal it follows, :func:`reach_pose` at a time."""
+    def back(dist: float) -> Pose:
+        return Pose(goal.R, goal.t - dist * goal.R[:, 2])
+
+    n_move, n_pregrasp, n_approach = _reach_steps(cfg, floor_approach)
+    return (("move", n_move, T_start, back(cfg.approach_start)),
+            ("pregrasp", n_pregrasp, back(cfg.approach_start), back(cfg.pregrasp_distance)),
+            ("approach", n_approach, back(cfg.pregrasp_distance), goal))
 
 
 def reach_duration(cfg: GraspExecConfig) -> float:
-    """[s] of the open loop's reach (``move`` + ``pregrasp`` + ``approach``), as
-    :meth:`GraspExecutor.run` counts its control steps."""
+    """[s] of the reach (``move`` + ``pregrasp`` + ``approach``), as :meth:`GraspExecutor.run`
+    counts its control steps."""
     return sum(_reach_steps(cfg)) * cfg.control_dt
 
 
 def reach_pose(T_start: Pose, T_world_grasp: Pose, time: float, cfg: GraspExecConfig) -> Pose:
     """The grasp frame the open loop commands ``time`` [s] after its reach began from
-    ``T_start`` towards ``T_world_grasp`` (world frame, metres): ``move`` to ``approach_start``
-    behind the grasp, ``pregrasp`` to ``pregrasp_distance`` behind, ``approach`` to the grasp,
-    each a min-jerk path; at a control step's time the very target :meth:`GraspExecutor.run`
-    sends (``tests/test_wrist_data.py``). Clamped to the reach's start and end. The views a
-    wrist camera has on the way (``benchmark.training_scenes.BenchWristScenes``)."""
-    dt = cfg.control_dt
-    a = T_world_grasp.R[:, 2]
-
-    def back(dist: float) -> Pose:
-        return Pose(T_world_grasp.R, T_world_grasp.t - dist * a)
-
-    n_move, n_pregrasp, n_approach = _reach_steps(cfg)
-    phases = ((n_move, T_start, back(cfg.approach_start)),
-              (n_pregrasp, back(cfg.approach_start), back(cfg.pregrasp_distance)),
-              (n_approach, back(cfg.pregrasp_distance), T_world_grasp))
-    steps = max(float(time), 0.0) / dt
-    for n, T0, T1 in phases:
+    ``T_start`` towards ``T_world_grasp`` (:func:`reach_phases`); at a control step's time the very
+    target :meth:`GraspExecutor.run` sends (``tests/test_wrist_data.py``). Clamped to the reach's
+    start and end. The views a wrist camera has on the way
+    (``benchmark.training_scenes.BenchWristScenes``)."""
+    steps = max(float(time), 0.0) / cfg.control_dt
+    for _, n, T0, T1 in reach_phases(T_start, T_world_grasp, cfg):
         if steps <= n:
             return _interp(T0, T1, _min_jerk(steps / n))
         steps -= n
@@ -355,28 +361,32 @@ class GraspExecutor:
         return T_now
 
     def _reach(self, T_now: Pose, T_world_grasp: Pose, loop, t0: float, trace: GraspTrace) -> Pose:
-        """Move, pregrasp and approach: the open loop's fixed paths to ``T_world_grasp``, or the closed
-        loop's following of its goal; the grasp pose reached."""
+        """Move, pregrasp and approach (:func:`reach_phases`), each control step: the open loop's path
+        to its fixed ``T_world_grasp`` (drawn once, commanded as it is), or the closed loop's clock
+        ticked and the path redrawn towards its current goal (commanded within the rate limits,
+        :meth:`_command_towards`). The grasp pose reached."""
         cfg, d = self.cfg, self.d
-        if loop is not None:
-            failed = self._reach_following(loop, T_now, t0, trace)
-            if failed:
-                raise _Diverged(failed)
+        self._command = T_now
+
+        def goal() -> Pose:
+            if loop is None:
+                return T_world_grasp
+            loop.tick(float(d.time) - t0)
             return loop.goal(float(d.time) - t0, cfg.control_dt)
-        # unfloored, unlike _reach_steps: no approach step when pregrasp_distance rounds to none
-        n_approach = int(round(cfg.pregrasp_distance / cfg.approach_speed / cfg.control_dt))
-        a = T_world_grasp.R[:, 2]
-        back = lambda dist: Pose(T_world_grasp.R, T_world_grasp.t - dist * a)  # noqa: E731
-        if not self._move(T_now, back(cfg.approach_start), cfg.move_time, CTRL_OPEN):
-            raise _Diverged("move")
-        if not self._move(back(cfg.approach_start), back(cfg.pregrasp_distance), cfg.pregrasp_time):
-            raise _Diverged("pregrasp")
-        trace.phase_end_time["pregrasp"] = float(d.time) - t0
-        T_from = back(cfg.pregrasp_distance)
-        for i in range(1, n_approach + 1):
-            self.h.set_target(d, self._target(T_from, T_world_grasp, i, n_approach))
-            self._checked_step("approach")
-        return T_world_grasp
+
+        for p, (name, n, _, _) in enumerate(reach_phases(T_now, T_world_grasp, cfg, floor_approach=loop is not None)):
+            for i in range(1, n + 1):
+                _, _, T_from, T_to = reach_phases(T_now, goal(), cfg)[p]
+                if loop is None:
+                    self.h.set_target(d, self._target(T_from, T_to, i, n))
+                else:
+                    self._command_towards(_interp(T_from, T_to, _min_jerk(i / n)))
+                if name == "move":
+                    d.ctrl[self.h.actuator] = CTRL_OPEN
+                self._checked_step(name)
+            if name == "pregrasp":
+                trace.phase_end_time["pregrasp"] = float(d.time) - t0
+        return T_world_grasp if loop is None else loop.goal(float(d.time) - t0, cfg.control_dt)
 
     def _approach_verdict(self, target: int, rest: Pose, motion, trace: GraspTrace):
         """How far the approach pushed and tilted the target (a moving target: since the first touch,
@@ -459,34 +469,6 @@ class GraspExecutor:
         """One control step; :class:`_Diverged` naming ``phase`` when physics diverged."""
         if not self._step():
             raise _Diverged(phase)
-
-    def _reach_following(self, loop, T_start: Pose, t0: float, trace: GraspTrace) -> str:
-        """The closed loop's move, pregrasp and approach: each control step, the loop's clock
-        ticks and the phase's path (the open loop's min-jerk interpolation) is drawn between
-        poses placed relative to the loop's current goal. Returns the phase where physics
-        diverged, "" when none did."""
-        cfg, d = self.cfg, self.d
-
-        def back(g: Pose, dist: float) -> Pose:
-            return Pose(g.R, g.t - dist * g.R[:, 2])
-
-        n_move, n_pregrasp, n_approach = _reach_steps(cfg)
-        phases = (("move", n_move, lambda g: T_start, lambda g: back(g, cfg.approach_start)),
-                  ("pregrasp", n_pregrasp, lambda g: back(g, cfg.approach_start), lambda g: back(g, cfg.pregrasp_distance)),
-                  ("approach", n_approach, lambda g: back(g, cfg.pregrasp_distance), lambda g: g))
-        self._command = T_start
-        for name, n, start, end in phases:
-            for i in range(1, n + 1):
-                loop.tick(float(d.time) - t0)
-                g = loop.goal(float(d.time) - t0, cfg.control_dt)
-                self._command_towards(_interp(start(g), end(g), _min_jerk(i / n)))
-                if name == "move":
-                    d.ctrl[self.h.actuator] = CTRL_OPEN
-                if not self._step():
-                    return name
-            if name == "pregrasp":
-                trace.phase_end_time["pregrasp"] = float(d.time) - t0
-        return ""
 
     def _follow(self, loop, t0: float) -> None:
         """Closing in a closed loop: the hand keeps following the loop's goal."""
