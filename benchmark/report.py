@@ -19,11 +19,12 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
                                      scenes_summary)
-from benchmark.stats import clustered_median_ci, group_by, number_or_dash, success_in_bins, wilson_interval, wilson_yerr
+from benchmark.stats import clustered_median_ci, number_or_dash, success_in_bins, wilson_interval, wilson_yerr
 from benchmark.study.markdown import study_markdown
 from benchmark.study.plots import study_plots
 from benchmark.study.summary import study_summary
@@ -32,56 +33,77 @@ from sim.units import m_to_mm
 from t6d.metrics import finite_magnitudes, median_pose_errors, vocap_auc, vocap_curve
 
 
-def _err(value) -> float:
-    return math.inf if value is None else float(value)
+def _errors_inf(column) -> list[float]:
+    """Errors (a column, or any iterable) with the misses (None / NaN: no pose) as inf, as the AUCs count them."""
+    return [math.inf if _missing(v) else float(v) for v in column]
 
 
-def _pose_errors(records: list[dict]) -> dict:
-    """``t6d.metrics.median_pose_errors`` of the records (a median is None when no record has that
-    error: no pose at all, or records written before the field existed)."""
-    return median_pose_errors([r.get("trans_ray_mm") for r in records], [r.get("trans_lateral_mm") for r in records],
-                              [r.get("rot_err_deg") for r in records])
+def _missing(v) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))
 
 
-def _median_ray_ci95(records: list[dict]) -> tuple[float, float] | None:
-    """95 % interval of the median |error along the ray| [mm] of the records, their seeds resampled
-    (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its viewpoint draw), in
-    seed order: the same records give the same interval in whatever order the workers wrote them."""
-    return clustered_median_ci([finite_magnitudes(r.get("trans_ray_mm") for r in rs)
-                                for _, rs in sorted(group_by(records, "seed").items())])
+def _column(g: pd.DataFrame, name: str, default=None) -> list:
+    """A column's values, None for missing ones (and ``default`` throughout when no record has the
+    field: records written before it existed)."""
+    if name not in g:
+        return [default] * len(g)
+    return [default if _missing(v) else v for v in g[name]]
+
+
+def _pose_errors(g: pd.DataFrame) -> dict:
+    """``t6d.metrics.median_pose_errors`` of a group's records (a median is None when no record has
+    that error: no pose at all, or records written before the field existed)."""
+    return median_pose_errors(_column(g, "trans_ray_mm"), _column(g, "trans_lateral_mm"), _column(g, "rot_err_deg"))
+
+
+def _median_ray_ci95(g: pd.DataFrame) -> tuple[float, float] | None:
+    """95 % interval of the median |error along the ray| [mm] of a group's records, their seeds
+    resampled (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its viewpoint
+    draw), in seed order: the same records give the same interval in whatever order the workers
+    wrote them."""
+    return clustered_median_ci([finite_magnitudes(_column(s, "trans_ray_mm")) for _, s in g.groupby("seed", sort=True)])
+
+
+def _estimator_order(g: pd.DataFrame):
+    """Oracle, then increasing noise (family by family), then learned estimators: by the group's first record."""
+    r = {k: (None if _missing(v) else v) for k, v in g.iloc[0].items()}
+    return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("noise_family") or "",
+            r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, r.get("noise_level") or 0, r["estimator"])
 
 
 def summarise(records: list[dict]) -> dict:
-    """Per estimator: success rate (with its interval), outcome counts, pose AUCs; per object too."""
+    """Per estimator: success rate (with its interval), outcome counts, pose AUCs; per object too --
+    group-bys of the records' table (``benchmark.results``)."""
+    if not records:
+        return {}
+    df = pd.DataFrame.from_records(records)
     summary = {}
-
-    def order(item):  # oracle, then increasing noise (family by family), then learned estimators
-        r = item[1][0]
-        return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("noise_family") or "",
-                r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, r.get("noise_level") or 0, item[0])
-
-    for (label,), rs in sorted(group_by(records, "estimator").items(), key=order):
-        n, k = len(rs), sum(r["success"] for r in rs)
+    for label, rs in sorted(df.groupby("estimator", sort=False), key=lambda item: _estimator_order(item[1])):
+        n, k = len(rs), int(rs["success"].sum())
         per_object = {}
-        for (obj_id, name), ors in sorted(group_by(rs, "obj_id", "object").items()):
-            ok = sum(r["success"] for r in ors)
-            per_object[name] = {"obj_id": obj_id, "episodes": len(ors), "success_rate": ok / len(ors),
-                                "auc_adds": vocap_auc([_err(r["adds"]) for r in ors]),
-                                "auc_add_s": vocap_auc([_err(r["add_s"]) for r in ors]),
+        for (obj_id, name), ors in rs.groupby(["obj_id", "object"], sort=True):
+            per_object[name] = {"obj_id": int(obj_id), "episodes": len(ors), "success_rate": int(ors["success"].sum()) / len(ors),
+                                "auc_adds": vocap_auc(_errors_inf(ors["adds"])),
+                                "auc_add_s": vocap_auc(_errors_inf(ors["add_s"])),
                                 "pose_errors": _pose_errors(ors)}
         summary[label] = {
-            "robot": _joined(r.get("robot", "2f85") for r in rs), "gripper": _joined(record_gripper(r) for r in rs),
+            "robot": _joined(_column(rs, "robot", "2f85")), "gripper": _joined(record_gripper(r) for r in _rows(rs)),
             "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
-            "outcomes": dict(Counter(r["outcome"] for r in rs)),
-            "auc_adds": vocap_auc([_err(r["adds"]) for r in rs]),
-            "auc_add_s": vocap_auc([_err(r["add_s"]) for r in rs]),
-            "mean_wall_time": float(np.mean([r["wall_time"] for r in rs])),
-            "median_estimate_time": float(np.median([r.get("estimate_time", 0.0) for r in rs])),
+            "outcomes": dict(Counter(rs["outcome"])),
+            "auc_adds": vocap_auc(_errors_inf(rs["adds"])),
+            "auc_add_s": vocap_auc(_errors_inf(rs["add_s"])),
+            "mean_wall_time": float(np.mean(np.asarray(rs["wall_time"], dtype=float))),
+            "median_estimate_time": float(np.median(np.asarray(_column(rs, "estimate_time", 0.0), dtype=float))),
             "pose_errors": _pose_errors(rs),
             "median_ray_ci95": _median_ray_ci95(rs),
             "per_object": per_object,
         }
     return summary
+
+
+def _rows(g: pd.DataFrame) -> list[dict]:
+    """A group's records as dicts again, missing values dropped (as the record lacked them)."""
+    return [{k: v for k, v in r.items() if not _missing(v)} for r in g.to_dict("records")]
 
 
 def record_gripper(record: dict) -> str:
@@ -187,7 +209,7 @@ BIN_EDGES_M = np.array([0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.075, 0.1, 0.15, 0.
 
 def success_by_error(records: list[dict], edges=BIN_EDGES_M) -> list[dict]:
     """Success rate in ADD(-S) bins [m] with 95 % Wilson intervals; no pose goes in the last bin."""
-    return success_in_bins([_err(r["add_s"]) for r in records], [bool(r["success"]) for r in records], edges)
+    return success_in_bins(_errors_inf(r["add_s"] for r in records), [bool(r["success"]) for r in records], edges)
 
 
 def plot_all(records: list[dict], summary: dict, out: Path) -> list[Path]:
@@ -224,7 +246,7 @@ def plot_all(records: list[dict], summary: dict, out: Path) -> list[Path]:
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     for ax, metric, title in ((axes[0], "add", "ADD"), (axes[1], "adds", "ADD-S")):
         for label in summary:
-            errors = [_err(r[metric]) for r in records if r["estimator"] == label]
+            errors = _errors_inf(r[metric] for r in records if r["estimator"] == label)
             mrec, mpre = vocap_curve(errors)
             ax.step(m_to_mm(mrec), mpre, where="pre", label=f"{label} (AUC {100 * vocap_auc(errors):.1f})")
         ax.set_title(f"{title} accuracy-threshold curve")
