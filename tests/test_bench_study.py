@@ -199,6 +199,22 @@ def test_tau_equals_scipy_kendalltau_on_crafted_rankings(counts, errors):
     assert kendall_tau(acc, rates) == (None if len(set(acc)) == 1 else pytest.approx(kendalltau(acc, rates).statistic))
 
 
+def test_tau_is_scipys_to_the_bit_on_random_rankings_with_ties():
+    """The pairwise count gives scipy's tau-b exactly (same integer counts, same final expression),
+    on sequences of 3-29 values rounded to make ties, constant ones included (None both ways); and
+    where scipy's asymptotic branch divides by zero (two values), the tau of the two."""
+    rng = np.random.default_rng(7)
+    for _ in range(1500):
+        n = int(rng.integers(3, 30))
+        x, y = (np.round(rng.random(n), int(rng.integers(0, 3))) for _ in range(2))
+        if rng.random() < 0.1:
+            x[:] = x[0]
+        ref = kendalltau(x, y, method="asymptotic").statistic
+        assert kendall_tau(x, y) == (None if not np.isfinite(ref) else float(ref))
+    assert kendall_tau([0.1, 0.5], [0.2, 0.9]) == 1.0 and kendall_tau([0.1, 0.5], [0.9, 0.2]) == -1.0
+    assert kendall_tau([0.1], [0.2]) is None and kendall_tau([0.1, float("nan")], [0.2, 0.3]) is None
+
+
 def test_tau_of_a_constant_ranking_is_none_and_the_summary_is_strict_json():
     records = ranked([5, 5, 5], [0.01, 0.02, 0.03]) + ranked([10, 10, 10], [0.01, 0.01, 0.01], obj_id=2)
     records += [rec(False, seed=99, estimator=f"est{e}", add_s=None) for e in range(3)]  # misses

@@ -20,7 +20,7 @@ rate and four pose metrics, each "higher is better":
 
 Only the scenes every estimator of the scope ran enter (:func:`complete_scenes`; ``scenes_dropped``
 counts the others), so all are ranked on the same scenes.
-Kendall's tau-b (``scipy.stats.kendalltau``) between each metric's values and the success rates
+Kendall's tau-b (:func:`kendall_tau`, ``scipy.stats.kendalltau``'s value) between each metric's values and the success rates
 across the estimators that have the metric; None when fewer than two estimators have it or a
 ranking is constant (tau undefined). Bootstrap over seeds: the seeds are resampled with
 replacement *jointly for all estimators* (a scene (``obj_id``, ``seed``) is the same for every
@@ -45,7 +45,6 @@ import math
 from collections import defaultdict
 
 import numpy as np
-from scipy.stats import kendalltau
 
 from benchmark.stats import bootstrap_counts, group_by, percentile_interval
 from benchmark.study.records import family_of, level_of, objects_of
@@ -104,11 +103,26 @@ class _Estimator:
 
 
 def kendall_tau(x, y) -> float | None:
-    """Kendall's tau-b of two equally long sequences (``scipy.stats.kendalltau``); None when fewer
-    than two pairs or a ranking is constant."""
-    if len(x) < 2:
+    """Kendall's tau-b of two equally long sequences; None when fewer than two pairs, a value is NaN
+    or a ranking is constant. The counts and the final expression are ``scipy.stats.kendalltau``'s
+    (concordant minus discordant pairs over the square roots of the untied pairs, clipped to
+    [-1, 1]), so the value is the same bits (``tests/test_bench_study.py`` checks it on random
+    sequences with ties), counted over all pairs at once: the study computes ~4 x 1000 taus per
+    scope on a dozen estimators, and scipy's ~1 ms of per-call overhead was most of a report's
+    time (``perf/rank_cost.py``)."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    n = len(x)
+    if n < 2 or np.isnan(x).any() or np.isnan(y).any():
         return None
-    tau = kendalltau(x, y, method="asymptotic").statistic  # the method only concerns the p-value
+    i, j = np.triu_indices(n, 1)
+    sx = (x[i] > x[j]).astype(np.int64) - (x[i] < x[j])
+    sy = (y[i] > y[j]).astype(np.int64) - (y[i] < y[j])
+    tot = n * (n - 1) // 2
+    xtie, ytie = int(np.count_nonzero(sx == 0)), int(np.count_nonzero(sy == 0))
+    if xtie == tot or ytie == tot:
+        return None
+    tau = int((sx * sy).sum()) / np.sqrt(tot - xtie) / np.sqrt(tot - ytie)
+    tau = np.minimum(1.0, max(-1.0, tau))
     return None if not np.isfinite(tau) else float(tau)
 
 
