@@ -15,7 +15,7 @@ from benchmark.scenarios.base import Loop, SceneKind, Scenario, ScenarioError, T
 from benchmark.scenarios.loops import OpenLoop
 from benchmark.scenarios.motion import Motion
 from benchmark.scenarios.pick import Pick
-from benchmark.scenarios.single import SingleObject
+from benchmark.scenarios.registry import default_scenario, part_from_dict
 from t6d.estimators import (REFINE_SUFFIXES, SOURCE_KINDS, EstimatorName, check_known, noise_family_unit,
                             parse_estimator_name, parse_noise_family)
 
@@ -219,8 +219,6 @@ class EpisodeSpec:
 
     @classmethod
     def from_dict(cls, d: dict) -> EpisodeSpec:
-        from benchmark.scenarios.registry import part_from_dict
-
         parts = {kind: part_from_dict(kind, d[kind]) for kind in ("scene", "task", "loop", "motion")}
         return cls(EstimatorSpec(**d["estimator"]), seed=int(d["seed"]), depth_noise=d["depth_noise"],
                    rgb_noise=d["rgb_noise"], latency_ms=float(d["latency_ms"]), **parts)
@@ -270,6 +268,6 @@ def build_grid(estimators: list[EstimatorSpec], obj_ids: list[int], seeds: list[
     if bad:
         raise ValueError(f"benchmark seeds must lie in [0, {BENCH_SEED_LIMIT}) (larger ones are training data's), "
                          f"found {bad[:3]}")
-    sc = scenario or Scenario(SingleObject(), Pick(), OpenLoop(), Motion())
+    sc = scenario or default_scenario()
     return [EpisodeSpec(e, scene, s, sc.task, sc.loop, sc.motion, depth_noise, rgb_noise)
             for s in seeds for scene in sc.scene.for_objects(obj_ids) for e in estimators]
