@@ -9,10 +9,12 @@ Records written before closed loops existed are open-loop, static ones.
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 
 from benchmark.scenarios.loops import DEFAULT_REPLAN_HZ
 from envs.robots.wrist_camera import DEFAULT_WRIST_IMAGE
-from benchmark.stats import group_by, median_or_none, number_or_dash, wilson_interval, wilson_yerr
+from benchmark.results import column, rows, table
+from benchmark.stats import median_or_none, number_or_dash, wilson_interval, wilson_yerr
 
 
 def loop_of(r: dict) -> str:
@@ -55,23 +57,24 @@ def loops_summary(records: list[dict]) -> dict | None:
     wall time spent rendering the loop's frames; None when every record is open and static."""
     if not has_loops(records):
         return None
-    rows = []
-    keyed = [{**r, "_base": r.get("base_estimator", r["estimator"]), "_loop": loop_of(r),
-              "_motion": r.get("motion", "none")} for r in records]
-    for (base, motion, loop), rs in sorted(group_by(keyed, "_base", "_motion", "_loop").items()):
-        n, k = len(rs), sum(bool(r["success"]) for r in rs)
-        wall = float(np.sum([r.get("wall_time", 0.0) for r in rs]))
-        rows.append({"estimator": base, "motion": motion, "speed": float(rs[0].get("motion_speed") or 0.0),
-                     "loop": loop, "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
-                     "median_time_to_grasp": median_or_none(r.get("time_to_grasp") for r in rs),
-                     "mean_estimates": float(np.mean([r.get("n_estimates", 1) for r in rs])),
-                     "mean_replans": float(np.mean([r.get("n_replans", 0) for r in rs])),
-                     "grasp_switches": int(sum(r.get("grasp_switches", 0) for r in rs)),
-                     "latency_ms": median_or_none(r.get("latency_ms") for r in rs),
-                     "median_last_trans_err_mm": median_or_none(r.get("last_trans_err_mm") for r in rs),
-                     "render_share": float(np.sum([r.get("render_time", 0.0) for r in rs]) / wall) if wall else None,
-                     "mean_wall_time": wall / n})
-    return {"rows": rows}
+    df = table(records).assign(_base=[r.get("base_estimator", r["estimator"]) for r in records],
+                               _loop=[loop_of(r) for r in records], _motion=[r.get("motion", "none") for r in records])
+    out = []
+    for (base, motion, loop), g in df.groupby(["_base", "_motion", "_loop"], sort=True):
+        n, k = len(g), int(g["success"].sum())
+        wall = float(np.sum(column(g, "wall_time", 0.0)))
+        first = rows(g.iloc[:1])[0]
+        out.append({"estimator": base, "motion": motion, "speed": float(first.get("motion_speed") or 0.0),
+                    "loop": loop, "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
+                    "median_time_to_grasp": median_or_none(column(g, "time_to_grasp")),
+                    "mean_estimates": float(np.mean(column(g, "n_estimates", 1))),
+                    "mean_replans": float(np.mean(column(g, "n_replans", 0))),
+                    "grasp_switches": int(sum(column(g, "grasp_switches", 0))),
+                    "latency_ms": median_or_none(column(g, "latency_ms")),
+                    "median_last_trans_err_mm": median_or_none(column(g, "last_trans_err_mm")),
+                    "render_share": float(np.sum(column(g, "render_time", 0.0)) / wall) if wall else None,
+                    "mean_wall_time": wall / n})
+    return {"rows": out}
 
 
 def _pct(x) -> str:
@@ -107,8 +110,8 @@ def plot_success_vs_speed(records: list[dict], out) -> list:
     summary = loops_summary(records)
     if summary is None:
         return []
-    rows = [r for r in summary["rows"] if r["motion"] == "none" or r["motion"].startswith("slide")]
-    estimators = sorted({r["estimator"] for r in rows})
+    speeds = [r for r in summary["rows"] if r["motion"] == "none" or r["motion"].startswith("slide")]
+    estimators = sorted({r["estimator"] for r in speeds})
     if not estimators:
         return []
     import matplotlib
@@ -118,8 +121,8 @@ def plot_success_vs_speed(records: list[dict], out) -> list:
 
     fig, axes = plt.subplots(1, len(estimators), figsize=(4.2 * len(estimators), 3.6), squeeze=False)
     for ax, label in zip(axes[0], estimators):
-        for (loop,), rs in sorted(group_by([r for r in rows if r["estimator"] == label], "loop").items()):
-            rs = sorted(rs, key=lambda r: r["speed"])
+        for loop, g in pd.DataFrame.from_records([r for r in speeds if r["estimator"] == label]).groupby("loop"):
+            rs = g.sort_values("speed", kind="stable").to_dict("records")
             rate = [r["success_rate"] for r in rs]
             ax.errorbar([100 * r["speed"] for r in rs], rate, yerr=wilson_yerr(rate, [r["success_ci95"] for r in rs]),
                         marker="o", capsize=3, label=loop)

@@ -1,8 +1,8 @@
 """One benchmark episode's record, typed: what ``benchmark.worker.run_episode`` returns (as a
 dict, one JSON line of ``records.jsonl``) and what ``benchmark.report`` reads.
 
-The one way an episode becomes a record is :meth:`EpisodeRecord.from_info` (the task env's
-``info`` of the attempt) or :meth:`EpisodeRecord.failed` (the estimator raised, e.g. a served
+The one way an episode becomes a record is :meth:`EpisodeRecord.from_attempt` (what the attempt
+measured, ``envs.attempt_result.AttemptResult``, mapped field by field) or :meth:`EpisodeRecord.failed` (the estimator raised, e.g. a served
 estimator that is gone: outcome ``estimator_error``, no pose). A record is a small tree of
 groups (:data:`GROUPS`: :class:`Identity`, :class:`PoseFields`, :class:`ResultFields`,
 :class:`SceneFields`, :class:`ClearingFields`, :class:`LoopFields`, :class:`Timings`): each field is declared once, in
@@ -18,13 +18,16 @@ old folders still load, compare (``scripts/compare_runs.py``) and resume.
 
 from __future__ import annotations
 
+import math
 from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from benchmark.grid import EpisodeSpec
+from envs.attempt_result import AttemptResult, LoopFacts, SceneFacts
 from envs.outcome import Outcome
 from sim.jsonsafe import finite_or_none
 from sim.units import m_to_mm
+from t6d.metrics import PoseErrors
 
 SCHEMA = 2  # 1: the records written before the schema was declared (no "schema" field)
 
@@ -72,7 +75,7 @@ class PoseFields:
     camera ray through the true origin, > 0 = too far), ``trans_lateral_mm`` (across it);
     ``rot_axis_obj`` (the rotation error's unit axis in the object frame, None when there is none),
     ``pad_err_mm`` (the error at the pads of the grasp planned from the true pose,
-    ``envs.world.ReferenceGrasp``; None when that object has no feasible grasp)."""
+    ``envs.planner.ReferenceGrasp``; None when that object has no feasible grasp)."""
 
     score: float | None = _f()
     add: float | None = _f("m")
@@ -287,58 +290,41 @@ class EpisodeRecord:
                     latency_ms=spec.latency_ms if spec.uses_latency else None)
 
     @classmethod
-    def from_info(cls, spec: EpisodeSpec, info: dict[str, Any], reward: float, *, label: str, robot: str,
-                  gripper: str, obj, estimate_time: float, wall_time: float,
-                  reported_time: float | None = None, plan_time: float = 0.0,
-                  render_time: float = 0.0) -> EpisodeRecord:
-        """The record of an attempt from the task env's ``info`` and ``reward``; ``obj`` is the
-        target's ``sim.object_model.ObjectModel``."""
-        errors = info.get("errors") or {}
-        add, adds = errors.get("add"), errors.get("adds")
-        trans = errors.get("translation_error")
-        admits = info.get("placement_admits_grasp")
-        axis = errors.get("rotation_axis_obj")
+    def from_attempt(cls, spec: EpisodeSpec, result: AttemptResult, *, label: str, robot: str, gripper: str, obj,
+                     estimate_time: float, wall_time: float, reported_time: float | None = None,
+                     plan_time: float = 0.0, render_time: float = 0.0) -> EpisodeRecord:
+        """The record of an attempt, mapped from what it measured (``envs.attempt_result.AttemptResult``,
+        the task env's ``last_attempt``) field by field: lengths [m] -> [mm] where the
+        field's unit says so, non-finite numbers -> None. ``obj`` is the target's
+        ``sim.object_model.ObjectModel``; the times are the worker's wall times [s]."""
+        loop, execution, motion = result.loop, result.execution, result.motion
+        ttg = None if execution is None else execution.time_to_grasp
         return cls.of(**cls._identity(spec, label, robot, gripper, obj),
-                   score=info.get("score"), add=add, adds=adds, add_s=adds if obj.symmetric else add,
-                   rot_err_deg=errors.get("rotation_error_deg"), trans_err_mm=_mm(trans),
-                   trans_ray_mm=_mm(errors.get("translation_along_ray")),
-                   trans_lateral_mm=_mm(errors.get("translation_lateral")),
-                   rot_axis_obj=None if axis is None else [float(v) for v in axis],
-                   pad_err_mm=_mm(errors.get("pad_error")),
-                   outcome=str(Outcome(info["outcome"])), success=bool(reward > 0), detail=str(info.get("detail", "")),
-                   admits_grasp=None if admits is None else bool(admits),
-                   n_feasible_grasps=int(info.get("n_feasible_grasps") or 0),
-                   sim_time=float(info.get("sim_time") or 0.0),
-                   estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
-                   plan_time=round(float(plan_time), 4),
-                   reported_time=None if reported_time is None else float(reported_time),
-                   render_time=round(float(render_time), 4), **cls._loop(info, obj),
-                   **spec.scene.outcome_fields(info))
-
-    @staticmethod
-    def _loop(info: dict[str, Any], obj) -> dict[str, Any]:
-        """The loop fields of the task env's ``info`` (``envs.world.GraspWorld.attempt``)."""
-        last = info.get("last_errors") or {}
-        add, adds = last.get("add"), last.get("adds")
-        ttg = info.get("time_to_grasp")
-        return dict(n_estimates=int(info.get("n_estimates") or 1), n_replans=int(info.get("n_replans") or 0),
-                    grasp_switches=int(info.get("grasp_switches") or 0),
-                    time_to_grasp=None if ttg is None else round(float(ttg), 4),
-                    last_add_s=adds if obj.symmetric else add, last_trans_err_mm=_mm(last.get("translation_error")),
-                    last_rot_err_deg=last.get("rotation_error_deg"),
-                    motion_direction_deg=info.get("motion_direction_deg"), push_time=info.get("push_time"))
+                      score=result.estimate.score, **_pose_fields(result.estimate.errors, obj.symmetric),
+                      outcome=str(Outcome(result.outcome)), success=result.outcome == Outcome.SUCCESS,
+                      detail=str(result.detail), admits_grasp=bool(result.scene.admits_grasp),
+                      n_feasible_grasps=int(result.plan.n_feasible_grasps), sim_time=float(result.sim_time),
+                      estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
+                      plan_time=round(float(plan_time), 4),
+                      reported_time=None if reported_time is None else float(reported_time),
+                      render_time=round(float(render_time), 4),
+                      **({} if loop is None else _loop_fields(loop, obj.symmetric)),
+                      time_to_grasp=None if ttg is None else round(float(ttg), 4),
+                      motion_direction_deg=None if motion is None else motion.motion_direction_deg,
+                      push_time=None if motion is None else motion.push_time,
+                      **spec.scene.outcome_fields(result.scene, result))
 
     @classmethod
     def failed(cls, spec: EpisodeSpec, error: Exception, *, label: str, robot: str, gripper: str, obj,
-               estimate_time: float, wall_time: float, scene_info: dict[str, Any] | None = None) -> EpisodeRecord:
+               estimate_time: float, wall_time: float, scene: SceneFacts) -> EpisodeRecord:
         """The record of an attempt whose estimator raised ``error``: outcome ``estimator_error``,
-        nothing executed, no pose. ``scene_info``: the reset's info (a pile's fields)."""
+        nothing executed, no pose. ``scene``: the reset scene's facts (a pile's fields)."""
         return cls.of(**cls._identity(spec, label, robot, gripper, obj),
                    score=None, add=None, adds=None, add_s=None, rot_err_deg=None, trans_err_mm=None,
                    outcome=str(Outcome.ESTIMATOR_ERROR), success=False, detail=f"{type(error).__name__}: {error}",
                    admits_grasp=None, n_feasible_grasps=0, sim_time=0.0,
                    estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
-                   **spec.scene.outcome_fields(scene_info or {}))
+                   **spec.scene.outcome_fields(scene, None))
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON line (plain types only): the groups' fields, flat, then the schema."""
@@ -362,6 +348,25 @@ def _check_known(flat: dict[str, Any]) -> None:
         raise RecordError(f"unknown record fields {unknown}")
 
 
-def _mm(value_m: float | None) -> float | None:
-    """[m] -> [mm] (None stays None)."""
-    return None if value_m is None else float(m_to_mm(value_m))
+def _mm(value_m: float) -> float | None:
+    """[m] -> [mm]; a non-finite length (no pose) -> None."""
+    value = finite_or_none(value_m)
+    return None if value is None else float(m_to_mm(value))
+
+
+def _pose_fields(e: PoseErrors, symmetric: bool) -> dict[str, Any]:
+    """:class:`PoseFields` but the score, from the first estimate's errors (``PoseErrors.miss(nan)``: all None)."""
+    axis = e.rot_axis_obj
+    return dict(add=finite_or_none(e.add), adds=finite_or_none(e.adds), add_s=finite_or_none(e.add_or_adds(symmetric)),
+                rot_err_deg=finite_or_none(e.rot_err_deg), trans_err_mm=_mm(e.trans_err),
+                trans_ray_mm=_mm(e.trans_ray), trans_lateral_mm=_mm(e.trans_lateral),
+                rot_axis_obj=[float(v) for v in axis] if all(math.isfinite(v) for v in axis) else None,
+                pad_err_mm=_mm(e.pad_err))
+
+
+def _loop_fields(loop: LoopFacts, symmetric: bool) -> dict[str, Any]:
+    """:class:`LoopFields` measured by the attempt (an attempt that never executed keeps their defaults)."""
+    last = loop.last_errors
+    return dict(n_estimates=int(loop.n_estimates), n_replans=int(loop.n_replans),
+                grasp_switches=int(loop.grasp_switches), last_add_s=finite_or_none(last.add_or_adds(symmetric)),
+                last_trans_err_mm=_mm(last.trans_err), last_rot_err_deg=finite_or_none(last.rot_err_deg))

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.results import column, missing, rows, table
 from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
                                      scenes_summary)
@@ -35,25 +36,14 @@ from t6d.metrics import finite_magnitudes, median_pose_errors, vocap_auc, vocap_
 
 def _errors_inf(column) -> list[float]:
     """Errors (a column, or any iterable) with the misses (None / NaN: no pose) as inf, as the AUCs count them."""
-    return [math.inf if _missing(v) else float(v) for v in column]
+    return [math.inf if missing(v) else float(v) for v in column]
 
-
-def _missing(v) -> bool:
-    return v is None or (isinstance(v, float) and math.isnan(v))
-
-
-def _column(g: pd.DataFrame, name: str, default=None) -> list:
-    """A column's values, None for missing ones (and ``default`` throughout when no record has the
-    field: records written before it existed)."""
-    if name not in g:
-        return [default] * len(g)
-    return [default if _missing(v) else v for v in g[name]]
 
 
 def _pose_errors(g: pd.DataFrame) -> dict:
     """``t6d.metrics.median_pose_errors`` of a group's records (a median is None when no record has
     that error: no pose at all, or records written before the field existed)."""
-    return median_pose_errors(_column(g, "trans_ray_mm"), _column(g, "trans_lateral_mm"), _column(g, "rot_err_deg"))
+    return median_pose_errors(column(g, "trans_ray_mm"), column(g, "trans_lateral_mm"), column(g, "rot_err_deg"))
 
 
 def _median_ray_ci95(g: pd.DataFrame) -> tuple[float, float] | None:
@@ -61,12 +51,12 @@ def _median_ray_ci95(g: pd.DataFrame) -> tuple[float, float] | None:
     resampled (``benchmark.stats.clustered_median_ci``: the episodes of a seed share its viewpoint
     draw), in seed order: the same records give the same interval in whatever order the workers
     wrote them."""
-    return clustered_median_ci([finite_magnitudes(_column(s, "trans_ray_mm")) for _, s in g.groupby("seed", sort=True)])
+    return clustered_median_ci([finite_magnitudes(column(s, "trans_ray_mm")) for _, s in g.groupby("seed", sort=True)])
 
 
 def _estimator_order(g: pd.DataFrame):
     """Oracle, then increasing noise (family by family), then learned estimators: by the group's first record."""
-    r = {k: (None if _missing(v) else v) for k, v in g.iloc[0].items()}
+    r = {k: (None if missing(v) else v) for k, v in g.iloc[0].items()}
     return (r.get("kind") != "oracle", r.get("kind") == "t6d", r.get("noise_family") or "",
             r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, r.get("noise_level") or 0, r["estimator"])
 
@@ -76,7 +66,7 @@ def summarise(records: list[dict]) -> dict:
     group-bys of the records' table (``benchmark.results``)."""
     if not records:
         return {}
-    df = pd.DataFrame.from_records(records)
+    df = table(records)
     summary = {}
     for label, rs in sorted(df.groupby("estimator", sort=False), key=lambda item: _estimator_order(item[1])):
         n, k = len(rs), int(rs["success"].sum())
@@ -87,23 +77,18 @@ def summarise(records: list[dict]) -> dict:
                                 "auc_add_s": vocap_auc(_errors_inf(ors["add_s"])),
                                 "pose_errors": _pose_errors(ors)}
         summary[label] = {
-            "robot": _joined(_column(rs, "robot", "2f85")), "gripper": _joined(record_gripper(r) for r in _rows(rs)),
+            "robot": _joined(column(rs, "robot", "2f85")), "gripper": _joined(record_gripper(r) for r in rows(rs)),
             "episodes": n, "success_rate": k / n, "success_ci95": wilson_interval(k, n),
             "outcomes": dict(Counter(rs["outcome"])),
             "auc_adds": vocap_auc(_errors_inf(rs["adds"])),
             "auc_add_s": vocap_auc(_errors_inf(rs["add_s"])),
             "mean_wall_time": float(np.mean(np.asarray(rs["wall_time"], dtype=float))),
-            "median_estimate_time": float(np.median(np.asarray(_column(rs, "estimate_time", 0.0), dtype=float))),
+            "median_estimate_time": float(np.median(np.asarray(column(rs, "estimate_time", 0.0), dtype=float))),
             "pose_errors": _pose_errors(rs),
             "median_ray_ci95": _median_ray_ci95(rs),
             "per_object": per_object,
         }
     return summary
-
-
-def _rows(g: pd.DataFrame) -> list[dict]:
-    """A group's records as dicts again, missing values dropped (as the record lacked them)."""
-    return [{k: v for k, v in r.items() if not _missing(v)} for r in g.to_dict("records")]
 
 
 def record_gripper(record: dict) -> str:

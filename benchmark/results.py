@@ -17,6 +17,7 @@ checks), and pandas is what the plotting and statistics libraries the field uses
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
@@ -35,9 +36,34 @@ def frame(records: list[dict[str, Any]]) -> pd.DataFrame:
     return df
 
 
+def table(records: list[dict[str, Any]]) -> pd.DataFrame:
+    """The records as they are (a report's relabelled ones, with ``base_estimator``, or a folder's
+    older lines without every field) as a table for group-bys: a field a record lacks is missing.
+    No records: an empty table with the record's columns."""
+    return pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=list(FIELD_GROUP))
+
+
+def missing(v) -> bool:
+    """A table's missing value (None, NaN): a field the record left empty or lacked."""
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
+def column(g: pd.DataFrame, name: str, default=None) -> list:
+    """A column's values, None for missing ones (and ``default`` throughout when no record has the
+    field: records written before it existed)."""
+    if name not in g:
+        return [default] * len(g)
+    return [default if missing(v) else v for v in g[name]]
+
+
+def rows(g: pd.DataFrame) -> list[dict[str, Any]]:
+    """A group's records as dicts again, missing values dropped (as the record lacked them)."""
+    return [{k: v for k, v in r.items() if not missing(v)} for r in g.to_dict("records")]
+
+
 def load(folder: str | os.PathLike) -> pd.DataFrame:
     """The records of the results folder ``folder`` (its ``records.jsonl``) as a table."""
     return frame(read_records(folder))
 
 
-__all__ = ["load", "frame"]
+__all__ = ["load", "frame", "table", "rows", "column", "missing"]

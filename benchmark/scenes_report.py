@@ -11,8 +11,10 @@ from __future__ import annotations
 from collections import Counter
 
 import numpy as np
+import pandas as pd
 
-from benchmark.stats import group_by, success_in_bins
+from benchmark.results import column, rows, table
+from benchmark.stats import success_in_bins
 from benchmark.study.records import success_rate
 
 # success against the target's BOP visib_fract: the target rule keeps >= 0.3
@@ -40,68 +42,85 @@ def labelled_by_scene(records: list[dict]) -> list[dict]:
                                                  "base_estimator": r["estimator"]} for r in records]
 
 
+def _by_scene(records: list[dict]) -> pd.DataFrame:
+    """The records' table with each record's scene kind (:func:`scene_of`) in ``_scene``."""
+    return table(records).assign(_scene=[scene_of(r) for r in records])
+
+
 def scene_comparison(records: list[dict]) -> dict:
     """Per estimator (its own label): success in each scene kind and the gap clutter - single
     [percentage points], when both were run."""
+    df = _by_scene(records)
+    label = df["base_estimator"].where(df["base_estimator"].notna(), df["estimator"]) if "base_estimator" in df \
+        else df["estimator"]
     out = {}
-    for (label,), rs in group_by([{"label": r.get("base_estimator", r["estimator"]), **r} for r in records],
-                                 "label").items():
-        by_scene = {s: success_rate([r for r in rs if scene_of(r) == s]) for s in ("single", "clutter")
-                    if any(scene_of(r) == s for r in rs)}
+    for name, g in df.groupby(label, sort=False):
+        by_scene = {s: success_rate(rows(g[g["_scene"] == s])) for s in ("single", "clutter") if (g["_scene"] == s).any()}
         if "single" in by_scene and "clutter" in by_scene:
             by_scene["gap_points"] = 100 * (by_scene["clutter"]["success_rate"] - by_scene["single"]["success_rate"])
-            matched = _matched_single(rs)
+            matched = _matched_single(g)
             if matched is not None:
                 by_scene["single_matched"] = matched
                 by_scene["gap_matched_points"] = 100 * (matched["clutter_rate"] - matched["success_rate"])
-        out[label] = by_scene
+        out[name] = by_scene
     return out
 
 
-def _matched_single(rs: list[dict]) -> dict | None:
+def _matched_single(g: pd.DataFrame) -> dict | None:
     """Single-object success re-weighted to the clutter targets' objects: a pile's target is drawn
     among the objects that can be grasped there, so the two scenes' raw rates also differ by which
     objects they lift. Over the clutter targets whose object has single records: the single rate
     of each target's object, averaged (``success_rate``), beside those targets' clutter rate."""
-    single = group_by([r for r in rs if scene_of(r) == "single"], "obj_id")
-    targets = [r for r in rs if scene_of(r) == "clutter" and (r["obj_id"],) in single]
-    if not targets:
+    single = g[g["_scene"] == "single"].groupby("obj_id")["success"]
+    rate = single.sum() / single.size()
+    targets = g[(g["_scene"] == "clutter") & g["obj_id"].isin(rate.index)]
+    if not len(targets):
         return None
-    rate = {o: sum(bool(r["success"]) for r in g) / len(g) for (o,), g in single.items()}
-    return {"targets": len(targets), "success_rate": float(np.mean([rate[r["obj_id"]] for r in targets])),
-            "clutter_rate": sum(bool(r["success"]) for r in targets) / len(targets)}
+    return {"targets": len(targets), "success_rate": float(np.mean(rate[targets["obj_id"]].to_numpy())),
+            "clutter_rate": int(targets["success"].sum()) / len(targets)}
+
+
+def _per_estimator(df: pd.DataFrame, summarise) -> dict:
+    """``summarise(group)`` per estimator label of the table ``df``, in first-seen order."""
+    return {label: summarise(g) for label, g in df.groupby("estimator", sort=False)}
 
 
 def neighbour_summary(records: list[dict]) -> dict:
     """Per estimator, over its clutter attempts: wrong_object, collisions by what was hit first,
     successes that pushed a neighbour off the table, the neighbours' largest displacement
     (median [mm]), and the piles' make-up (objects, objects touching the target, redraws)."""
-    out = {}
-    for (label,), rs in group_by([r for r in records if scene_of(r) != "single"], "estimator").items():
-        pushes = [r["neighbour_max_push_mm"] for r in rs if r.get("neighbour_max_push_mm") is not None]
-        out[label] = {
-            "attempts": len(rs),
-            "wrong_object": sum(r["outcome"] == "wrong_object" for r in rs),
-            "collision_with": dict(Counter(r.get("collision_with") for r in rs if r["outcome"] == "collision")),
-            "successes_with_neighbour_off_table": sum(bool(r["success"]) and (r.get("neighbours_off_table") or 0) > 0
-                                                      for r in rs),
-            "median_neighbour_push_mm": float(np.median(pushes)) if pushes else None,
-            "mean_objects": float(np.mean([r.get("n_objects") or 0 for r in rs])),
-            "touching_target": dict(sorted(Counter(int(r.get("n_touching") or 0) for r in rs).items())),
-            "redraws": int(sum(r.get("redraws") or 0 for r in rs if r.get("attempt") in (None, 0))),
-            "median_plan_time": float(np.median([r.get("plan_time", 0.0) for r in rs])),
-        }
-    return out
+    df = _by_scene(records)
+    return _per_estimator(df[df["_scene"] != "single"], _neighbours)
+
+
+def _neighbours(g: pd.DataFrame) -> dict:
+    pushes = [v for v in column(g, "neighbour_max_push_mm") if v is not None]
+    collisions = g[g["outcome"] == "collision"]
+    first_attempt = [a in (None, 0) for a in column(g, "attempt")]
+    return {
+        "attempts": len(g),
+        "wrong_object": int((g["outcome"] == "wrong_object").sum()),
+        "collision_with": dict(Counter(column(collisions, "collision_with"))),
+        "successes_with_neighbour_off_table": sum(bool(s) and (off or 0) > 0 for s, off in
+                                                  zip(g["success"], column(g, "neighbours_off_table"))),
+        "median_neighbour_push_mm": float(np.median(pushes)) if pushes else None,
+        "mean_objects": float(np.mean([v or 0 for v in column(g, "n_objects")])),
+        "touching_target": dict(sorted(Counter(int(v or 0) for v in column(g, "n_touching")).items())),
+        "redraws": int(sum(v or 0 for v, first in zip(column(g, "redraws"), first_attempt) if first)),
+        "median_plan_time": float(np.median(column(g, "plan_time", 0.0))),
+    }
 
 
 def success_by_visibility(records: list[dict], edges=VISIB_EDGES) -> dict:
     """Per estimator: success in bins of the target's ``visib_fract`` with 95 % Wilson intervals."""
-    out = {}
-    for (label,), rs in group_by([r for r in records if r.get("target_visib_fract") is not None],
-                                 "estimator").items():
-        bins = success_in_bins([r["target_visib_fract"] for r in rs], [bool(r["success"]) for r in rs], edges)
-        out[label] = [{k: v for k, v in b.items() if k != "mask"} for b in bins]
-    return out
+    df = table(records)
+    df = df[df["target_visib_fract"].notna()] if "target_visib_fract" in df else df.iloc[:0]
+
+    def bins(g: pd.DataFrame) -> list[dict]:
+        found = success_in_bins(g["target_visib_fract"].to_numpy(dtype=float), g["success"].to_numpy(dtype=bool), edges)
+        return [{k: v for k, v in b.items() if k != "mask"} for b in found]
+
+    return _per_estimator(df, bins)
 
 
 def clearing_summary(records: list[dict]) -> dict:
@@ -109,28 +128,30 @@ def clearing_summary(records: list[dict]) -> dict:
     lifted off the table over the pile's objects, every pile weighted alike; a wrong object lifted
     counts, as in VGN's measure), percent of targets picked (successes over the pile's objects),
     attempts per pile, success per attempt index (with its 95 % interval), and why the runs ended."""
-    out = {}
-    for (label,), rs in group_by([r for r in records if scene_of(r) == "clear"], "estimator").items():
-        runs = group_by(rs, "seed")
-        cleared, picked, attempts, ends, left_at_end = [], [], [], Counter(), Counter()
-        for _, run in runs.items():
-            run = sorted(run, key=lambda r: r["attempt"])
-            first, last = run[0], run[-1]
-            n0 = int(first.get("n_objects") or 0)
-            left = last.get("objects_left")
-            if n0 and left is not None:
-                cleared.append((n0 - int(left)) / n0)
-            picked.append(sum(bool(r["success"]) for r in run) / max(n0, 1))
-            attempts.append(len(run))
-            ends[last.get("sequence_end") or "running"] += 1
-            left_at_end.update(int(i) for i in (last.get("left_obj_ids") or []) if last.get("sequence_end"))
-        per_attempt = {int(i): success_rate(a) for (i,), a in sorted(group_by(rs, "attempt").items())}
-        out[label] = {"piles": len(runs), "percent_cleared": 100 * float(np.mean(cleared)) if cleared else None,
-                      "percent_picked": 100 * float(np.mean(picked)) if picked else None,
-                      "mean_attempts": float(np.mean(attempts)) if attempts else None,
-                      "success_per_attempt": per_attempt, "ends": dict(ends),
-                      "left_at_end": {str(k): v for k, v in sorted(left_at_end.items())}}
-    return out
+    df = _by_scene(records)
+    return _per_estimator(df[df["_scene"] == "clear"], _clearing)
+
+
+def _clearing(g: pd.DataFrame) -> dict:
+    cleared, picked, attempts, ends, left_at_end = [], [], [], Counter(), Counter()
+    runs = g.groupby("seed", sort=False)
+    for _, run in runs:
+        run = rows(run.sort_values("attempt", kind="stable"))
+        first, last = run[0], run[-1]
+        n0 = int(first.get("n_objects") or 0)
+        left = last.get("objects_left")
+        if n0 and left is not None:
+            cleared.append((n0 - int(left)) / n0)
+        picked.append(sum(bool(r["success"]) for r in run) / max(n0, 1))
+        attempts.append(len(run))
+        ends[last.get("sequence_end") or "running"] += 1
+        left_at_end.update(int(i) for i in (last.get("left_obj_ids") or []) if last.get("sequence_end"))
+    per_attempt = {int(i): success_rate(rows(a)) for i, a in g.groupby("attempt", sort=True)}
+    return {"piles": runs.ngroups, "percent_cleared": 100 * float(np.mean(cleared)) if cleared else None,
+            "percent_picked": 100 * float(np.mean(picked)) if picked else None,
+            "mean_attempts": float(np.mean(attempts)) if attempts else None,
+            "success_per_attempt": per_attempt, "ends": dict(ends),
+            "left_at_end": {str(k): v for k, v in sorted(left_at_end.items())}}
 
 
 def _pct(x) -> str:

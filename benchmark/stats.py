@@ -5,7 +5,6 @@ the seed-resampled interval of a median, and records grouped by their fields."""
 from __future__ import annotations
 
 import math
-from collections import defaultdict
 
 import numpy as np
 
@@ -29,14 +28,6 @@ def wilson_interval(successes: int, n: int, z: float = 1.96) -> tuple[float, flo
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def group_by(records, *keys) -> dict[tuple, list[dict]]:
-    """Records grouped by the values of ``keys``: ``{(v1, v2, ...): [records]}``, in first-seen order."""
-    groups = defaultdict(list)
-    for r in records:
-        groups[tuple(r[k] for k in keys)].append(r)
-    return groups
 
 
 def success_in_bins(values, success, edges) -> list[dict]:

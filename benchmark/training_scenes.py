@@ -145,7 +145,7 @@ def wrist_views(world: GraspWorld, rng: np.random.Generator, n: int, size: str) 
         axis = rng.normal(size=3)
         angle = np.deg2rad(rng.normal(0.0, sigma_deg))
         R_err = Rotation.from_rotvec(angle * axis / np.linalg.norm(axis)).as_matrix()
-        idx, R, t, _ = world.plan(Pose(R_err @ T_true.R, T_true.t + dt))
+        idx, R, t, _ = world.planner.plan(Pose(R_err @ T_true.R, T_true.t + dt), world.target_k)
         if len(idx):
             T_grasp, grasp_from = Pose(R[0], t[0]), "estimate"
         elif (ref := world.reference_grasp()) is not None:
@@ -185,13 +185,14 @@ def render_bench_scene(library: ObjectLibrary, scene_id: int, config: GenerateCo
             for _ in range(config.images_per_scene - 1):
                 world.aim_camera(rng)
                 frames.append(world.render())
-        info = world.placement_info
-        summary = {"settled": bool(info.get("settled")), "settle_time": None, "fell_off": [], "unsettled": [],
+        facts = world.placement
+        summary = {"settled": bool(facts.settled), "settle_time": None, "fell_off": [], "unsettled": [],
                    "episode_seed": seed, "target_obj_id": int(world.scene.objects[world.target_k].obj_id),
-                   "stable_pose_index": info.get("stable_pose_index")}
+                   "stable_pose_index": facts.stable_pose_index}
         if pile:
-            summary.update({k: info[k] for k in ("n_objects", "target_visib_fract", "n_touching", "redraws")},
-                           dropped_off_table=int(info["fell_off"]))  # over its draws; not in the scene
+            p = facts.pile
+            summary.update(n_objects=p.n_objects, target_visib_fract=p.target_visib_fract, n_touching=p.n_touching,
+                           redraws=p.redraws, dropped_off_table=p.fell_off)  # over its draws; not in the scene
         if views is not None:
             summary["wrist_views"] = views
     finally:

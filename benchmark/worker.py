@@ -57,7 +57,7 @@ def task_env(depth_noise: str = "off", rgb_noise: str = "off", scene=None, motio
     target's ``motion`` (``benchmark.scenarios.motion.Motion``; default still) and the ``task``
     (default the pick; its ``world_options``), built once per (depth noise, RGB noise, the scene's
     and the task's ``env_key``, motion, export); the episode sets its loop
-    (``task.loop``). The benchmark reads only ``info`` and the reward, so its env renders only what
+    (``task.loop``). The benchmark reads only the attempt (``task.last_attempt``), so its env renders only what
     the estimator and the planner read (``observe_images=False``); ``export``: every frame in full,
     images and unoccluded silhouettes (what ``benchmark.export`` writes)."""
     from benchmark.scenarios.motion import Motion
@@ -163,14 +163,15 @@ def run_episode(spec: EpisodeSpec) -> dict:
     ident = dict(label=spec.estimator.label, robot=_WORKER.get("robot", "2f85"), gripper=task.world.gripper.label,
                  obj=obj)
     try:
-        _, reward, _, _, info = env.step(0)
+        env.step(0)
     except EstimatorCallError as e:
         record = EpisodeRecord.failed(spec, e.__cause__, estimate_time=timed.seconds,
-                                      wall_time=time.perf_counter() - start, scene_info=reset_info, **ident)
+                                      wall_time=time.perf_counter() - start, scene=task.world.placement, **ident)
     else:
-        record = EpisodeRecord.from_info(spec, info, reward, estimate_time=timed.seconds,
-                                         wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
-                                         plan_time=task.world.plan_time, render_time=task.world.render_time, **ident)
+        record = EpisodeRecord.from_attempt(spec, task.last_attempt, estimate_time=timed.seconds,
+                                            wall_time=time.perf_counter() - start, reported_time=inner.reported_time,
+                                            plan_time=task.world.plan_time, render_time=task.world.render_time,
+                                            **ident)
     return spec.task.finish(record, spec, task.world).to_dict()
 
 

@@ -17,21 +17,59 @@ import numpy as np
 
 from envs.outcome import Outcome
 from sim.jsonsafe import non_finite_to_none
+from t6d.metrics import PoseErrors
+
+
+@dataclass(frozen=True)
+class PileFacts:
+    """A pile's facts at rest (``envs.pile_scenes.PileScenes.build_pile``): ``n_objects`` in it, the
+    target's BOP ``target_visib_fract``, ``n_touching`` (objects in contact with the target),
+    ``redraws`` (piles drawn before one had a target), ``fell_off`` (objects dropped from the scene
+    because they fell off the table)."""
+
+    n_objects: int
+    target_visib_fract: float
+    n_touching: int
+    redraws: int
+    fell_off: int
+
+
+@dataclass(frozen=True)
+class SceneFacts:
+    """The scene the attempt starts from: the target's ``stable_pose_index`` (-1 in a pile, where it
+    lies as it fell) and that pose's ``stable_pose_probability`` (None in a pile), whether it
+    ``admits_grasp``, whether the scene ``settled`` before the first image; ``pile`` (None for a single
+    object). :meth:`as_info` gives the reset's ``info`` keys (``placement_admits_grasp``, a pile's
+    ``scene`` = "clutter" and its facts)."""
+
+    stable_pose_index: int
+    admits_grasp: bool
+    settled: bool
+    stable_pose_probability: float | None = None
+    pile: PileFacts | None = None
+
+    def as_info(self) -> dict[str, Any]:
+        head = {"scene": "clutter"} if self.pile is not None else {}
+        out = {**head, "stable_pose_index": self.stable_pose_index, "placement_admits_grasp": self.admits_grasp,
+               "stable_pose_probability": self.stable_pose_probability, "settled": self.settled}
+        if self.pile is not None:
+            out.update(asdict(self.pile))
+        return out
 
 
 @dataclass(frozen=True)
 class EstimateFacts:
     """``n_detections`` the estimator returned; the target's ``score`` (None: no detection of it),
     the pose used ``T_cam_obj_used`` (None: none usable) and its ``errors`` against the truth
-    (``t6d.metrics.PoseErrors.as_info``; the misses' when there is no usable estimate)."""
+    (``t6d.metrics.PoseErrors``; ``PoseErrors.miss(nan)`` when there is no usable estimate)."""
 
     n_detections: int
-    errors: dict
+    errors: PoseErrors
     score: float | None = None
     T_cam_obj_used: np.ndarray | None = None
 
     def as_info(self) -> dict[str, Any]:
-        out = {"n_detections": self.n_detections, "errors": self.errors, "T_cam_obj_used": self.T_cam_obj_used}
+        out = {"n_detections": self.n_detections, "errors": self.errors.as_info(), "T_cam_obj_used": self.T_cam_obj_used}
         if self.score is not None:
             out["score"] = self.score
         return out
@@ -75,16 +113,17 @@ class LoopFacts:
     open loop's: the first estimate's) and, in a closed loop, each applied estimate's (frame time,
     apply time, translation error then [m]) in ``loop_applied`` (not for records)."""
 
-    last_errors: dict
+    last_errors: PoseErrors
     n_estimates: int = 1
     n_replans: int = 0
     grasp_switches: int = 0
     loop_applied: list | None = None
 
     def as_info(self) -> dict[str, Any]:
-        out = asdict(self)
-        if self.loop_applied is None:
-            out.pop("loop_applied")
+        out = {"last_errors": self.last_errors.as_info(), "n_estimates": self.n_estimates,
+               "n_replans": self.n_replans, "grasp_switches": self.grasp_switches}
+        if self.loop_applied is not None:
+            out["loop_applied"] = self.loop_applied
         return out
 
 
@@ -111,8 +150,8 @@ class NeighbourFacts:
 @dataclass(frozen=True)
 class AttemptResult:
     """One attempt: its ``outcome`` and ``detail``; the target (BOP id, name, true pose in the
-    camera at rest); the scene's facts (``GraspWorld.placement_info``: a pile's size, the target's
-    visibility ...); and the parts, None where the attempt never got."""
+    camera at rest); the scene's facts (:class:`SceneFacts`); and the parts, None where the attempt
+    never got."""
 
     outcome: Outcome
     detail: str
@@ -120,7 +159,7 @@ class AttemptResult:
     target_name: str
     T_cam_obj_gt: np.ndarray
     estimate: EstimateFacts
-    scene: dict = field(default_factory=dict)
+    scene: SceneFacts
     plan: PlanFacts = field(default_factory=PlanFacts)
     sim_time: float = 0.0
     target_final_height: float = 0.0
@@ -132,7 +171,7 @@ class AttemptResult:
     def as_info(self) -> dict[str, Any]:
         """The task env's ``info``: every part's keys, flat, non-finite numbers as None."""
         info: dict[str, Any] = {"target_obj_id": self.target_obj_id, "target_name": self.target_name,
-                                "T_cam_obj_gt": self.T_cam_obj_gt, **self.scene, **self.estimate.as_info(),
+                                "T_cam_obj_gt": self.T_cam_obj_gt, **self.scene.as_info(), **self.estimate.as_info(),
                                 **self.plan.as_info(), "outcome": Outcome(self.outcome).value, "detail": self.detail,
                                 "sim_time": self.sim_time, "target_final_height": self.target_final_height}
         for part in (self.execution, self.motion, self.neighbours):

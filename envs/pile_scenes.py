@@ -11,6 +11,7 @@ import dataclasses
 
 import numpy as np
 
+from envs.attempt_result import PileFacts, SceneFacts
 from envs.errors import EnvConfigError
 from envs.obstacles import truth_obstacles
 from envs.pile import PileState, flat, touching
@@ -56,12 +57,11 @@ class PileScenes:
     def build_pile(self, rng: np.random.Generator, pool, state: PileState | None = None) -> Scene:
         """A settled clutter pile from the objects of ``pool`` (BOP ids), the camera aimed at it
         and the target drawn by the target rule (:mod:`envs.pile`), redrawn until one qualifies
-        (``placement_info["redraws"]``); or, with ``state``, the pile a clearing run left
+        (``placement.pile.redraws``); or, with ``state``, the pile a clearing run left
         (its objects where they lay, its camera and look; its next target).
 
-        ``placement_info`` gains: ``scene`` ("clutter"), ``n_objects``, ``target_visib_fract``,
-        ``n_touching`` (objects in contact with the target), ``redraws``, ``fell_off`` (objects
-        dropped from the scene because they fell off the table), ``settled``."""
+        ``placement`` (``envs.attempt_result.SceneFacts``) says whether it settled and holds its
+        ``PileFacts``."""
         self.close_scene()
         self.motion_plan = None
         cc = self.config.clutter
@@ -108,12 +108,9 @@ class PileScenes:
         scene = self.scene
         target = scene.objects[k]
         prep = self.prep(target.obj_id)
-        self.placement_info = {
-            "scene": "clutter", "stable_pose_index": -1, "placement_admits_grasp": prep.grasps is not None,
-            "stable_pose_probability": None, "settled": settled, "n_objects": len(scene.objects),
-            "target_visib_fract": float(visib.get(k, 0.0)),
-            "n_touching": len(touching(scene.data, scene.model, scene.geom_instance, k)),
-            "redraws": int(redraws), "fell_off": int(self._fell_off)}
+        pile = PileFacts(len(scene.objects), float(visib.get(k, 0.0)),
+                         len(touching(scene.data, scene.model, scene.geom_instance, k)), int(redraws), int(self._fell_off))
+        self.placement = SceneFacts(-1, prep.grasps is not None, settled, None, pile)
         self._finish_build(rng)
         return scene
 
@@ -140,7 +137,7 @@ class PileScenes:
             if visib.get(k, 0.0) < cc.min_visib_fract:
                 continue
             T = scene.T_world_obj(k)
-            idx, _, t, _ = self.plan(T, k=k, obstacles=self.true_obstacles(k))
+            idx, _, t, _ = self.planner.plan(T, k, obstacles=self.true_obstacles(k))
             if len(idx) == 0:
                 continue
             n = grasps_within_moment(obj, T, self.prep(obj.obj_id).com, t, self.config.placement_config.max_com_moment)

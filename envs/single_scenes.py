@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from envs.attempt_result import SceneFacts
 from envs.errors import EnvConfigError
 from envs.motion import BELT_THICKNESS, draw_motion, motion_rng
 from envs.placement import sample_placement
@@ -43,13 +44,12 @@ class SingleScenes:
             top = top + BELT_THICKNESS  # the target rests on the belt
         T_target, pose_index = sample_placement(prep.poses, rng, top, config=cfg.placement_config)
         poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
-        self.placement_info = {"stable_pose_index": pose_index, "placement_admits_grasp": prep.admits_grasp,
-                               "stable_pose_probability": prep.poses[pose_index].probability}
         park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], cfg.scene.table_top_z + cfg.park_height])
         belt = (T_target.t[:2], self.motion_plan.direction) if motion.on_belt else None
         scene = self._compile(rng, obj_ids, poses, park, belt=belt)
         res = scene.settle()
-        self.placement_info["settled"] = bool(res.settled) if res is not None else False
+        self.placement = SceneFacts(pose_index, bool(prep.admits_grasp), bool(res.settled) if res is not None else False,
+                                    prep.poses[pose_index].probability)
         self.scene, self.target_k, self._pile_scene = scene, 0, False
         self.aim_camera(rng)
         self._finish_build(rng)

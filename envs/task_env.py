@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs.attempt_result import AttemptResult
 from envs.closed_loop import LoopConfig
 from envs.errors import ActionError, EnvConfigError
 from envs.outcome import SUCCESS_INFO_KEY, Outcome
@@ -111,7 +112,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     the pose errors (``errors``: ``add``, ``adds`` [m], ``rotation_error_deg`` [deg],
     ``translation_error`` [m]), the grasp executed (``T_world_grasp``, ``grasp_width`` [m]),
     ``detail``, ``sim_time`` [s], ``target_final_height`` [m], ``reward_success`` and
-    ``is_success`` (``envs.outcome.SUCCESS_INFO_KEY``, the key ``t6d/YCBGrasp-v0`` uses too).
+    ``is_success`` (``envs.outcome.SUCCESS_INFO_KEY``, the key ``t6d/YCBGrasp-v0`` uses too). The same
+    facts typed are ``env.unwrapped.last_attempt`` (``envs.attempt_result.AttemptResult``, None until a
+    step; what the benchmark's record is mapped from), kept out of ``info`` so that it stays plain data.
 
     ## Arguments
     - ``library``: ``ObjectLibrary``, a models folder path, or None (``$T6D_MODELS_DIR`` or stand-ins).
@@ -169,6 +172,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.observe_images = bool(observe_images)
         self.full_masks = bool(full_masks)
         self.loop = loop or LoopConfig()
+        self.last_attempt: AttemptResult | None = None  # the last step's attempt, typed (see the class docstring)
         intr = YCBV_INTRINSICS
         obs = image_spaces(intr.height, intr.width, include_mask)
         obs["target_obj_id"] = spaces.Discrete(max(self.world.library.obj_ids) + 1)
@@ -283,6 +287,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self._frames = []
         self._grab()
         self._done = False
+        self.last_attempt = None
         info = {"target_obj_id": int(target), "target_name": w.scene.objects[w.target_k].name, **w.placement_info}
         return self._observe(self._frame), info
 
@@ -307,9 +312,10 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             if counter["n"] % grab_every == 0:
                 self._grab()
 
-        info = w.attempt(dets, on_control_step=on_step if self.render_mode == "rgb_array_list" else None,
-                         frame=frame, truth_scene=plans_in_truth(self.estimator), loop=self.loop,
-                         observe=observe).as_info()
+        result = w.attempt(dets, on_control_step=on_step if self.render_mode == "rgb_array_list" else None,
+                           frame=frame, truth_scene=plans_in_truth(self.estimator), loop=self.loop, observe=observe)
+        self.last_attempt = result
+        info = result.as_info()
         reward = 1.0 if info["outcome"] == Outcome.SUCCESS else 0.0
         info["reward_success"] = reward
         info[SUCCESS_INFO_KEY] = bool(reward)

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -19,16 +18,15 @@ import numpy as np
 from envs.world_config import WorldConfig
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GripperHandles, resolve_gripper
-from envs.attempt_result import (AttemptResult, EstimateFacts, ExecutionFacts, LoopFacts, MotionFacts,
+from envs.attempt_result import (AttemptResult, EstimateFacts, ExecutionFacts, LoopFacts, MotionFacts, SceneFacts,
                                   NeighbourFacts, PlanFacts)
 from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecutor, GraspTrace
 from envs.object_prep import ObjectPrep, ObjectPrepCache, prepare
 from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, add_belt
 from envs.outcome import Outcome
-from envs.grasp_sets import rank_grasps
-from envs.obstacles import gripper_collides, observed_obstacles
 from envs.pile_scenes import PileScenes
+from envs.planner import GraspPlanner, ReferenceGrasp
 from envs.renderers import RendererPool
 from envs.robot_scene import build_grasp_scene
 from envs.single_scenes import SingleScenes
@@ -46,24 +44,7 @@ from t6d.detection import Detection, target_estimate
 log = logging.getLogger(__name__)
 
 
-@dataclass(frozen=True)
-class ReferenceGrasp:
-    """A grasp in the target's object frame: ``T_obj_grasp`` (the pinch frame of
-    ``envs.grasp_sets``: origin between the pads, x = closing axis, z = approach axis) [m] and the
-    jaw ``width`` [m] at which the pads meet the object."""
-
-    T_obj_grasp: Pose
-    width: float
-
-    @property
-    def pad_points(self) -> np.ndarray:
-        """(2, 3) centres of the two pads' contact faces in the object frame [m]: the pinch
-        origin -+ width / 2 along the closing axis."""
-        x = self.T_obj_grasp.R[:, 0]
-        return self.T_obj_grasp.t + np.outer([-0.5, 0.5], x) * self.width
-
-
-_UNSET = object()  # GraspWorld._reference_grasp before it is computed for the scene
+_UNSET = object()  # render()'s depth_noise when the world's own is meant
 
 
 class GraspWorld(SingleScenes, PileScenes):
@@ -89,12 +70,17 @@ class GraspWorld(SingleScenes, PileScenes):
         self.handles: GripperHandles | None = None
         self.target_k = 0
         self._pile_scene = False  # the current scene is a pile (build_pile): views aim at its centre
-        self._reference_grasp = _UNSET
+        self.planner: GraspPlanner | None = None  # the current scene's (envs.planner)
         self._rgb_sensor: RgbSensor | None = None
-        self.placement_info: dict[str, Any] = {}
+        self.placement: SceneFacts | None = None
         self.plan_time = 0.0  # [s] wall time of the last attempt's collision scene and planning
         self.render_time = 0.0  # [s] wall time of the last attempt's closed-loop frames
         self.motion_plan: MotionPlan | None = None
+
+    @property
+    def placement_info(self) -> dict[str, Any]:
+        """The scene's facts as the reset's ``info`` keys (``SceneFacts.as_info``; {} before a scene)."""
+        return {} if self.placement is None else self.placement.as_info()
 
     # -- objects ------------------------------------------------------------------------
     def prep(self, obj_id: int) -> ObjectPrep:
@@ -122,6 +108,8 @@ class GraspWorld(SingleScenes, PileScenes):
         else:
             self.handles = GripperHandles.from_model(scene.model, scene.data)
             self.handles.teleport(scene.model, scene.data, park)
+        self.planner = GraspPlanner(scene, self.handles, cfg, self.prep, self.library, clutter=self.clutter,
+                                    support_z=self.support_z, true_obstacles=lambda k: self.true_obstacles(k))
         return scene
 
     @property
@@ -208,7 +196,7 @@ class GraspWorld(SingleScenes, PileScenes):
     def close_scene(self) -> None:
         self.renderers.close_scene()
         self.scene = None
-        self._reference_grasp = _UNSET
+        self.planner = None
 
     def close(self) -> None:
         """:meth:`close_scene`, and free the OpenGL contexts kept across scenes."""
@@ -231,31 +219,6 @@ class GraspWorld(SingleScenes, PileScenes):
         return self.renderers.viewer(self.scene, width, height)
 
     # -- one attempt --------------------------------------------------------------------
-    def plan(self, T_world_obj_est: Pose, k: int | None = None, obstacles: np.ndarray | None = None):
-        """Feasible grasps of instance ``k`` (default: the target) for the estimated pose, best
-        first: ``envs.grasp_sets.rank_grasps`` (in clutter with ``config.clutter.rank``: any
-        approach from above the table plane), then, given ``obstacles`` ((N, 3) world points [m],
-        ``envs.obstacles``), only the grasps whose gripper clears them at the grasp and along the
-        approach; then those the robot reaches (``GripperHandles.reachable_grasps``: every one for
-        the floating hand, the Panda's first ``reachable_kept`` of the ``max_reach_checks`` best,
-        grasp and approach start). Returns (indices into the grasp set, R_world_grasp,
-        t_world_grasp [m], score)."""
-        k = self.target_k if k is None else k
-        prep = self.prep(self.scene.objects[k].obj_id)
-        if prep.grasps is None:
-            return np.zeros(0, int), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
-        rank = self.config.clutter.rank if self.clutter else self.config.rank
-        idx, R, t, score = rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.support_z, rank)
-        if obstacles is not None and len(obstacles) and len(idx):
-            free = ~gripper_collides(obstacles, R, t, prep.grasps.width[idx], self.config.execution.approach_start,
-                                     self.config.clutter.obstacles.margin)
-            idx, R, t, score = idx[free], R[free], t[free], score[free]
-        keep = self.handles.reachable_grasps(self.scene.data, R, t, self.config.execution.approach_start,
-                                             self.config.max_reach_checks, self.config.reachable_kept)
-        if len(keep) < len(idx):  # a robot arm that cannot reach them all (the hand's own rule)
-            idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
-        return idx, R, t, score
-
     def target_pose_in_world(self, detections: list[Detection], T_world_cam: Pose | None = None) -> Pose | None:
         """``T_world_obj`` of the target's usable estimate (``t6d.detection.target_estimate``,
         mapped through ``T_world_cam``, the pose of the camera whose frame was estimated;
@@ -268,32 +231,10 @@ class GraspWorld(SingleScenes, PileScenes):
     def reference_grasp(self) -> ReferenceGrasp | None:
         """The grasp planned from the target's *true* resting pose -- the one the oracle
         executes -- in the target's object frame, or None when no grasp is feasible for it
-        (or the object has no grasp set). Computed once per scene. It defines the grasp axes
+        (``envs.planner.GraspPlanner.reference_grasp``, once per scene). It defines the grasp axes
         of the structured noise families (``t6d.estimators.StructuredNoiseEstimator``) and the
         pose error at the pads (``t6d.metrics.PoseErrors.pad_err``)."""
-        if self._reference_grasp is _UNSET:
-            T_world_obj = self.T_world_target_rest
-            idx, R, t, _ = self.plan(T_world_obj, obstacles=self.true_obstacles(self.target_k) if self.clutter else None)
-            if len(idx) == 0:
-                self._reference_grasp = None
-            else:
-                width = float(self.prep(self.scene.objects[self.target_k].obj_id).grasps.width[idx[0]])
-                self._reference_grasp = ReferenceGrasp(T_world_obj.inverse() @ Pose(R[0], t[0]), width)
-        return self._reference_grasp
-
-    def collision_scene(self, frame, detections: list[Detection], truth: bool) -> np.ndarray | None:
-        """The obstacles a grasp of the target is planned among (``envs.obstacles``; None outside
-        clutter): with ``truth`` (the oracle) every other object's true model points, else the
-        points made from ``frame`` (its depth image, camera pose and intrinsics) and the
-        ``detections`` alone (``config.clutter.obstacles``)."""
-        if not self.clutter:
-            return None
-        if truth:
-            return self.true_obstacles(self.target_k)
-        est = target_estimate(detections, self.scene.objects[self.target_k].obj_id)
-        return observed_obstacles(None if frame is None else frame.depth, self.scene.intrinsics.K,
-                                  self.scene.T_world_cam, detections, est.detection if est.usable else None,
-                                  self.library, self.config.scene.table_top_z, self.config.clutter.obstacles)
+        return self.planner.reference_grasp(self.target_k, self.T_world_target_rest)
 
     def attempt(self, detections: list[Detection], on_control_step=None, frame=None, truth_scene: bool = False,
                 loop: LoopConfig | None = None, observe=None) -> AttemptResult:
@@ -323,11 +264,11 @@ class GraspWorld(SingleScenes, PileScenes):
         T_world_cam = scene.T_world_cam
         T_cam_gt = T_world_cam.inverse() @ self.T_world_target_rest
         head = dict(target_obj_id=obj.obj_id, target_name=obj.name, T_cam_obj_gt=T_cam_gt.as_matrix(),
-                    scene=dict(self.placement_info))
-        miss = EstimateFacts(len(detections), metrics.PoseErrors.miss(float("nan")).as_info())
+                    scene=self.placement)
+        miss = EstimateFacts(len(detections), metrics.PoseErrors.miss(float("nan")))
         est = target_estimate(detections, obj.obj_id)
         self.plan_time = 0.0
-        if self.clutter and not self.placement_info.get("settled", True):
+        if self.clutter and not self.placement.settled:
             return AttemptResult(Outcome.UNSTABLE, f"the pile did not settle in {self.config.scene.max_settle_time:g} "
                                  "s; nothing executed", estimate=miss, **head)
         if est.detection is None:
@@ -340,12 +281,12 @@ class GraspWorld(SingleScenes, PileScenes):
         T_est = est.T_cam_obj
         ref = self.reference_grasp()
         pads = None if ref is None else ref.pad_points
-        estimate = EstimateFacts(len(detections), metrics.PoseErrors.between(T_est, T_cam_gt, obj.points, pads).as_info(),
+        estimate = EstimateFacts(len(detections), metrics.PoseErrors.between(T_est, T_cam_gt, obj.points, pads),
                                  float(est.detection.score), T_est.as_matrix())
         start = time.perf_counter()
-        obstacles = self.collision_scene(frame, detections, truth_scene)
+        obstacles = self.planner.collision_scene(k, frame, detections, truth_scene)
         n_obstacles = None if obstacles is None else int(len(obstacles))
-        idx, R, t, _ = self.plan(T_world_cam @ T_est, obstacles=obstacles)
+        idx, R, t, _ = self.planner.plan(T_world_cam @ T_est, k, obstacles=obstacles)
         self.plan_time = time.perf_counter() - start
         if len(idx) == 0:
             return AttemptResult(Outcome.MISSED, "no feasible grasp for the estimated pose (nothing closed)"
@@ -393,7 +334,7 @@ class GraspWorld(SingleScenes, PileScenes):
         scene, k = self.scene, self.target_k
 
         def replan(T_world_obj: Pose):
-            idx2, R2, t2, _ = self.plan(T_world_obj, obstacles=obstacles)
+            idx2, R2, t2, _ = self.planner.plan(T_world_obj, k, obstacles=obstacles)
             return (int(idx2[0]), Pose(R2[0], t2[0])) if len(idx2) else None
 
         return ClosedLoop(loop, observe, replan, lambda: scene.T_world_obj(k), T_world_obj_est, T_grasp, grasp_index,
@@ -411,7 +352,7 @@ class GraspWorld(SingleScenes, PileScenes):
         return facts, f"lifted or held {', '.join(held) or 'another object'} instead of {obj.name}"
 
 
-def _loop_facts(closed: ClosedLoop | None, errors: dict, T_world_cam: Pose, points: np.ndarray, pads) -> LoopFacts:
+def _loop_facts(closed: ClosedLoop | None, errors, T_world_cam: Pose, points: np.ndarray, pads) -> LoopFacts:
     """The loop's estimates, re-plans and switches, the errors of the last pose a grasp was planned
     from (an open loop's: the first estimate's ``errors``) and each applied estimate."""
     if closed is None:
@@ -420,7 +361,7 @@ def _loop_facts(closed: ClosedLoop | None, errors: dict, T_world_cam: Pose, poin
 
     lt = closed.trace
     T_cam_world = T_world_cam.inverse()
-    last = metrics.PoseErrors.between(T_cam_world @ lt.T_plan, T_cam_world @ lt.T_plan_true, points, pads).as_info()
+    last = metrics.PoseErrors.between(T_cam_world @ lt.T_plan, T_cam_world @ lt.T_plan_true, points, pads)
     applied = [(a.frame_time, a.apply_time,
                 None if a.T_world_obj is None else float(np.linalg.norm(a.T_world_obj.t - a.T_world_obj_true.t)))
                for a in lt.applied]

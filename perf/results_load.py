@@ -4,7 +4,7 @@ installed, polars reading the same JSON lines; ratios against the plain read.
 
     python perf/results_load.py [--records 100000]
 
-The records are copies of one real-looking record (``EpisodeRecord.from_info`` of a single-scene
+The records are copies of one real-looking record (``EpisodeRecord.from_attempt`` of a single-scene
 episode) with distinct keys and seeds, written to a temporary folder.
 """
 
@@ -22,18 +22,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 def one_record() -> dict:
     from benchmark.grid import EpisodeSpec, EstimatorSpec
-    from benchmark.record import EpisodeRecord
     from benchmark.scenarios.single import SingleObject
-
-    class Obj:
-        obj_id, name, symmetric, diameter = 4, "005_tomato_soup_can", False, 0.1
+    from t6d.metrics import PoseErrors
+    from tests.bench_fakes import synthetic_record
 
     spec = EpisodeSpec(EstimatorSpec("noisy", 10.0, 5.0), SingleObject(4), 0)
-    info = {"outcome": "success", "errors": {"add": 0.01, "adds": 0.005, "rotation_error_deg": 3.0,
-                                             "translation_error": 0.004},
-            "score": 1.0, "detail": "", "placement_admits_grasp": True, "n_feasible_grasps": 40, "sim_time": 5.0}
-    return EpisodeRecord.from_info(spec, info, 1.0, label=spec.estimator.label, robot="2f85", gripper="g", obj=Obj(),
-                                   estimate_time=0.01, wall_time=0.3).to_dict()
+    return synthetic_record(spec, "success", PoseErrors(0.01, 0.005, 3.0, 0.004), n_feasible_grasps=40,
+                            wall_time=0.3).to_dict()
 
 
 def timed(fn) -> float:

@@ -269,8 +269,12 @@ def test_an_ungraspable_object_is_warned_about_once_per_run_not_once_per_worker(
 
     from cli.main import main
 
+    from envs import grasp_sets
+
     monkeypatch.delenv("T6D_MODELS_DIR", raising=False)
     monkeypatch.setenv("T6D_CACHE_DIR", str(tmp_path / "cache"))  # cold: no verdict cached yet
+    # a run in a fresh process: this one's earlier tests may have reported the object already
+    monkeypatch.setattr(grasp_sets, "_REPORTED_UNGRASPABLE", set())
     with caplog.at_level(logging.WARNING):
         assert main(["bench", "--out", str(tmp_path / "b"), "--objects", "16", "--estimator", "oracle",
                      "--seeds", "6", "--workers", "2", "--gripper-source", "builtin", "--no-progress"]) == 0

@@ -7,9 +7,11 @@ import numpy as np
 from benchmark.grid import EpisodeSpec, EstimatorSpec
 from benchmark.record import EpisodeRecord
 from benchmark.scenarios.single import SingleObject
+from envs.attempt_result import SceneFacts
 from envs.outcome import OUTCOMES, Outcome
 from sim.pose import Pose
 from t6d.metrics import PoseErrors
+from tests.bench_fakes import synthetic_record
 
 
 def test_pose_errors_are_zero_at_ground_truth_and_fill_for_a_miss():
@@ -33,15 +35,13 @@ def test_a_record_round_trips_through_its_dict():
         obj_id, name, symmetric, diameter = 4, "can", False, 0.12
 
     spec = EpisodeSpec(EstimatorSpec("noisy", 10.0, 5.0), SingleObject(4), 3)
-    info = {"outcome": "slipped", "errors": {"add": 0.02, "adds": 0.01, "rotation_error_deg": 3.0,
-                                             "translation_error": 0.005},
-            "score": 1.0, "detail": "lost it", "placement_admits_grasp": True, "n_feasible_grasps": 12, "sim_time": 5.0}
-    r = EpisodeRecord.from_info(spec, info, 0.0, label=spec.estimator.label, robot="2f85", gripper="g", obj=Obj(),
-                                estimate_time=0.1, wall_time=1.0)
+    r = synthetic_record(spec, "slipped", PoseErrors(0.02, 0.01, 3.0, 0.005), obj=Obj, detail="lost it")
     assert r.add_s == 0.02 and r.trans_err_mm == 5.0 and r.outcome == "slipped" and not r.success
+    assert r.trans_ray_mm is None and r.pad_err_mm is None and r.rot_axis_obj is None  # not measured: None
+    assert r.last_add_s == 0.02 and r.n_feasible_grasps == 12 and r.detail == "lost it"
     assert EpisodeRecord.from_dict(r.to_dict()) == r
     failed = EpisodeRecord.failed(spec, RuntimeError("server gone"), label="x", robot="2f85", gripper="g", obj=Obj(),
-                                  estimate_time=0.0, wall_time=0.1)
+                                  estimate_time=0.0, wall_time=0.1, scene=SceneFacts(0, True, True))
     assert failed.outcome == "estimator_error" and failed.add is None and "server gone" in failed.detail
 
 
@@ -65,7 +65,7 @@ def test_an_episode_whose_estimator_raises_is_recorded_as_estimator_error(monkey
 def test_a_record_is_a_tree_of_small_groups_flattened_with_its_schema():
     from dataclasses import fields
 
-    from benchmark.record import FIELD_GROUP, GROUPS, SCHEMA, UNITS, EpisodeRecord
+    from benchmark.record import FIELD_GROUP, GROUPS, SCHEMA, UNITS
 
     assert all(len(fields(cls)) <= 25 for cls in GROUPS.values())
     assert len(FIELD_GROUP) == sum(len(fields(cls)) for cls in GROUPS.values())  # each field in one group
@@ -76,8 +76,7 @@ def test_a_record_is_a_tree_of_small_groups_flattened_with_its_schema():
         obj_id, name, symmetric, diameter = 4, "can", True, 0.1
 
     spec = EpisodeSpec(EstimatorSpec("oracle"), SingleObject(4), 0)
-    r = EpisodeRecord.from_info(spec, {"outcome": "success", "errors": {"add": 0.0, "adds": 0.0}}, 1.0, label="oracle",
-                                robot="2f85", gripper="g", obj=Obj(), estimate_time=0.0, wall_time=0.5)
+    r = synthetic_record(spec, "success", PoseErrors(0.0, 0.0, 0.0, 0.0), obj=Obj)
     line = r.to_dict()
     assert line["schema"] == SCHEMA and set(line) == set(FIELD_GROUP) | {"schema"}
     assert r.add_s == 0.0 and r.result.outcome == "success" and r.setting.n_objects is None

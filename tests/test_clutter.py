@@ -111,8 +111,8 @@ def test_the_planner_refuses_a_grasp_through_a_neighbour_and_takes_it_when_the_n
     # the wood block (20 cm tall) right beside the soup can: the grasps whose fingers pass it are refused
     _pile(world, [SOUP, WOOD], [_upright(soup, 0.0, 0.0), _upright(wood, 0.085, 0.0)])
     T = world.scene.T_world_obj(0)
-    free_all, _, _, _ = world.plan(T, k=0)
-    near, R, t, _ = world.plan(T, k=0, obstacles=world.true_obstacles(0))
+    free_all, _, _, _ = world.planner.plan(T, 0)
+    near, R, t, _ = world.planner.plan(T, 0, obstacles=world.true_obstacles(0))
     assert 0 < len(near) < len(free_all)
     # each kept grasp really clears the block; a refused one does not
     refused = np.setdiff1d(free_all, near)
@@ -122,7 +122,7 @@ def test_the_planner_refuses_a_grasp_through_a_neighbour_and_takes_it_when_the_n
     assert gripper_collides(pts, Rr[refused], tr[refused], world.prep(SOUP).grasps.width[refused], 0.2).all()
     # the same grasps are taken once the block stands 30 cm away
     _pile(world, [SOUP, WOOD], [_upright(soup, 0.0, 0.0), _upright(wood, 0.4, 0.3)])
-    far, _, _, _ = world.plan(world.scene.T_world_obj(0), k=0, obstacles=world.true_obstacles(0))
+    far, _, _, _ = world.planner.plan(world.scene.T_world_obj(0), 0, obstacles=world.true_obstacles(0))
     assert len(far) == len(free_all)
 
 
@@ -186,19 +186,19 @@ def test_the_collision_scene_of_an_estimated_episode_reads_no_ground_truth(world
             world.config.clutter.obstacles)
     before = observed_obstacles(*args)
     seen = {}
-    plan = world.plan
+    plan = world.planner.plan
 
-    def spy(T, k=None, obstacles=None):
+    def spy(T, k, obstacles=None):
         seen["obstacles"] = obstacles
-        return plan(T, k=k, obstacles=obstacles)
+        return plan(T, k, obstacles=obstacles)
 
-    world.plan = spy
+    world.planner.plan = spy
     world.true_obstacles = lambda k: pytest.fail("an estimated episode read the true collision scene")
     other = next(k for k in range(len(world.scene.objects)) if k != world.target_k)
     adr = world.scene.model.jnt_qposadr[world.scene.model.body_jntadr[world.scene.body_ids[other]]]
     world.scene.data.qpos[adr:adr + 3] = [2.0, 2.0, 0.1]  # the neighbour is gone from the table
     mujoco.mj_forward(world.scene.model, world.scene.data)
-    world._reference_grasp = None  # scoring's reference grasp (ground truth by design) is not the question here
+    world.planner._reference[world.target_k] = None  # scoring's reference grasp (ground truth by design) is not the question here
     world.attempt(dets, frame=frame, truth_scene=False)
     assert np.array_equal(seen["obstacles"], before) and len(before) > 100
     assert np.array_equal(observed_obstacles(*args), before)
@@ -215,7 +215,9 @@ def test_wrong_object_when_the_gripper_lifts_a_neighbour(world):
     _pile(world, [PUDDING, SUGAR], [Pose(np.eye(3), [0.0, 0.15, top + 0.045]), _upright(sugar, 0.0, -0.1)])
     world.target_k = 0
     world._finish_build(np.random.default_rng(0))
-    world.placement_info = {"settled": True}
+    from envs.attempt_result import PileFacts, SceneFacts
+
+    world.placement = SceneFacts(-1, True, True, None, PileFacts(2, 1.0, 1, 0, 0))
     world.config = dataclasses.replace(world.config, clutter=dataclasses.replace(
         world.config.clutter, obstacles=dataclasses.replace(world.config.clutter.obstacles, source="poses")))
     # the pudding box's "estimate": the sugar box's true pose with the pudding's label

@@ -68,7 +68,7 @@ def test_a_scripted_low_level_grasp_earns_the_reward(standin_library, fast_world
                    image_obs=False)
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
-    idx, R, t, _ = u.world.plan(u.world.T_world_target_rest)  # the ground-truth pose
+    idx, R, t, _ = u.world.planner.plan(u.world.T_world_target_rest, u.world.target_k)  # the ground-truth pose
     a_dir = R[0][:, 2]
     waypoints = [(t[0] - 0.1 * a_dir, -1, 25), (t[0], -1, 20), (t[0], 1, 20),
                  (t[0] + np.array([0, 0, 0.15]), 1, 40)]

@@ -8,31 +8,27 @@ import numpy as np
 import pytest
 
 from benchmark.grid import EpisodeSpec, EstimatorSpec
-from benchmark.record import FIELD_GROUP, OLD_SCHEMA_DEFAULTS, RecordError, EpisodeRecord
+from benchmark.record import FIELD_GROUP, OLD_SCHEMA_DEFAULTS, RecordError
 from benchmark.results import frame, load
 from benchmark.runner import RECORDS
 from benchmark.scenarios.pile import Pile
 from benchmark.scenarios.single import SingleObject
+from envs.attempt_result import PileFacts
+from t6d.metrics import PoseErrors
+from tests.bench_fakes import synthetic_record
 
 
-class Soup:
-    obj_id, name, symmetric, diameter = 4, "005_tomato_soup_can", False, 0.1
-
-
-def _record(spec, outcome, success, **errors):
-    info = {"outcome": outcome, "errors": errors, "score": 1.0, "detail": "", "placement_admits_grasp": True,
-            "n_feasible_grasps": 12, "sim_time": 5.0, "n_objects": 5, "target_visib_fract": 0.6}
-    return EpisodeRecord.from_info(spec, info, float(success), label=spec.estimator.label, robot="2f85", gripper="g",
-                                   obj=Soup(), estimate_time=0.01, wall_time=0.2).to_dict()
+def _record(spec, outcome, errors=None):
+    pile = PileFacts(5, 0.6, 1, 0, 0) if spec.scene.name == "clutter" else None
+    return synthetic_record(spec, outcome, errors, pile=pile).to_dict()
 
 
 def test_a_folder_loads_as_one_row_per_episode_with_units_and_missing_values(tmp_path):
     noisy = EstimatorSpec("noisy", 10.0, 5.0)
-    records = [_record(EpisodeSpec(EstimatorSpec("oracle"), SingleObject(4), s), "success", True, add=0.0, adds=0.0,
-                       rotation_error_deg=0.0, translation_error=0.0) for s in range(2)]
-    records += [_record(EpisodeSpec(noisy, SingleObject(4), 0), "slipped", False, add=0.02, adds=0.01,
-                        rotation_error_deg=4.0, translation_error=0.012),
-                _record(EpisodeSpec(noisy, Pile((4, 5)), 1), "no_detection", False)]
+    records = [_record(EpisodeSpec(EstimatorSpec("oracle"), SingleObject(4), s), "success",
+                       PoseErrors(0.0, 0.0, 0.0, 0.0)) for s in range(2)]
+    records += [_record(EpisodeSpec(noisy, SingleObject(4), 0), "slipped", PoseErrors(0.02, 0.01, 4.0, 0.012)),
+                _record(EpisodeSpec(noisy, Pile((4, 5)), 1), "no_detection")]
     old = {k: v for k, v in records[0].items() if k not in OLD_SCHEMA_DEFAULTS[1] and k != "schema"}
     old["key"] += "#schema1"
     (tmp_path / RECORDS).write_text("".join(json.dumps(r) + "\n" for r in records + [old]))
@@ -52,4 +48,4 @@ def test_a_folder_loads_as_one_row_per_episode_with_units_and_missing_values(tmp
 def test_an_empty_folder_is_an_empty_table_and_a_bad_record_an_error(tmp_path):
     assert len(load(tmp_path)) == 0 and "success" in load(tmp_path).columns
     with pytest.raises(RecordError, match=r"unknown fields \[.bogus.\]"):
-        frame([{**_record(EpisodeSpec(EstimatorSpec("oracle"), SingleObject(4), 0), "success", True), "bogus": 1}])
+        frame([{**_record(EpisodeSpec(EstimatorSpec("oracle"), SingleObject(4), 0), "success"), "bogus": 1}])

@@ -20,7 +20,10 @@ checked once, when a :class:`Scenario` or an episode is made.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Callable, ClassVar
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
+
+if TYPE_CHECKING:
+    from envs.attempt_result import AttemptResult, SceneFacts
 
 
 class ScenarioError(ValueError):
@@ -133,8 +136,9 @@ class SceneKind(Part):
         """The record's scene fields known before the attempt."""
         return {"scene": self.name}
 
-    def outcome_fields(self, info: dict[str, Any]) -> dict[str, Any]:
-        """The record fields of this scene read from the task env's ``info`` (reset's or step's)."""
+    def outcome_fields(self, scene: SceneFacts, result: AttemptResult | None) -> dict[str, Any]:
+        """The record fields of this scene kind from the scene's facts at rest and, after an attempt
+        (None: the estimator raised), what the attempt measured (``envs.attempt_result``)."""
         return {}
 
     def describe_grid(self, n_estimators: int, obj_ids: list[int], n_seeds: int, task: Task) -> str:

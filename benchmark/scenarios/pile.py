@@ -6,12 +6,15 @@ seed is one pile for every estimator; the estimator is told scene_id 0, im_id = 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from benchmark.scenarios.base import Option, SceneKind, Task
 from envs.obstacles import OBSTACLE_SOURCES, ObstacleConfig
 from envs.pile import CLUTTER_OBJECTS, MAX_CLUTTER_OBJECTS
 from sim.values import int_pair
+
+if TYPE_CHECKING:
+    from envs.attempt_result import AttemptResult, SceneFacts
 
 # where an estimated pile's collision scene comes from when the run does not say (envs.obstacles)
 DEFAULT_OBSTACLES = ObstacleConfig().source
@@ -100,22 +103,25 @@ class Pile(SceneKind):
     def identity_fields(self, seed: int) -> dict[str, Any]:
         return {"scene": self.name, "scene_seed": int(seed)}
 
-    def outcome_fields(self, info: dict[str, Any]) -> dict[str, Any]:
-        """The pile's record fields from the task env's ``info`` (``envs.world.GraspWorld.build_pile``,
-        ``.attempt``); lengths [m] -> [mm] at the record's one boundary."""
+    def outcome_fields(self, scene: SceneFacts, result: AttemptResult | None) -> dict[str, Any]:
+        """The pile's record fields: its facts at rest (``envs.attempt_result.PileFacts``) and, after an
+        attempt, the collision scene's size and what happened to the neighbours; lengths [m] -> [mm]
+        at the record's one boundary."""
         from sim.units import m_to_mm
 
-        def opt(key, kind):
-            v = info.get(key)
-            return None if v is None else kind(v)
-
-        push = info.get("neighbour_max_push")
-        return dict(n_objects=opt("n_objects", int), target_visib_fract=opt("target_visib_fract", float),
-                    n_touching=opt("n_touching", int), redraws=opt("redraws", int), fell_off=opt("fell_off", int),
-                    n_obstacle_points=opt("n_obstacle_points", int),
-                    neighbour_max_push_mm=None if push is None else float(m_to_mm(push)),
-                    neighbours_off_table=opt("neighbours_off_table", int),
-                    touched_neighbour=opt("touched_neighbour", bool), collision_with=info.get("collision_with"))
+        p = scene.pile
+        out = dict(n_objects=p.n_objects, target_visib_fract=float(p.target_visib_fract), n_touching=p.n_touching,
+                   redraws=p.redraws, fell_off=p.fell_off)
+        if result is None:
+            return out
+        n = result.plan.n_obstacle_points
+        out["n_obstacle_points"] = None if n is None else int(n)
+        nb = result.neighbours
+        if nb is not None:
+            out.update(neighbour_max_push_mm=float(m_to_mm(nb.neighbour_max_push)),
+                       neighbours_off_table=int(nb.neighbours_off_table), touched_neighbour=bool(nb.touched_neighbour),
+                       collision_with=nb.collision_with)
+        return out
 
     def describe_grid(self, n_estimators: int, obj_ids: list[int], n_seeds: int, task: Task) -> str:
         lo, hi = (min(n, len(obj_ids)) for n in self.n_objects)

@@ -45,8 +45,10 @@ import math
 from collections import defaultdict
 
 import numpy as np
+import pandas as pd
 
-from benchmark.stats import bootstrap_counts, group_by, percentile_interval
+from benchmark.results import column, rows, table
+from benchmark.stats import bootstrap_counts, percentile_interval
 from benchmark.study.records import family_of, level_of, objects_of
 from sim.units import mm_to_m
 from t6d.metrics import accuracy_below, vocap_auc
@@ -56,11 +58,12 @@ METRIC_NAMES = {"auc_adds": "AUC of ADD-S", "auc_add_s": "AUC of ADD(-S)", "acc_
                 "auc_pad": "AUC of pad error"}
 
 
-def _diameter(r: dict, diameters) -> float:
-    if r.get("diameter") is not None:
-        return float(r["diameter"])
+def _diameter(recorded: float | None, obj_id, diameters) -> float:
+    """A record's model diameter [m]: its own, else the folder's ``diameters`` by BOP id (older records)."""
+    if recorded is not None:
+        return float(recorded)
     if diameters:
-        d = diameters.get(r["obj_id"], diameters.get(str(r["obj_id"])))
+        d = diameters.get(obj_id, diameters.get(str(obj_id)))
         if d is not None:
             return float(d)
     return math.nan
@@ -74,17 +77,18 @@ class _Estimator:
     """One estimator's records in a scope as arrays, with the index of each one's seed (the
     bootstrap's unit)."""
 
-    def __init__(self, rs: list[dict], seed_index: dict, diameters) -> None:
-        self.seed = np.array([seed_index[r["seed"]] for r in rs], dtype=np.intp)
-        self.success = np.array([bool(r["success"]) for r in rs], dtype=np.float64)
-        self.adds = np.array([_m(r.get("adds")) for r in rs])
-        self.add_s = np.array([_m(r.get("add_s")) for r in rs])
-        thr = np.array([0.1 * _diameter(r, diameters) for r in rs])
+    def __init__(self, g: pd.DataFrame, seed_index: dict, diameters) -> None:
+        self.seed = np.array([seed_index[s] for s in g["seed"]], dtype=np.intp)
+        self.success = g["success"].to_numpy(dtype=np.float64)
+        self.adds = np.array([_m(v) for v in column(g, "adds")])
+        self.add_s = np.array([_m(v) for v in column(g, "add_s")])
+        thr = np.array([0.1 * _diameter(d, o, diameters) for d, o in zip(column(g, "diameter"), g["obj_id"])])
         self.thr = thr if np.all(np.isfinite(thr)) else None
-        self.has_pad = any("pad_err_mm" in r for r in rs)
+        self.has_pad = "pad_err_mm" in g  # some record has the field (an older one may not)
         # A pose without a pad error: no grasp from the true pose, left out; no pose: a miss.
-        self.pad_keep = np.array([r.get("pad_err_mm") is not None or r.get("add_s") is None for r in rs], dtype=bool)
-        self.pad = mm_to_m([_m(r.get("pad_err_mm")) for r in rs])
+        pad, add_s = column(g, "pad_err_mm"), column(g, "add_s")
+        self.pad_keep = np.array([p is not None or a is None for p, a in zip(pad, add_s)], dtype=bool)
+        self.pad = mm_to_m([_m(v) for v in pad])
 
     def metrics(self, counts: np.ndarray | None = None) -> dict:
         """Success rate and pose metrics of the records, each repeated ``counts[seed]`` times (its seed's multiplicity)."""
@@ -141,10 +145,11 @@ def _interval(values) -> list[float] | None:
 
 
 def _estimator_order(item):
-    """The oracle, then noise by family and level, then the other noise, learned and plug-in estimators."""
-    r = item[1][0]
+    """The oracle, then noise by family and level, then the other noise, learned and plug-in estimators:
+    by the group's first record."""
+    r = rows(item[1].iloc[:1])[0]
     return (r.get("kind") != "oracle", not family_of(r), r.get("kind") == "t6d", family_of(r), level_of(r),
-            r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, item[0][0])
+            r.get("trans_sigma_mm") or 0, r.get("rot_sigma_deg") or 0, item[0])
 
 
 def complete_scenes(records: list[dict]) -> tuple[list[dict], int]:
@@ -163,8 +168,8 @@ def _rank_scope(records: list[dict], diameters, n_boot: int, rng: np.random.Gene
     records, dropped = complete_scenes(records)
     n_scenes = len({(r["obj_id"], r["seed"]) for r in records})
     seeds = {seed: i for i, seed in enumerate(sorted({r["seed"] for r in records}))}
-    groups = sorted(group_by(records, "estimator").items(), key=_estimator_order)
-    estimators = {label: _Estimator(rs, seeds, diameters) for (label,), rs in groups}
+    groups = sorted(table(records).groupby("estimator", sort=False), key=_estimator_order)
+    estimators = {label: _Estimator(g, seeds, diameters) for label, g in groups}
     point = {label: e.metrics() for label, e in estimators.items()}
     taus = _taus(list(point.values()))
     boot = {metric: [] for metric in METRICS}
