@@ -11,7 +11,7 @@ from dataclasses import asdict, dataclass, replace
 
 import math
 
-from benchmark.scenarios.base import Loop, SceneKind, Scenario, ScenarioError, Task
+from benchmark.scenarios.base import Loop, SceneKind, Scenario, ScenarioError, Task, uses_latency
 from benchmark.scenarios.loops import OpenLoop
 from benchmark.scenarios.motion import Motion
 from benchmark.scenarios.pick import Pick
@@ -197,8 +197,8 @@ class EpisodeSpec:
 
     @property
     def uses_latency(self) -> bool:
-        """Whether the estimator's latency matters (``benchmark.scenarios.base.Scenario.uses_latency``)."""
-        return self.loop.closed or self.motion.moves
+        """Whether the estimator's latency matters (``benchmark.scenarios.base.uses_latency``)."""
+        return uses_latency(self.loop, self.motion)
 
     @property
     def loop_config(self):

@@ -217,14 +217,18 @@ class Scenario:
 
     @property
     def uses_latency(self) -> bool:
-        """Whether the estimator's latency matters: a closed loop, or a target that moves while the
-        hand waits for the first estimate."""
-        return self.loop.closed or self.motion.moves
+        return uses_latency(self.loop, self.motion)
 
     @property
     def still_single_frame(self) -> bool:
         """One object at rest, estimated once: what a replayed results file or an exported split holds."""
         return not (self.scene.many_objects or self.loop.closed or self.motion.moves)
+
+
+def uses_latency(loop: Loop, motion: Part) -> bool:
+    """Whether the estimator's latency matters: a closed loop, or a target that moves while the
+    hand waits for the first estimate."""
+    return loop.closed or motion.moves
 
 
 def combination_problem(scenario: Scenario) -> str | None:
