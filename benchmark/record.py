@@ -5,7 +5,7 @@ The one way an episode becomes a record is :meth:`EpisodeRecord.from_attempt` (w
 measured, ``envs.attempt_result.AttemptResult``, mapped field by field) or :meth:`EpisodeRecord.failed` (the estimator raised, e.g. a served
 estimator that is gone: outcome ``estimator_error``, no pose). A record is a small tree of
 groups (:data:`GROUPS`: :class:`Identity`, :class:`PoseFields`, :class:`ResultFields`,
-:class:`SceneFields`, :class:`ClearingFields`, :class:`LoopFields`, :class:`Timings`): each field is declared once, in
+:class:`SceneFields`, :class:`ClearingFields`, :class:`LoopFields`, :class:`PlaceFields`, :class:`Timings`): each field is declared once, in
 its group, with its unit (``field(metadata={"unit": ...})``), and the JSON line is their
 flattening, in that order, plus ``schema`` (:data:`SCHEMA`). ``None`` where there was no pose
 (strict JSON; the report counts it as an infinite error). Records are functions of the episode
@@ -23,13 +23,13 @@ from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from typing import Any
 
 from benchmark.grid import EpisodeSpec
-from envs.attempt_result import AttemptResult, LoopFacts, SceneFacts
+from envs.attempt_result import AttemptResult, LoopFacts, PlaceFacts, SceneFacts
 from envs.outcome import Outcome
 from sim.jsonsafe import finite_or_none
 from sim.units import m_to_mm
 from t6d.metrics import PoseErrors
 
-SCHEMA = 2  # 1: the records written before the schema was declared (no "schema" field)
+SCHEMA = 3  # 1: the records written before the schema was declared (no "schema" field); 3 added PlaceFields
 
 
 def _f(unit: str = "", default=MISSING):
@@ -183,6 +183,41 @@ class LoopFields:
 
 
 @dataclass(frozen=True, kw_only=True)
+class PlaceFields:
+    """A place (``task == "place"``, after a successful pick; None otherwise, ``envs.place_goal``): the
+    goal's distance from the start ``place_goal_distance_mm`` and turn ``place_goal_yaw_deg``, the
+    object's ``place_symmetry_order`` about the vertical (0: any turn), how contact was sensed
+    (``place_contact``: ``force`` or ``height``), the final error to the goal (``place_pos_err_mm``:
+    the model centre on the table; ``place_yaw_err_deg`` modulo the symmetry; ``place_tilt_deg``),
+    whether it is within 5 mm / 5 deg, 10 mm / 10 deg, 20 mm / 20 deg (``place_within_*``), the
+    target's displacement in the hand while the fingers closed (``recentre_mm``) and from then to
+    the release (``in_hand_slip_mm``), and its lowest point above the table at the release
+    (``release_height_mm``)."""
+
+    place_goal_distance_mm: float | None = _f("mm", default=None)
+    place_goal_yaw_deg: float | None = _f("deg", default=None)
+    place_symmetry_order: int | None = _f(default=None)
+    place_contact: str | None = _f(default=None)
+    place_pos_err_mm: float | None = _f("mm", default=None)
+    place_yaw_err_deg: float | None = _f("deg", default=None)
+    place_tilt_deg: float | None = _f("deg", default=None)
+    place_within_5mm_5deg: bool | None = _f(default=None)
+    place_within_10mm_10deg: bool | None = _f(default=None)
+    place_within_20mm_20deg: bool | None = _f(default=None)
+    recentre_mm: float | None = _f("mm", default=None)
+    in_hand_slip_mm: float | None = _f("mm", default=None)
+    release_height_mm: float | None = _f("mm", default=None)
+
+
+# the tolerances (mm, deg) that have a place_within_* field
+PLACE_TOLERANCES = ((5.0, 5.0), (10.0, 10.0), (20.0, 20.0))
+
+
+def place_within_field(mm: float, deg: float) -> str:
+    return f"place_within_{mm:g}mm_{deg:g}deg"
+
+
+@dataclass(frozen=True, kw_only=True)
 class Timings:
     """Wall times (:data:`benchmark.grid.TIMING_FIELDS`, not functions of the episode):
     ``estimate_time`` (the estimator's calls), ``plan_time`` (collision scene and planning),
@@ -196,7 +231,7 @@ class Timings:
 
 # group attribute -> its class; no attribute is also a field's name (``record.scene`` is the field)
 GROUPS = {"identity": Identity, "pose": PoseFields, "result": ResultFields, "setting": SceneFields,
-          "clearing": ClearingFields, "estimation": LoopFields, "timing": Timings}
+          "clearing": ClearingFields, "estimation": LoopFields, "placing": PlaceFields, "timing": Timings}
 # flat field name -> its group's attribute on EpisodeRecord
 FIELD_GROUP: dict[str, str] = {f.name: group for group, cls in GROUPS.items() for f in fields(cls)}
 UNITS: dict[str, str] = {f.name: f.metadata["unit"] for cls in GROUPS.values() for f in fields(cls)}
@@ -218,7 +253,8 @@ OLD_SCHEMA_DEFAULTS: dict[int, dict] = {1: {
     "camera": "scene", "wrist_image": None, "replan_hz": None, "filter": "none", "motion": "none", "motion_speed": 0.0,
     "motion_direction_deg": None, "push_time": None, "latency_ms": None, "n_estimates": 1, "n_replans": 0,
     "grasp_switches": 0, "time_to_grasp": None, "last_add_s": None, "last_trans_err_mm": None,
-    "last_rot_err_deg": None, "render_time": 0.0}}
+    "last_rot_err_deg": None, "render_time": 0.0},
+    2: {f.name: None for f in fields(PlaceFields)}}
 
 
 class RecordError(ValueError):
@@ -251,6 +287,7 @@ class EpisodeRecord:
     setting: SceneFields
     clearing: ClearingFields
     estimation: LoopFields
+    placing: PlaceFields
     timing: Timings
 
     def __getattr__(self, name: str):
@@ -301,7 +338,7 @@ class EpisodeRecord:
         ttg = None if execution is None else execution.time_to_grasp
         return cls.of(**cls._identity(spec, label, robot, gripper, obj),
                       score=result.estimate.score, **_pose_fields(result.estimate.errors, obj.symmetric),
-                      outcome=str(Outcome(result.outcome)), success=result.outcome == Outcome.SUCCESS,
+                      outcome=str(Outcome(result.outcome)), success=bool(result.success),
                       detail=str(result.detail), admits_grasp=bool(result.scene.admits_grasp),
                       n_feasible_grasps=int(result.plan.n_feasible_grasps), sim_time=float(result.sim_time),
                       estimate_time=round(estimate_time, 4), wall_time=round(wall_time, 3),
@@ -312,6 +349,7 @@ class EpisodeRecord:
                       time_to_grasp=None if ttg is None else round(float(ttg), 4),
                       motion_direction_deg=None if motion is None else motion.motion_direction_deg,
                       push_time=None if motion is None else motion.push_time,
+                      **({} if result.place is None else _place_fields(result.place)),
                       **spec.scene.outcome_fields(result.scene, result))
 
     @classmethod
@@ -362,6 +400,19 @@ def _pose_fields(e: PoseErrors, symmetric: bool) -> dict[str, Any]:
                 trans_ray_mm=_mm(e.trans_ray), trans_lateral_mm=_mm(e.trans_lateral),
                 rot_axis_obj=[float(v) for v in axis] if all(math.isfinite(v) for v in axis) else None,
                 pad_err_mm=_mm(e.pad_err))
+
+
+def _place_fields(p: PlaceFacts) -> dict[str, Any]:
+    """:class:`PlaceFields` of a place; its tolerances must be the record's (:data:`PLACE_TOLERANCES`)."""
+    within = {place_within_field(mm, deg): bool(ok) for mm, deg, ok in p.within}
+    if set(within) != {place_within_field(mm, deg) for mm, deg in PLACE_TOLERANCES}:
+        raise RecordError(f"a place's tolerances {[(mm, deg) for mm, deg, _ in p.within]} are not the record's "
+                          f"{list(PLACE_TOLERANCES)}")
+    return dict(place_goal_distance_mm=_mm(p.distance), place_goal_yaw_deg=finite_or_none(p.yaw_deg),
+                place_symmetry_order=int(p.symmetry_order), place_contact=p.contact,
+                place_pos_err_mm=_mm(p.position), place_yaw_err_deg=finite_or_none(p.yaw_error_deg),
+                place_tilt_deg=finite_or_none(p.tilt_deg), recentre_mm=_mm(p.recentre),
+                in_hand_slip_mm=_mm(p.slip), release_height_mm=_mm(p.release_height), **within)
 
 
 def _loop_fields(loop: LoopFacts, symmetric: bool) -> dict[str, Any]:

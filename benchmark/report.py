@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark.place_report import place_markdown, place_summary, plot_place_tolerance
 from benchmark.results import column, missing, rows, table
 from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
@@ -29,7 +30,7 @@ from benchmark.stats import clustered_median_ci, number_or_dash, success_in_bins
 from benchmark.study.markdown import study_markdown
 from benchmark.study.plots import study_plots
 from benchmark.study.summary import study_summary
-from envs.outcome import OUTCOMES
+from envs.outcome import OUTCOMES, PLACE_OUTCOMES
 from sim.units import m_to_mm
 from t6d.metrics import finite_magnitudes, median_pose_errors, vocap_auc, vocap_curve
 
@@ -38,6 +39,12 @@ def _errors_inf(column) -> list[float]:
     """Errors (a column, or any iterable) with the misses (None / NaN: no pose) as inf, as the AUCs count them."""
     return [math.inf if missing(v) else float(v) for v in column]
 
+
+
+def shown_outcomes(summary: dict) -> list[str]:
+    """The outcome columns of the report: every outcome, a place's only when some attempt placed."""
+    seen = {o for s in summary.values() for o in s["outcomes"]}
+    return [o for o in OUTCOMES if o not in PLACE_OUTCOMES or seen & set(PLACE_OUTCOMES)]
 
 
 def _pose_errors(g: pd.DataFrame) -> dict:
@@ -165,12 +172,13 @@ def markdown_report(records: list[dict], summary: dict) -> str:
                   "camera ray through the true origin, with the 95 % interval of its overall median in brackets, "
                   "the seeds resampled, since a seed's episodes share its viewpoint draw; rotation: geodesic, not reduced "
                   "by symmetries)"]
-    lines += ["", "## Outcomes", "", "| Estimator | " + " | ".join(OUTCOMES) + " |", "|---|" + "---:|" * len(OUTCOMES)]
+    outcomes = shown_outcomes(summary)
+    lines += ["", "## Outcomes", "", "| Estimator | " + " | ".join(outcomes) + " |", "|---|" + "---:|" * len(outcomes)]
     for label, s in summary.items():
-        lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in OUTCOMES) + " |")
+        lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in outcomes) + " |")
     lines += ["", "## Time per estimate", "", "| Estimator | median [ms] |", "|---|---:|"]
     lines += [f"| {label} | {1000 * s['median_estimate_time']:.1f} |" for label, s in summary.items()]
-    lines += [""] + scenes_markdown(records) + loops_markdown(records)
+    lines += [""] + scenes_markdown(records) + place_markdown(records) + loops_markdown(records)
     lines += ["", "## Plots", "", "- `pose_to_task.png`: grasp success vs. ADD(-S) error (binned, 95 % Wilson intervals),",
               "  overall and per object.", "- `accuracy_threshold.png`: ADD and ADD-S accuracy-threshold curves with their AUC.",
               "- `outcomes.png`: outcome breakdown per estimator.", ""]
@@ -246,7 +254,7 @@ def plot_all(records: list[dict], summary: dict, out: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(max(6, 1.2 * len(summary)), 4))
     bottom = np.zeros(len(summary))
-    for outcome in OUTCOMES:
+    for outcome in shown_outcomes(summary):
         frac = np.array([s["outcomes"].get(outcome, 0) / s["episodes"] for s in summary.values()])
         ax.bar(list(summary), frac, bottom=bottom, label=outcome)
         bottom += frac
@@ -290,13 +298,16 @@ def write_report(records: list[dict], out: str | Path) -> dict:
     plot_all(records, summary, out)
     plot_visibility(records, out)
     plot_success_vs_speed(records, out)
+    plot_place_tolerance(records, out)
     if study is not None:
         study_plots(study, study_records, out)
     from benchmark.latency import stored_latencies
 
     latency = stored_latencies(out)  # the run's calibration (benchmark.latency), kept for resumes
+    place = place_summary(records)
     (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study,
                                                   "scenes": scenes_summary(records), "loops": loops_summary(records),
+                                                  **({"place": place} if place else {}),
                                                   **({"latency": latency} if latency else {})},
                                                  indent=2, allow_nan=False))
     (out / "report.md").write_text(text)

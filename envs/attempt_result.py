@@ -148,6 +148,50 @@ class NeighbourFacts:
 
 
 @dataclass(frozen=True)
+class PlaceFacts:
+    """A place that followed a successful pick (``envs.place_execution``): the goal's ``distance``
+    [m] and ``yaw_deg`` from the start and the object's ``symmetry_order`` about the vertical (0:
+    any turn); how ``contact`` was sensed (``force``, ``height``); the final errors to the goal
+    (``position`` [m] of the model centre on the table, ``yaw_deg`` modulo the symmetry,
+    ``tilt_deg``); ``within``: (mm, deg, inside) for each tolerance of the config, ``headline``
+    its (mm, deg); the in-hand ``slip`` and the ``recentre`` while closing [m]; the target's lowest
+    point above the table at the release [m]."""
+
+    distance: float
+    yaw_deg: float
+    symmetry_order: int
+    contact: str
+    position: float
+    yaw_error_deg: float
+    tilt_deg: float
+    within: tuple[tuple[float, float, bool], ...]
+    headline: tuple[float, float]
+    slip: float
+    recentre: float
+    release_height: float
+
+    @classmethod
+    def of(cls, goal, trace, config) -> PlaceFacts:
+        """From the goal (``envs.place_goal.PlaceGoal``), the place's trace and its config."""
+        e = trace.errors
+        within = tuple((float(mm), float(deg), e.within(mm, deg)) for mm, deg in config.tolerances)
+        return cls(goal.distance, goal.yaw_deg, goal.symmetry_order, trace.contact, e.position, e.yaw_deg,
+                   e.tilt_deg, within, tuple(config.headline), trace.slip, trace.recentre, trace.release_height)
+
+    def within_headline(self) -> bool:
+        mm, deg = self.headline
+        return self.position * 1000.0 <= mm and self.yaw_error_deg <= deg and self.tilt_deg <= deg
+
+    def as_info(self) -> dict[str, Any]:
+        return {"place_goal_distance": self.distance, "place_goal_yaw_deg": self.yaw_deg,
+                "place_symmetry_order": self.symmetry_order, "place_contact": self.contact,
+                "place_position_error": self.position, "place_yaw_error_deg": self.yaw_error_deg,
+                "place_tilt_deg": self.tilt_deg, "place_slip": self.slip, "place_recentre": self.recentre,
+                "place_release_height": self.release_height,
+                "place_within": {f"{mm:g}mm_{deg:g}deg": ok for mm, deg, ok in self.within}}
+
+
+@dataclass(frozen=True)
 class AttemptResult:
     """One attempt: its ``outcome`` and ``detail``; the target (BOP id, name, true pose in the
     camera at rest); the scene's facts (:class:`SceneFacts`); and the parts, None where the attempt
@@ -167,6 +211,15 @@ class AttemptResult:
     loop: LoopFacts | None = None
     motion: MotionFacts | None = None
     neighbours: NeighbourFacts | None = None
+    place: PlaceFacts | None = None
+
+    @property
+    def success(self) -> bool:
+        """The task's success: the target held at the end of the hold; a place's, the target
+        ``placed`` within the headline tolerance of its goal."""
+        if self.place is not None:
+            return self.outcome == Outcome.PLACED and self.place.within_headline()
+        return self.outcome == Outcome.SUCCESS
 
     def as_info(self) -> dict[str, Any]:
         """The task env's ``info``: every part's keys, flat, non-finite numbers as None."""
@@ -179,4 +232,6 @@ class AttemptResult:
                 info.update(asdict(part))
         if self.loop is not None:
             info.update(self.loop.as_info())
+        if self.place is not None:
+            info.update(self.place.as_info())
         return non_finite_to_none(info)

@@ -92,6 +92,9 @@ class GraspTrace:
     phase_end_time: dict = field(default_factory=dict)
     sim_time: float = 0.0
     T_world_grasp_final: Pose | None = None  # the grasp executed (after any re-planning)
+    # the target in the hand (pinch) frame at the end of the approach and with the fingers closed
+    T_hand_obj_approach: Pose | None = None
+    T_hand_obj_closed: Pose | None = None
     # Among neighbours (every other object): the largest displacement of any of them from its
     # place at the start of the attempt [m], sampled every control step; whether the gripper
     # touched one before closing; how many ended off the table (they were on it at the start).
@@ -293,6 +296,17 @@ class GraspExecutor:
         """Instances touched by any gripper geom."""
         return self._touched_by(self.h.gripper_bodies)
 
+    def _touches_static(self, bodies: np.ndarray) -> bool:
+        """Whether a body flagged in ``bodies`` (bool (nbody,)) touches the world's own geoms (table,
+        floor, walls)."""
+        m, d = self.m, self.d
+        for i in range(d.ncon):
+            c = d.contact[i]
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            if (bodies[b1] and b2 == 0) or (bodies[b2] and b1 == 0):
+                return True
+        return False
+
     def _obj_pose(self, k: int) -> Pose:
         b = self.body_ids[k]
         return Pose(self.d.xmat[b].reshape(3, 3).copy(), self.d.xpos[b].copy())
@@ -409,6 +423,7 @@ class GraspExecutor:
     def _close(self, target: int, loop, t0: float, trace: GraspTrace) -> bool:
         """Close: ramp, then wait for the fingers to stop. Whether the pads closed on another object."""
         cfg, d, h = self.cfg, self.d, self.h
+        trace.T_hand_obj_approach = h.T_world_grasp(d).inverse() @ self._obj_pose(target)
         n_ramp = max(1, int(round(cfg.close_ramp / cfg.control_dt)))
         for i in range(1, n_ramp + 1):
             d.ctrl[h.actuator] = CTRL_OPEN + (CTRL_CLOSED - CTRL_OPEN) * i / n_ramp
@@ -426,6 +441,7 @@ class GraspExecutor:
             prev = cur
         trace.phase_end_time["close"] = float(d.time) - t0
         trace.opening_after_close = h.opening(d)
+        trace.T_hand_obj_closed = h.T_world_grasp(d).inverse() @ self._obj_pose(target)
         touched = self._pad_touch()
         trace.closed_on_target = target in touched
         return bool(touched - {target})
@@ -455,6 +471,7 @@ class GraspExecutor:
                 ever_held_target = True
         trace.phase_end_time["hold"] = float(d.time) - t0
         trace.sim_time = float(d.time) - t0
+        self._T_hold = T_hold  # the hold's command (without the sag offset): where a place starts
         height = float(d.xipos[self.body_ids[target]][2] - heights0[target])
         trace.target_final_height = height
         touched_end = self._pad_touch()

@@ -14,6 +14,12 @@ warning: the attempt stops there, never raises), ``estimator_error`` (set by the
 ``benchmark.record``, when the estimator raised -- a served estimator that is gone -- so the
 run goes on; the task env itself lets the exception through).
 
+A place (``envs.place_goal``, ``envs.place_execution``) that follows a successful pick ends in
+``placed`` (at rest in the goal's stable pose; how far from the goal is its errors', not its
+outcome), ``toppled`` (at rest tilted more than ``topple_deg`` from it), ``dropped`` (released or
+lost above the table, or off it) or ``collision`` (the gripper touched the table or another
+object before the target touched down): :func:`place_verdict`. A failed pick keeps its outcome.
+
 ``"running"`` (:data:`RUNNING`) is no outcome: it is ``info["outcome"]`` of the low-level env
 (``t6d/YCBGrasp-v0``) while its episode goes on. Both envs report success as
 ``info["is_success"]`` (:data:`SUCCESS_INFO_KEY`, the key Gymnasium's and Stable-Baselines3's
@@ -42,9 +48,14 @@ class Outcome(enum.StrEnum):
     INVALID_ESTIMATE = "invalid_estimate"
     UNSTABLE = "unstable"
     ESTIMATOR_ERROR = "estimator_error"
+    PLACED = "placed"
+    TOPPLED = "toppled"
+    DROPPED = "dropped"
 
 
 OUTCOMES: tuple[str, ...] = tuple(o.value for o in Outcome)
+# the outcomes only a place ends in (``collision`` is a pick's too)
+PLACE_OUTCOMES: tuple[str, ...] = (Outcome.PLACED.value, Outcome.TOPPLED.value, Outcome.DROPPED.value)
 
 # ``info["outcome"]`` of ``t6d/YCBGrasp-v0`` before its attempt has ended (not an outcome).
 RUNNING = "running"
@@ -99,3 +110,34 @@ def hold_verdict(h: AfterHold, success_height: float) -> tuple[Outcome, str, tup
         return (Outcome.SLIPPED, f"target {float(m_to_mm(h.height)):.0f} mm above rest at the end, held "
                 f"{h.held_steps}/{h.steps} hold steps", ())
     return Outcome.MISSED, f"closed to {float(m_to_mm(h.opening_after_close)):.0f} mm on nothing", ()
+
+
+@dataclass(frozen=True)
+class AfterPlace:
+    """What a place measured (``envs.place_execution``): whether the target left the pads
+    before contact was sensed (``lost_before_contact``), the gripper touched anything but the
+    target first (``gripper_collided``, naming it in ``collided_with``), the target's lowest
+    point above the table at the release [m], whether it ended on the table, its final tilt
+    from the goal's up direction [deg]."""
+
+    lost_before_contact: bool
+    gripper_collided: bool
+    collided_with: str
+    release_height: float
+    on_table: bool
+    tilt_deg: float
+
+
+def place_verdict(p: AfterPlace, drop_height: float, topple_deg: float) -> tuple[Outcome, str]:
+    """``(outcome, detail)`` of a place: ``collision`` first (it decides what followed), then
+    ``dropped``, ``toppled``, else ``placed``."""
+    if p.gripper_collided:
+        return Outcome.COLLISION, f"the gripper touched {p.collided_with} while placing"
+    if p.lost_before_contact or not p.on_table or p.release_height > drop_height:
+        where = "lost before it touched down" if p.lost_before_contact else (
+            "ended off the table" if not p.on_table else f"released {float(m_to_mm(p.release_height)):.0f} mm "
+                                                          "above the table")
+        return Outcome.DROPPED, where
+    if p.tilt_deg > topple_deg:
+        return Outcome.TOPPLED, f"came to rest tilted {p.tilt_deg:.0f} deg from the goal's stable pose"
+    return Outcome.PLACED, ""

@@ -11,6 +11,7 @@ import numpy as np
 from envs.attempt_result import SceneFacts
 from envs.errors import EnvConfigError
 from envs.motion import BELT_THICKNESS, draw_motion, motion_rng
+from envs.place_goal import PlaceGoal, draw_place_goal, place_rng
 from envs.placement import sample_placement
 from sim.pose import Pose
 from sim.scene import Scene, drop_poses
@@ -53,7 +54,21 @@ class SingleScenes:
         self.scene, self.target_k, self._pile_scene = scene, 0, False
         self.aim_camera(rng)
         self._finish_build(rng)
+        self.place_goal = self._place_goal(rng) if cfg.place is not None else None
         return scene
+
+    def _place_goal(self, rng: np.random.Generator) -> PlaceGoal:
+        """The settled target's place goal (``envs.place_goal``), from a generator of its own keyed off
+        ``rng``'s seed: the scene is the pick's, the goal a function of the seed and the truth."""
+        cfg, scene = self.config, self.scene
+        distractors = []
+        for k in range(1, len(scene.objects)):
+            T = scene.T_world_obj(k)
+            pts = scene.objects[k].points @ T.R.T + T.t
+            c = 0.5 * (pts.min(0) + pts.max(0))
+            distractors.append((c[:2], float(np.linalg.norm(pts[:, :2] - c[:2], axis=1).max())))
+        return draw_place_goal(place_rng(rng), self.T_world_target_rest, scene.objects[0], cfg.place,
+                               cfg.scene.table_half_size, cfg.panda_base, distractors)
 
     def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:
         """Random drop poses for the distractors, pushed out of a disc around the target."""

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from envs.attempt_result import AttemptResult
 from envs.closed_loop import LoopConfig
 from envs.errors import ActionError, EnvConfigError
-from envs.outcome import SUCCESS_INFO_KEY, Outcome
+from envs.outcome import SUCCESS_INFO_KEY
 from envs.pile import PileState
 from envs.robots.wrist_camera import wrist_mount
 from envs.world import GraspWorld, choose_target, pile_generator
@@ -316,7 +316,7 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
                            frame=frame, truth_scene=plans_in_truth(self.estimator), loop=self.loop, observe=observe)
         self.last_attempt = result
         info = result.as_info()
-        reward = 1.0 if info["outcome"] == Outcome.SUCCESS else 0.0
+        reward = 1.0 if result.success else 0.0
         info["reward_success"] = reward
         info[SUCCESS_INFO_KEY] = bool(reward)
         self._done = True

@@ -19,13 +19,15 @@ from envs.world_config import WorldConfig
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GripperHandles, resolve_gripper
 from envs.attempt_result import (AttemptResult, EstimateFacts, ExecutionFacts, LoopFacts, MotionFacts, SceneFacts,
-                                  NeighbourFacts, PlanFacts)
+                                  NeighbourFacts, PlaceFacts, PlanFacts)
 from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecutor, GraspTrace
 from envs.object_prep import ObjectPrep, ObjectPrepCache, prepare
 from envs.motion import BELT_THICKNESS, MotionDriver, MotionPlan, add_belt
 from envs.outcome import Outcome
 from envs.pile_scenes import PileScenes
+from envs.place_execution import PlaceExecutor, PlaceTrace
+from envs.place_goal import PlaceGoal
 from envs.planner import GraspPlanner, ReferenceGrasp
 from envs.renderers import RendererPool
 from envs.robot_scene import build_grasp_scene
@@ -76,6 +78,7 @@ class GraspWorld(SingleScenes, PileScenes):
         self.plan_time = 0.0  # [s] wall time of the last attempt's collision scene and planning
         self.render_time = 0.0  # [s] wall time of the last attempt's closed-loop frames
         self.motion_plan: MotionPlan | None = None
+        self.place_goal: PlaceGoal | None = None  # where a place puts the target (config.place; single scenes)
 
     @property
     def placement_info(self) -> dict[str, Any]:
@@ -299,26 +302,37 @@ class GraspWorld(SingleScenes, PileScenes):
         loop = loop or LoopConfig()
         closed = (self._closed_loop(loop, observe, obstacles, T_world_cam @ T_est, T_grasp, int(idx[0]))
                   if loop.closed and observe is not None else None)
-        trace = self._execute(T_grasp, loop, closed, on_control_step)
+        believed = (lambda: closed.trace.T_plan) if closed is not None else (lambda: T_world_cam @ T_est)
+        trace, placed = self._execute(T_grasp, loop, closed, on_control_step, believed)
         execution = ExecutionFacts(trace.target_push, trace.closed_on_target,
                                    trace.T_world_grasp_final.as_matrix() if trace.T_world_grasp_final else None,
                                    trace.phase_end_time.get("close"))
         neighbours, detail = (self._neighbour_facts(trace, obj) if self.clutter else (None, trace.detail))
-        return AttemptResult(Outcome(trace.outcome), detail, estimate=estimate, plan=plan, sim_time=trace.sim_time,
-                             target_final_height=trace.target_final_height, execution=execution,
-                             loop=_loop_facts(closed, estimate.errors, T_world_cam, obj.points, pads),
-                             motion=self._motion_facts(), neighbours=neighbours, **head)
+        outcome = Outcome(trace.outcome) if placed is None else placed.outcome
+        return AttemptResult(outcome, detail if placed is None else placed.detail, estimate=estimate, plan=plan,
+                             sim_time=trace.sim_time, target_final_height=trace.target_final_height,
+                             execution=execution, loop=_loop_facts(closed, estimate.errors, T_world_cam, obj.points, pads),
+                             motion=self._motion_facts(), neighbours=neighbours,
+                             place=None if placed is None else PlaceFacts.of(self.place_goal, placed, self.config.place),
+                             **head)
 
-    def _execute(self, T_grasp: Pose, loop: LoopConfig, closed: ClosedLoop | None, on_control_step) -> GraspTrace:
+    def _execute(self, T_grasp: Pose, loop: LoopConfig, closed: ClosedLoop | None, on_control_step,
+                 believed) -> tuple[GraspTrace, PlaceTrace | None]:
         """Run the grasp at ``T_grasp`` (``envs.grasp_execution``): the target's motion started now, the
-        hand waiting the first estimate's latency when a loop or a motion makes it matter."""
+        hand waiting the first estimate's latency when a loop or a motion makes it matter; with a place
+        goal, a successful pick goes on to place (``envs.place_execution``) the object held where
+        ``believed()`` (the world pose the executed grasp was planned from) says."""
         scene, k = self.scene, self.target_k
         motion = (MotionDriver(scene.model, scene.data, self.config.motion, self.motion_plan, scene.body_ids[k])
                   if self.motion_plan is not None else None)
         delay = loop.latency if (closed is not None or motion is not None) else 0.0
-        ex = GraspExecutor(scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance,
-                           self.config.execution, on_control_step=on_control_step)
-        return ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion)
+        args = (scene.model, scene.data, self.handles, scene.body_ids, scene.geom_instance, self.config.execution)
+        if self.place_goal is None:
+            ex = GraspExecutor(*args, on_control_step=on_control_step)
+            return ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion), None
+        ex = PlaceExecutor(*args, on_control_step=on_control_step)
+        return ex.run_place(k, T_grasp, believed, self.place_goal, self.config.place, scene.objects[k].points,
+                            self.config.scene.table_top_z, loop=closed, start_delay=delay)
 
     def _motion_facts(self) -> MotionFacts | None:
         """A moving target's direction and push time (None: it stays still)."""

@@ -12,6 +12,7 @@ from envs.grasp_execution import GraspExecConfig
 from envs.grasp_sets import GraspSetConfig, RankConfig
 from envs.motion import TargetMotion
 from envs.pile import ClutterConfig
+from envs.place_goal import PlaceConfig
 from envs.placement import PlacementConfig
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES
@@ -48,6 +49,8 @@ class WorldConfig:
         (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
     rgb_noise: colour-sensor noise on every RGB image of the scene camera
         (:mod:`sim.rgb_noise`; None = the renderer's exact image). Seeded per scene.
+    place: a successful pick goes on to place the target at a goal pose drawn per scene
+        (``envs.place_goal.PlaceConfig``, ``envs.place_execution``; ``single`` only); None: picks.
     prep_cache_size: how many objects' :class:`ObjectPrep` (grasp set, stable poses) a world keeps, least recently used evicted: 32 holds all 21 YCB-Video objects
         (a benchmark never recomputes one) and bounds a world's memory on larger libraries.
     """
@@ -75,6 +78,7 @@ class WorldConfig:
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     motion: TargetMotion = field(default_factory=TargetMotion)
+    place: PlaceConfig | None = None
     placement: InitVar[str | None] = None
 
     def __post_init__(self, placement: str | None) -> None:
@@ -92,6 +96,8 @@ class WorldConfig:
             raise EnvConfigError(f"scene_kind must be one of {SCENE_KINDS}, found {self.scene_kind!r}")
         if self.prep_cache_size < 1:
             raise EnvConfigError(f"prep_cache_size must be >= 1, found {self.prep_cache_size}")
+        if self.place is not None and (self.scene_kind != "single" or self.motion.moves):
+            raise EnvConfigError("a place goal is a still single object's (scene_kind 'single', no motion)")
         if self.motion.moves and self.scene_kind != "single":
             raise EnvConfigError("a moving target is a single-object scene's (scene_kind 'single'), not a pile's")
         lo, hi = self.n_distractors

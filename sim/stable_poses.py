@@ -24,6 +24,43 @@ class StablePose:
     probability: float
 
 
+def _maps_onto_itself(tree, sample: np.ndarray, axis: np.ndarray, point: np.ndarray, angle: float,
+                      tol: float) -> bool:
+    """Whether ``sample`` (N, 3) [m], turned by ``angle`` [rad] about the unit ``axis`` through
+    ``point``, lies on the points of ``tree`` within ``tol`` [m] (its 95th percentile distance)."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_rotvec(angle * axis).as_matrix()
+    return bool(np.percentile(tree.query((sample - point) @ R.T + point)[0], 95) <= tol)
+
+
+def rotation_symmetry_order(mesh, axis, point, tol: float = 0.004, max_order: int = 8,
+                            n_reference: int = 30000, n_sample: int = 1500) -> int:
+    """The order of the shape's rotation symmetry about the line through ``point`` along ``axis``
+    (``mesh``'s frame, [m]): 0 when every turn maps the surface onto itself within ``tol`` (tried:
+    every k * 2 pi / ``max_order``, and 2 pi / 7, 2 pi / 5: a can about its axis), else the largest
+    n <= 6 whose turn by 2 pi / n does (2 for a box about a face's normal), 1 for none.
+
+    "Onto itself": ``n_sample`` points of the surface, turned, lie within ``tol`` of ``n_reference``
+    points of it (their 95th percentile distance), both drawn with a fixed seed; the reference is
+    dense so that its own spacing (~1 mm on a YCB object) stays well under ``tol``."""
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    reference = np.asarray(trimesh.sample.sample_surface(mesh, n_reference, seed=0)[0], dtype=np.float64)
+    axis = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    point = np.asarray(point, dtype=np.float64)
+    tree = cKDTree(reference)
+    sample = reference[:: max(1, n_reference // n_sample)]
+    turns = [2 * np.pi * k / max_order for k in range(1, max_order)] + [2 * np.pi / 7, 2 * np.pi / 5]
+    if all(_maps_onto_itself(tree, sample, axis, point, a, tol) for a in turns):
+        return 0
+    for n in (6, 4, 3, 2):
+        if _maps_onto_itself(tree, sample, axis, point, 2 * np.pi / n, tol):
+            return n
+    return 1
+
+
 def z_rotation_symmetric(mesh, n: int = 8, tol: float = 0.004) -> np.ndarray | None:
     """The axis point (x, y, 0) [m] if ``mesh`` maps onto itself, within ``tol`` [m], under
     rotations by k * 2 pi / n about the model z axis through its x-y bounding-box centre;
@@ -35,12 +72,10 @@ def z_rotation_symmetric(mesh, n: int = 8, tol: float = 0.004) -> np.ndarray | N
     axis[2] = 0.0
     tree = cKDTree(v)
     sample = v[:: max(1, len(v) // 2000)]
-    for k in range(1, n):
-        a = 2 * np.pi * k / n
-        Rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
-        if np.percentile(tree.query((sample - axis) @ Rz.T + axis)[0], 95) > tol:
-            return None
-    return axis
+    z = np.array([0.0, 0.0, 1.0])
+    if all(_maps_onto_itself(tree, sample, z, axis, 2 * np.pi * k / n, tol) for k in range(1, n)):
+        return axis
+    return None
 
 
 def center_of_mass(obj, settings=None) -> np.ndarray:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from benchmark.grid import EpisodeSpec, EstimatorSpec
-from benchmark.record import FIELD_GROUP, OLD_SCHEMA_DEFAULTS, RecordError
+from benchmark.record import FIELD_GROUP, OLD_SCHEMA_DEFAULTS, SCHEMA, RecordError
 from benchmark.results import frame, load
 from benchmark.runner import RECORDS
 from benchmark.scenarios.pile import Pile
@@ -36,7 +36,7 @@ def test_a_folder_loads_as_one_row_per_episode_with_units_and_missing_values(tmp
     df = load(tmp_path)
     assert len(df) == 5 and list(df.columns) == list(FIELD_GROUP) + ["schema"]
     assert df.attrs["units"]["trans_err_mm"] == "mm" and df.attrs["units"]["wall_time"] == "s"
-    assert df["schema"].tolist() == [2, 2, 2, 2, 2]  # the old line read as the current schema
+    assert df["schema"].tolist() == [SCHEMA] * 5  # the old line read as the current schema
     assert df.loc[4, "depth_noise"] == "off" and df.loc[4, "robot"] == "2f85"  # schema 1's declared defaults
     assert df.loc[2, "trans_err_mm"] == pytest.approx(12.0) and np.isnan(df.loc[3, "add_s"])
     assert df.loc[3, "scene"] == "clutter" and df.loc[3, "target_visib_fract"] == pytest.approx(0.6)

@@ -16,11 +16,12 @@ from benchmark.scenarios.clear import Clear
 from benchmark.scenarios.loops import ClosedLoop, OpenLoop
 from benchmark.scenarios.motion import Motion
 from benchmark.scenarios.pick import Pick
+from benchmark.scenarios.place import Place
 from benchmark.scenarios.pile import Pile
 from benchmark.scenarios.single import SingleObject
 
 SCENE_KINDS: dict[str, type[Part]] = {t.name: t for t in (SingleObject, Pile)}
-TASKS: dict[str, type[Part]] = {t.name: t for t in (Pick, Clear)}
+TASKS: dict[str, type[Part]] = {t.name: t for t in (Pick, Clear, Place)}
 LOOPS: dict[str, type[Part]] = {t.name: t for t in (OpenLoop, ClosedLoop)}
 # chooser (the option's word) -> the types it chooses among; the first is the default
 CHOOSERS: dict[str, dict[str, type[Part]]] = {"scene": SCENE_KINDS, "task": TASKS, "loop": LOOPS}

@@ -1,0 +1,185 @@
+"""The report's pick-and-place part (``--task place``): success per estimator at every recorded
+tolerance and against the tolerance (``place_tolerance.png``), per object, the final pose's errors,
+and the **discrimination** table: for every pair of estimators, the difference of their success on
+the episodes both ran (same object and seed), with a paired 95 % interval.
+
+The paired interval is Newcombe's hybrid score interval for a difference of paired proportions
+(Newcombe, Stat. Med. 17:2635, 1998, method 10: Wilson intervals of the two rates combined with
+the correlation of the pairs, phi, corrected towards 0 by n / 2 as the paper does), which stays inside [-1, 1] and keeps its coverage at the rates near
+0 and 1 where the Wald interval fails. Records are ``benchmark.record.EpisodeRecord`` dicts.
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import combinations
+
+import numpy as np
+import pandas as pd
+
+from benchmark.record import PLACE_TOLERANCES, place_within_field
+from benchmark.results import column, table
+from benchmark.stats import wilson_interval
+
+# tolerances [mm and deg alike] of the success-against-tolerance curve
+CURVE_TOLERANCES = np.arange(1.0, 31.0, 1.0)
+
+
+def place_records(records: list[dict]) -> pd.DataFrame:
+    """The place attempts' table (none: an empty table)."""
+    df = table(records)
+    return df[df["task"] == "place"] if "task" in df else df.iloc[:0]
+
+
+def paired_difference(a: np.ndarray, b: np.ndarray, z: float = 1.96) -> dict:
+    """Success of ``a`` minus ``b`` (bool arrays over the same episodes) with Newcombe's method-10
+    interval."""
+    a, b = np.asarray(a, dtype=bool), np.asarray(b, dtype=bool)
+    n = len(a)
+    both, only_a, only_b = int(np.sum(a & b)), int(np.sum(a & ~b)), int(np.sum(~a & b))
+    neither = n - both - only_a - only_b
+    p1, p2 = (both + only_a) / n, (both + only_b) / n
+    l1, u1 = wilson_interval(both + only_a, n, z)
+    l2, u2 = wilson_interval(both + only_b, n, z)
+    den = (both + only_a) * (only_b + neither) * (both + only_b) * (only_a + neither)
+    cross = both * neither - only_a * only_b
+    cross = cross - n / 2 if cross > n / 2 else (cross if cross < 0 else 0.0)  # Newcombe's correction of phi
+    phi = cross / math.sqrt(den) if den > 0 else 0.0
+    delta = math.sqrt(max(0.0, (p1 - l1) ** 2 - 2 * phi * (p1 - l1) * (u2 - p2) + (u2 - p2) ** 2))
+    eps = math.sqrt(max(0.0, (u1 - p1) ** 2 - 2 * phi * (u1 - p1) * (p2 - l2) + (p2 - l2) ** 2))
+    d = p1 - p2
+    return {"episodes": n, "difference": d, "ci95": [max(-1.0, d - delta), min(1.0, d + eps)],
+            "only_first": only_a, "only_second": only_b}
+
+
+def _success_at(g: pd.DataFrame, tol: float) -> np.ndarray:
+    """Placed with the centre within ``tol`` mm and yaw and tilt within ``tol`` deg, per record."""
+    placed = (g["outcome"] == "placed").to_numpy()
+    pos, yaw, tilt = (np.array([np.inf if v is None else v for v in column(g, c)], dtype=float)
+                      for c in ("place_pos_err_mm", "place_yaw_err_deg", "place_tilt_deg"))
+    return placed & (pos <= tol) & (yaw <= tol) & (tilt <= tol)
+
+
+def _median(values) -> float | None:
+    v = [x for x in values if x is not None]
+    return float(np.median(v)) if v else None
+
+
+def _estimator(g: pd.DataFrame) -> dict:
+    n = len(g)
+    within = {}
+    for mm, deg in PLACE_TOLERANCES:
+        k = int(sum(bool(v) for v in column(g, place_within_field(mm, deg))))
+        within[f"{mm:g}mm_{deg:g}deg"] = {"success_rate": k / n, "ci95": list(wilson_interval(k, n))}
+    placed = g[g["outcome"] == "placed"]
+    per_object = {name: {"obj_id": int(obj_id), "episodes": len(o), "success_rate": float(o["success"].mean())}
+                  for (obj_id, name), o in g.groupby(["obj_id", "object"], sort=True)}
+    return {"episodes": n, "outcomes": {str(k): int(v) for k, v in g["outcome"].value_counts(sort=False).items()},
+            "success_rate": float(g["success"].mean()), "within": within,
+            "curve": [float(_success_at(g, t).mean()) for t in CURVE_TOLERANCES],
+            "median_pos_err_mm": _median(column(placed, "place_pos_err_mm")),
+            "median_yaw_err_deg": _median(column(placed, "place_yaw_err_deg")),
+            "median_tilt_deg": _median(column(placed, "place_tilt_deg")),
+            "median_slip_mm": _median(column(g, "in_hand_slip_mm")),
+            "median_recentre_mm": _median(column(g, "recentre_mm")),
+            "contact_by_height": int(sum(c == "height" for c in column(g, "place_contact"))),
+            "per_object": per_object}
+
+
+def discrimination(df: pd.DataFrame) -> list[dict]:
+    """Every pair of estimators: success difference on their shared episodes (object, seed)."""
+    by_label = {label: g.set_index(["obj_id", "seed"])["success"] for label, g in df.groupby("estimator", sort=False)}
+    rows = []
+    for (la, sa), (lb, sb) in combinations(by_label.items(), 2):
+        shared = sa.index.intersection(sb.index)
+        if len(shared):
+            rows.append({"first": la, "second": lb,
+                         **paired_difference(sa.loc[shared].to_numpy(), sb.loc[shared].to_numpy())})
+    return rows
+
+
+def place_summary(records: list[dict]) -> dict | None:
+    """``summary.json``'s ``place`` entry (None without place attempts)."""
+    df = place_records(records)
+    if not len(df):
+        return None
+    return {"tolerances": [list(t) for t in PLACE_TOLERANCES], "curve_tolerances": CURVE_TOLERANCES.tolist(),
+            "estimators": {label: _estimator(g) for label, g in df.groupby("estimator", sort=False)},
+            "discrimination": discrimination(df)}
+
+
+def _pct(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f}"
+
+
+def _num(x, fmt="{:.1f}") -> str:
+    return "-" if x is None else fmt.format(x)
+
+
+def place_markdown(records: list[dict]) -> list[str]:
+    """The report's pick-and-place section (none without place attempts)."""
+    summary = place_summary(records)
+    if summary is None:
+        return []
+    tols = [f"{mm:g}mm_{deg:g}deg" for mm, deg in PLACE_TOLERANCES]
+    lines = ["## Pick and place", "",
+             "| Estimator | episodes | placed | toppled | dropped | collision | failed picks | "
+             + " | ".join(f"success {t.replace('_', ' / ')} [%]" for t in tols)
+             + " | median error of the placed: centre [mm] / yaw [deg] / tilt [deg] | in-hand slip, re-centring [mm] |",
+             "|---|---:|---:|---:|---:|---:|---:|" + "---:|" * len(tols) + "---|---|"]
+    for label, s in summary["estimators"].items():
+        o = s["outcomes"]
+        picks_failed = s["episodes"] - sum(o.get(k, 0) for k in ("placed", "toppled", "dropped")) - o.get("collision", 0)
+        cells = [f"{_pct(s['within'][t]['success_rate'])} [{_pct(s['within'][t]['ci95'][0])}, "
+                 f"{_pct(s['within'][t]['ci95'][1])}]" for t in tols]
+        lines.append(f"| {label} | {s['episodes']} | {o.get('placed', 0)} | {o.get('toppled', 0)} | "
+                     f"{o.get('dropped', 0)} | {o.get('collision', 0)} | {picks_failed} | " + " | ".join(cells)
+                     + f" | {_num(s['median_pos_err_mm'])} / {_num(s['median_yaw_err_deg'])} / "
+                       f"{_num(s['median_tilt_deg'])} | {_num(s['median_slip_mm'])}, {_num(s['median_recentre_mm'])} |")
+    lines += ["", "(success: placed with the model centre within the distance and yaw (modulo the object's symmetry) "
+                  "and tilt within the angle of the goal; 95 % Wilson intervals in brackets; collision: the gripper "
+                  "touched the table or another object before the target touched down; failed picks keep the "
+                  "pick's outcome. `place_tolerance.png`: success against the tolerance.)", ""]
+    objects = sorted({name for s in summary["estimators"].values() for name in s["per_object"]})
+    lines += ["### Success per object (10 mm / 10 deg) [%]", "",
+              "| Estimator | " + " | ".join(objects) + " |", "|---|" + "---:|" * len(objects)]
+    for label, s in summary["estimators"].items():
+        lines.append(f"| {label} | " + " | ".join(
+            f"{_pct(s['per_object'][o]['success_rate'])} ({s['per_object'][o]['episodes']})" if o in s["per_object"]
+            else "-" for o in objects) + " |")
+    if summary["discrimination"]:
+        lines += ["", "### Discrimination: success difference on the shared episodes", "",
+                  "| first | second | episodes | difference [points] | 95 % interval (paired) | only first / only second |",
+                  "|---|---|---:|---:|---|---:|"]
+        for r in summary["discrimination"]:
+            lo, hi = r["ci95"]
+            lines.append(f"| {r['first']} | {r['second']} | {r['episodes']} | {100 * r['difference']:+.1f} | "
+                         f"[{100 * lo:+.1f}, {100 * hi:+.1f}] | {r['only_first']} / {r['only_second']} |")
+        lines += ["", "(Newcombe's hybrid score interval for paired proportions, method 10: an interval that "
+                      "excludes 0 tells the two apart on this task.)"]
+    return lines + [""]
+
+
+def plot_place_tolerance(records: list[dict], out) -> list:
+    """``place_tolerance.png``: success against the tolerance (mm and deg alike), one line per estimator."""
+    summary = place_summary(records)
+    if summary is None:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.5, 4))
+    for label, s in summary["estimators"].items():
+        ax.plot(CURVE_TOLERANCES, s["curve"], marker=".", label=label)
+    ax.set_xlabel("tolerance: centre [mm] and yaw, tilt [deg]")
+    ax.set_ylabel("place success rate")
+    ax.set_ylim(0, 1.05)
+    ax.set_title("Pick and place: success against the tolerance")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "place_tolerance.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return [path]
