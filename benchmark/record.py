@@ -107,7 +107,8 @@ class ResultFields:
 
 @dataclass(frozen=True, kw_only=True)
 class SceneFields:
-    """The scene and task: ``scene`` (``single`` or ``clutter``), ``task`` (``pick`` or ``clear``);
+    """The scene and task: ``scene`` (``single`` or ``clutter``), ``task`` (``pick``, ``clear``, ``place``),
+    ``grasp_policy`` (``replan`` or ``fixed``, ``--grasp-policy``);
     in clutter (None in single) ``n_objects`` (in the pile), ``target_visib_fract`` (BOP's),
     ``n_touching`` (objects in contact with the target at rest), ``scene_seed`` (the pile's seed),
     ``redraws`` (piles drawn before one had a target, ``envs.pile``), ``fell_off`` (objects dropped
@@ -119,6 +120,7 @@ class SceneFields:
 
     scene: str = _f(default="single")
     task: str = _f(default="pick")
+    grasp_policy: str = _f(default="replan")
     n_objects: int | None = _f(default=None)
     target_visib_fract: float | None = _f(default=None)
     n_touching: int | None = _f(default=None)
@@ -254,7 +256,7 @@ OLD_SCHEMA_DEFAULTS: dict[int, dict] = {1: {
     "motion_direction_deg": None, "push_time": None, "latency_ms": None, "n_estimates": 1, "n_replans": 0,
     "grasp_switches": 0, "time_to_grasp": None, "last_add_s": None, "last_trans_err_mm": None,
     "last_rot_err_deg": None, "render_time": 0.0},
-    2: {f.name: None for f in fields(PlaceFields)}}
+    2: {"grasp_policy": "replan", **{f.name: None for f in fields(PlaceFields)}}}
 
 
 class RecordError(ValueError):

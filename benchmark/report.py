@@ -30,7 +30,7 @@ from benchmark.stats import clustered_median_ci, number_or_dash, success_in_bins
 from benchmark.study.markdown import study_markdown
 from benchmark.study.plots import study_plots
 from benchmark.study.summary import study_summary
-from envs.outcome import OUTCOMES, PLACE_OUTCOMES
+from envs.outcome import OUTCOMES, PLACE_OUTCOMES, TASK_OUTCOMES
 from sim.units import m_to_mm
 from t6d.metrics import finite_magnitudes, median_pose_errors, vocap_auc, vocap_curve
 
@@ -42,9 +42,11 @@ def _errors_inf(column) -> list[float]:
 
 
 def shown_outcomes(summary: dict) -> list[str]:
-    """The outcome columns of the report: every outcome, a place's only when some attempt placed."""
+    """The outcome columns of the report: every outcome; a place's when some attempt placed, the
+    fixed grasp policy's when it occurred."""
     seen = {o for s in summary.values() for o in s["outcomes"]}
-    return [o for o in OUTCOMES if o not in PLACE_OUTCOMES or seen & set(PLACE_OUTCOMES)]
+    return [o for o in OUTCOMES if o not in TASK_OUTCOMES or o in seen
+            or (o in PLACE_OUTCOMES and seen & set(PLACE_OUTCOMES))]
 
 
 def _pose_errors(g: pd.DataFrame) -> dict:

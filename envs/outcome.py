@@ -20,6 +20,11 @@ outcome), ``toppled`` (at rest tilted more than ``topple_deg`` from it), ``dropp
 lost above the table, or off it) or ``collision`` (the gripper touched the table or another
 object before the target touched down): :func:`place_verdict`. A failed pick keeps its outcome.
 
+``grasp_infeasible`` (set by the caller): the fixed grasp policy's one grasp -- the grasp a
+database would hold for this object and resting pose, planned from the true pose -- fails a
+planning rule at the estimated pose (below the table, from below, into a neighbour, out of reach),
+or the true pose has none; nothing is executed, and no other grasp is tried in its place.
+
 ``"running"`` (:data:`RUNNING`) is no outcome: it is ``info["outcome"]`` of the low-level env
 (``t6d/YCBGrasp-v0``) while its episode goes on. Both envs report success as
 ``info["is_success"]`` (:data:`SUCCESS_INFO_KEY`, the key Gymnasium's and Stable-Baselines3's
@@ -51,11 +56,14 @@ class Outcome(enum.StrEnum):
     PLACED = "placed"
     TOPPLED = "toppled"
     DROPPED = "dropped"
+    GRASP_INFEASIBLE = "grasp_infeasible"
 
 
 OUTCOMES: tuple[str, ...] = tuple(o.value for o in Outcome)
 # the outcomes only a place ends in (``collision`` is a pick's too)
 PLACE_OUTCOMES: tuple[str, ...] = (Outcome.PLACED.value, Outcome.TOPPLED.value, Outcome.DROPPED.value)
+# the outcomes only some tasks or grasp policies end in: the report shows them where they occur
+TASK_OUTCOMES: tuple[str, ...] = PLACE_OUTCOMES + (Outcome.GRASP_INFEASIBLE.value,)
 
 # ``info["outcome"]`` of ``t6d/YCBGrasp-v0`` before its attempt has ended (not an outcome).
 RUNNING = "running"

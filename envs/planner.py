@@ -29,11 +29,12 @@ from t6d.detection import Detection, target_estimate
 
 @dataclass(frozen=True)
 class ReferenceGrasp:
-    """A grasp in the target's object frame: ``T_obj_grasp`` (the pinch frame) [m] and the jaw
-    ``width`` [m] at which the pads meet the object."""
+    """A grasp in the target's object frame: ``T_obj_grasp`` (the pinch frame) [m], the jaw
+    ``width`` [m] at which the pads meet the object, and its ``index`` in the object's grasp set."""
 
     T_obj_grasp: Pose
     width: float
+    index: int = -1  # its index in the object's grasp set (the fixed policy executes that grasp)
 
     @property
     def pad_points(self) -> np.ndarray:
@@ -66,28 +67,40 @@ class GraspPlanner:
         self.clutter, self.support_z = clutter, support_z
         self._true_obstacles = true_obstacles
         self._reference: dict[int, ReferenceGrasp | None] = {}
+        self.refusal = ""  # why the last plan found no grasp ("" when it found one)
 
-    def plan(self, T_world_obj_est: Pose, k: int, obstacles: np.ndarray | None = None):
+    def plan(self, T_world_obj_est: Pose, k: int, obstacles: np.ndarray | None = None, only: int | None = None):
         """Feasible grasps of instance ``k`` for the estimated pose, best first:
-        ``envs.grasp_sets.rank_grasps``, then, given ``obstacles`` ((N, 3) world points [m],
-        ``envs.obstacles``), only the grasps whose gripper clears them at the grasp and along the
-        approach; then those the robot reaches (the Panda's first ``reachable_kept`` of the
-        ``max_reach_checks`` best, grasp and approach start). Returns (indices into the grasp set,
-        R_world_grasp, t_world_grasp [m], score)."""
+        ``envs.grasp_sets.rank_grasps`` (the table and the approach direction), then, given
+        ``obstacles`` ((N, 3) world points [m], ``envs.obstacles``), only the grasps whose gripper
+        clears them at the grasp and along the approach; then those the robot reaches (the Panda's
+        first ``reachable_kept`` of the ``max_reach_checks`` best, grasp and approach start).
+        ``only``: the one grasp of the set to consider (the fixed policy's), by the same rules.
+        Returns (indices into the grasp set, R_world_grasp, t_world_grasp [m], score); when none is
+        left, :attr:`refusal` says which rule removed the last."""
         cfg = self.config
         prep = self._prep(self.scene.objects[k].obj_id)
+        self.refusal = ""
         if prep.grasps is None:
+            self.refusal = "the object has no grasp set"
             return np.zeros(0, int), np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros(0)
         rank = cfg.clutter.rank if self.clutter else cfg.rank
         idx, R, t, score = rank_grasps(prep.grasps, T_world_obj_est, prep.com, self.support_z, rank)
+        if only is not None:
+            sel = idx == only
+            idx, R, t, score = idx[sel], R[sel], t[sel], score[sel]
+        if not len(idx):
+            self.refusal = "it would approach from below or reach into the table"
         if obstacles is not None and len(obstacles) and len(idx):
             free = ~gripper_collides(obstacles, R, t, prep.grasps.width[idx], cfg.execution.approach_start,
                                      cfg.clutter.obstacles.margin)
             idx, R, t, score = idx[free], R[free], t[free], score[free]
+            self.refusal = "" if len(idx) else "the gripper would hit the neighbours"
         keep = self.handles.reachable_grasps(self.scene.data, R, t, cfg.execution.approach_start,
                                              cfg.max_reach_checks, cfg.reachable_kept)
         if len(keep) < len(idx):  # a robot arm that cannot reach them all (the hand's own rule)
             idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
+            self.refusal = "" if len(idx) else "the robot cannot reach it"
         return idx, R, t, score
 
     def reference_grasp(self, k: int, T_world_obj_rest: Pose) -> ReferenceGrasp | None:
@@ -99,7 +112,7 @@ class GraspPlanner:
             obstacles = self._true_obstacles(k) if self.clutter else None
             idx, R, t, _ = self.plan(T_world_obj_rest, k, obstacles=obstacles)
             width = float(self._prep(self.scene.objects[k].obj_id).grasps.width[idx[0]]) if len(idx) else 0.0
-            self._reference[k] = (ReferenceGrasp(T_world_obj_rest.inverse() @ Pose(R[0], t[0]), width)
+            self._reference[k] = (ReferenceGrasp(T_world_obj_rest.inverse() @ Pose(R[0], t[0]), width, int(idx[0]))
                                   if len(idx) else None)
         return self._reference[k]
 

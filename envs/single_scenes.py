@@ -54,7 +54,7 @@ class SingleScenes:
         self.scene, self.target_k, self._pile_scene = scene, 0, False
         self.aim_camera(rng)
         self._finish_build(rng)
-        self.place_goal = self._place_goal(rng) if cfg.place is not None else None
+        self.place_goal = self._place_goal(rng) if cfg.task.place is not None else None
         return scene
 
     def _place_goal(self, rng: np.random.Generator) -> PlaceGoal:
@@ -67,7 +67,7 @@ class SingleScenes:
             pts = scene.objects[k].points @ T.R.T + T.t
             c = 0.5 * (pts.min(0) + pts.max(0))
             distractors.append((c[:2], float(np.linalg.norm(pts[:, :2] - c[:2], axis=1).max())))
-        return draw_place_goal(place_rng(rng), self.T_world_target_rest, scene.objects[0], cfg.place,
+        return draw_place_goal(place_rng(rng), self.T_world_target_rest, scene.objects[0], cfg.task.place,
                                cfg.scene.table_half_size, cfg.panda_base, distractors)
 
     def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:

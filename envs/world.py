@@ -78,7 +78,7 @@ class GraspWorld(SingleScenes, PileScenes):
         self.plan_time = 0.0  # [s] wall time of the last attempt's collision scene and planning
         self.render_time = 0.0  # [s] wall time of the last attempt's closed-loop frames
         self.motion_plan: MotionPlan | None = None
-        self.place_goal: PlaceGoal | None = None  # where a place puts the target (config.place; single scenes)
+        self.place_goal: PlaceGoal | None = None  # where a place puts the target (config.task.place; single scenes)
 
     @property
     def placement_info(self) -> dict[str, Any]:
@@ -289,13 +289,15 @@ class GraspWorld(SingleScenes, PileScenes):
         start = time.perf_counter()
         obstacles = self.planner.collision_scene(k, frame, detections, truth_scene)
         n_obstacles = None if obstacles is None else int(len(obstacles))
-        idx, R, t, _ = self.planner.plan(T_world_cam @ T_est, k, obstacles=obstacles)
+        fixed = self.config.task.grasp_policy == "fixed"
+        if fixed and ref is None:  # the fixed policy has no grasp to execute
+            idx = R = t = np.zeros(0, int)
+        else:
+            idx, R, t, _ = self.planner.plan(T_world_cam @ T_est, k, obstacles=obstacles, only=ref.index if fixed else None)
         self.plan_time = time.perf_counter() - start
         if len(idx) == 0:
-            return AttemptResult(Outcome.MISSED, "no feasible grasp for the estimated pose (nothing closed)"
-                                 if not self.clutter else
-                                 "no collision-free grasp for the estimated pose among the neighbours (nothing closed)",
-                                 estimate=estimate, plan=PlanFacts(n_obstacle_points=n_obstacles), **head)
+            return AttemptResult(*self._no_grasp(ref), estimate=estimate, plan=PlanFacts(n_obstacle_points=n_obstacles),
+                                 **head)
         T_grasp = Pose(R[0], t[0])
         plan = PlanFacts(int(len(idx)), float(self.prep(obj.obj_id).grasps.width[idx[0]]), T_grasp.as_matrix(),
                          n_obstacles)
@@ -313,8 +315,20 @@ class GraspWorld(SingleScenes, PileScenes):
                              sim_time=trace.sim_time, target_final_height=trace.target_final_height,
                              execution=execution, loop=_loop_facts(closed, estimate.errors, T_world_cam, obj.points, pads),
                              motion=self._motion_facts(), neighbours=neighbours,
-                             place=None if placed is None else PlaceFacts.of(self.place_goal, placed, self.config.place),
+                             place=None if placed is None else PlaceFacts.of(self.place_goal, placed, self.config.task.place),
                              **head)
+
+    def _no_grasp(self, ref: ReferenceGrasp | None) -> tuple[Outcome, str]:
+        """The outcome and detail of an attempt with no grasp to execute: ``missed`` when the planner
+        found none among the grasp set; the fixed policy's ``grasp_infeasible`` when its one grasp (the
+        true pose's, :meth:`reference_grasp`) does not exist or fails a rule at the estimated pose."""
+        if self.config.task.grasp_policy == "fixed":
+            if ref is None:
+                return Outcome.GRASP_INFEASIBLE, "no grasp is feasible at the true pose: the fixed policy has none"
+            return Outcome.GRASP_INFEASIBLE, f"the fixed grasp is infeasible at the estimated pose: {self.planner.refusal}"
+        if self.clutter:
+            return Outcome.MISSED, "no collision-free grasp for the estimated pose among the neighbours (nothing closed)"
+        return Outcome.MISSED, "no feasible grasp for the estimated pose (nothing closed)"
 
     def _execute(self, T_grasp: Pose, loop: LoopConfig, closed: ClosedLoop | None, on_control_step,
                  believed) -> tuple[GraspTrace, PlaceTrace | None]:
@@ -331,7 +345,7 @@ class GraspWorld(SingleScenes, PileScenes):
             ex = GraspExecutor(*args, on_control_step=on_control_step)
             return ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion), None
         ex = PlaceExecutor(*args, on_control_step=on_control_step)
-        return ex.run_place(k, T_grasp, believed, self.place_goal, self.config.place, scene.objects[k].points,
+        return ex.run_place(k, T_grasp, believed, self.place_goal, self.config.task.place, scene.objects[k].points,
                             self.config.scene.table_top_z, loop=closed, start_delay=delay)
 
     def _motion_facts(self) -> MotionFacts | None:
@@ -347,8 +361,11 @@ class GraspWorld(SingleScenes, PileScenes):
         obstacles as the first plan."""
         scene, k = self.scene, self.target_k
 
+        ref = self.reference_grasp()
+        only = ref.index if self.config.task.grasp_policy == "fixed" and ref is not None else None
+
         def replan(T_world_obj: Pose):
-            idx2, R2, t2, _ = self.planner.plan(T_world_obj, k, obstacles=obstacles)
+            idx2, R2, t2, _ = self.planner.plan(T_world_obj, k, obstacles=obstacles, only=only)
             return (int(idx2[0]), Pose(R2[0], t2[0])) if len(idx2) else None
 
         return ClosedLoop(loop, observe, replan, lambda: scene.T_world_obj(k), T_world_obj_est, T_grasp, grasp_index,

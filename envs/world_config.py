@@ -21,7 +21,28 @@ from sim.depth_noise import DepthNoiseConfig
 from sim.rgb_noise import RgbNoiseConfig
 from sim.scene import SceneConfig
 
-SCENE_KINDS = ("single", "clutter")  # WorldConfig.scene_kind: the benchmark's words (t6d bench --scene)
+SCENE_KINDS = ("single", "clutter")
+GRASP_POLICIES = ("replan", "fixed")
+
+
+@dataclass(frozen=True)
+class TaskConfig:
+    """What the robot does with the target.
+
+    grasp_policy: ``"replan"`` (the best grasp feasible at the estimated pose) or ``"fixed"`` (the one
+        grasp planned from the true resting pose, ``GraspWorld.reference_grasp``, as a grasp database
+        would hold it for this object and resting pose, placed at the estimated pose; infeasible
+        there: the outcome ``grasp_infeasible``, no other grasp tried).
+    place: a successful pick goes on to place the target at a goal pose drawn per scene
+        (``envs.place_goal.PlaceConfig``, ``envs.place_execution``; single scenes); None: a pick.
+    """
+
+    grasp_policy: Literal["replan", "fixed"] = "replan"
+    place: PlaceConfig | None = None
+
+    def __post_init__(self) -> None:
+        if self.grasp_policy not in GRASP_POLICIES:
+            raise EnvConfigError(f"grasp_policy must be one of {GRASP_POLICIES}, found {self.grasp_policy!r}")  # WorldConfig.scene_kind: the benchmark's words (t6d bench --scene)
 
 
 @dataclass(frozen=True)
@@ -49,8 +70,7 @@ class WorldConfig:
         (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
     rgb_noise: colour-sensor noise on every RGB image of the scene camera
         (:mod:`sim.rgb_noise`; None = the renderer's exact image). Seeded per scene.
-    place: a successful pick goes on to place the target at a goal pose drawn per scene
-        (``envs.place_goal.PlaceConfig``, ``envs.place_execution``; ``single`` only); None: picks.
+    task: what the robot does with the target (:class:`TaskConfig`: which grasp, and whether it places).
     prep_cache_size: how many objects' :class:`ObjectPrep` (grasp set, stable poses) a world keeps, least recently used evicted: 32 holds all 21 YCB-Video objects
         (a benchmark never recomputes one) and bounds a world's memory on larger libraries.
     """
@@ -78,7 +98,7 @@ class WorldConfig:
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
     clutter: ClutterConfig = field(default_factory=ClutterConfig)
     motion: TargetMotion = field(default_factory=TargetMotion)
-    place: PlaceConfig | None = None
+    task: TaskConfig = field(default_factory=lambda: TaskConfig())
     placement: InitVar[str | None] = None
 
     def __post_init__(self, placement: str | None) -> None:
@@ -96,7 +116,7 @@ class WorldConfig:
             raise EnvConfigError(f"scene_kind must be one of {SCENE_KINDS}, found {self.scene_kind!r}")
         if self.prep_cache_size < 1:
             raise EnvConfigError(f"prep_cache_size must be >= 1, found {self.prep_cache_size}")
-        if self.place is not None and (self.scene_kind != "single" or self.motion.moves):
+        if self.task.place is not None and (self.scene_kind != "single" or self.motion.moves):
             raise EnvConfigError("a place goal is a still single object's (scene_kind 'single', no motion)")
         if self.motion.moves and self.scene_kind != "single":
             raise EnvConfigError("a moving target is a single-object scene's (scene_kind 'single'), not a pile's")

@@ -188,9 +188,9 @@ def test_the_collision_scene_of_an_estimated_episode_reads_no_ground_truth(world
     seen = {}
     plan = world.planner.plan
 
-    def spy(T, k, obstacles=None):
+    def spy(T, k, obstacles=None, only=None):
         seen["obstacles"] = obstacles
-        return plan(T, k, obstacles=obstacles)
+        return plan(T, k, obstacles=obstacles, only=only)
 
     world.planner.plan = spy
     world.true_obstacles = lambda k: pytest.fail("an estimated episode read the true collision scene")

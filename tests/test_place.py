@@ -78,9 +78,10 @@ def test_the_place_outcome_rule():
 @pytest.fixture(scope="module")
 def place_world(standin_library, fast_grasp_set):
     from envs.world import GraspWorld
-    from envs.world_config import WorldConfig
+    from envs.world_config import TaskConfig, WorldConfig
 
-    world = GraspWorld(standin_library, WorldConfig(grasp_set=fast_grasp_set, gripper="builtin", place=PlaceConfig()))
+    world = GraspWorld(standin_library, WorldConfig(grasp_set=fast_grasp_set, gripper="builtin",
+                                                    task=TaskConfig(place=PlaceConfig())))
     yield world
     world.close()
 
@@ -128,6 +129,35 @@ def test_a_place_episode_is_recorded_with_its_errors_and_the_report_tells_estima
     assert (tmp_path / "out" / "place_tolerance.png").is_file()
 
 
+def test_the_fixed_policy_executes_the_true_poses_grasp_at_every_estimate_or_records_why_not(standin_library,
+                                                                                           fast_grasp_set):
+    from envs.world import GraspWorld
+    from envs.world_config import TaskConfig, WorldConfig
+    from t6d.detection import Detection
+
+    world = GraspWorld(standin_library, WorldConfig(grasp_set=fast_grasp_set, gripper="builtin",
+                                                    task=TaskConfig(grasp_policy="fixed")))
+    try:
+        world.build(np.random.default_rng(2), 3)
+        ref = world.reference_grasp()
+        T_rest, T_cam = world.T_world_target_rest, world.scene.T_world_cam
+        executed = []
+        for shift in ([0.0, 0.0, 0.0], [0.006, -0.004, 0.0]):
+            T_est = Pose(yaw(np.deg2rad(4.0 * len(executed))) @ T_rest.R, T_rest.t + shift)
+            result = world.attempt([Detection(3, 1.0, T_cam.inverse() @ T_est)], truth_scene=True)
+            assert result.plan.n_feasible_grasps == 1  # the one grasp, never another
+            T_grasp = Pose.from_matrix(result.plan.T_world_grasp)
+            assert np.allclose((T_est.inverse() @ T_grasp).as_matrix(), ref.T_obj_grasp.as_matrix(), atol=1e-9)
+            executed.append(result.outcome)
+        assert executed[0] == Outcome.SUCCESS
+        # an estimate upside down: the same grasp would come from below -- refused, not replaced
+        flipped = Pose(T_rest.R @ np.diag([1.0, -1.0, -1.0]), T_rest.t)
+        result = world.attempt([Detection(3, 1.0, T_cam.inverse() @ flipped)], truth_scene=True)
+        assert result.outcome == Outcome.GRASP_INFEASIBLE and "from below" in result.detail
+    finally:
+        world.close()
+
+
 def test_newcombes_paired_interval():
     from benchmark.place_report import paired_difference
 
@@ -153,6 +183,8 @@ def test_newcombes_paired_interval():
     (("--task", "place", "--scene", "clutter"), "task place is for scene single"),
     (("--task", "place", "--motion", "slide:0.05"), "task place places a still target"),
     (("--task", "lift"), "invalid choice: 'lift'"),
+    (("--grasp-policy", "random"), "invalid choice: 'random'"),
+    (("--task", "clear", "--scene", "clutter", "--grasp-policy", "fixed"), "--grasp-policy is for --task pick"),
 ])
 def test_bad_place_arguments_answer_in_one_line(tmp_path, capsys, args, message):
     from bench_cli import bench_main

@@ -58,7 +58,7 @@ def test_an_option_of_a_type_not_chosen_is_refused_in_one_line(word, types):
     for name, t in types.items():
         if name == default:
             continue
-        for option in t.options:
+        for option in [o for o in t.options if o not in types[default].options]:  # not the default's too
             value = option.choices[-1] if option.choices else {"MIN,MAX": "3,3", "H": "5"}.get(option.metavar, "3")
             argv = [option.flag, value] + (["--scene", "clutter"] if word == "task" else [])
             with pytest.raises(ScenarioError, match=f"{option.flag} is for --{word} {name}"):

@@ -185,6 +185,35 @@ class Task(Part):
         return run_grid(specs, out, episode_fn, **grid_kwargs)
 
 
+GRASP_POLICY_OPTION = Option("--grasp-policy", choices=("replan", "fixed"),
+                             help="pick, place: replan (default) executes the best grasp feasible at the estimated "
+                                  "pose; fixed the one grasp planned from the true pose (a grasp database's, the same "
+                                  "for every estimator) placed at the estimated pose -- infeasible there: the outcome "
+                                  "grasp_infeasible")
+
+
+@dataclass(frozen=True)
+class GraspingTask(Task):
+    """A task of one grasp per episode whose grasp follows ``grasp_policy`` (``--grasp-policy``,
+    ``envs.world_config.TaskConfig``): part of the key when it is not the default."""
+
+    options: ClassVar[tuple[Option, ...]] = (GRASP_POLICY_OPTION,)
+
+    grasp_policy: str = "replan"
+
+    def grasp_key(self) -> str:
+        return "" if self.grasp_policy == "replan" else f"|grasp={self.grasp_policy}"
+
+    def task_config(self, **more):
+        """The world's ``envs.world_config.TaskConfig`` of this task (``more``: its other fields)."""
+        from envs.world_config import TaskConfig
+
+        return TaskConfig(grasp_policy=self.grasp_policy, **more)
+
+    def record_fields(self) -> dict[str, Any]:
+        return {"task": self.name, "attempt": None, "grasp_policy": self.grasp_policy}
+
+
 class Loop(Part):
     """How an attempt uses its estimator. ``closed``: estimates during the reach (its latency
     matters)."""

@@ -6,13 +6,19 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from benchmark.scenarios.base import Task
+from benchmark.scenarios.base import GraspingTask
 
 
 @dataclass(frozen=True)
-class Pick(Task):
+class Pick(GraspingTask):
     name: ClassVar[str] = "pick"
     summary: ClassVar[str] = "one attempt per episode: lift the target 10 cm and hold it"
 
-    def record_fields(self) -> dict[str, Any]:
-        return {"task": self.name, "attempt": None}
+    def world_options(self) -> dict[str, Any]:
+        return {"task": self.task_config()}
+
+    def env_key(self) -> tuple:
+        return (self.grasp_policy,)
+
+    def key_fragment(self) -> str:
+        return self.grasp_key()

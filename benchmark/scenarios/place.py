@@ -16,11 +16,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from benchmark.scenarios.base import Task
+from benchmark.scenarios.base import GraspingTask
 
 
 @dataclass(frozen=True)
-class Place(Task):
+class Place(GraspingTask):
     name: ClassVar[str] = "place"
     summary: ClassVar[str] = ("pick the target and put it down at a seeded goal pose 15-25 cm away, turned; success: "
                               "placed within 10 mm / 10 deg")
@@ -35,13 +35,10 @@ class Place(Task):
     def world_options(self) -> dict[str, Any]:
         from envs.place_goal import PlaceConfig
 
-        return {"place": PlaceConfig()}
+        return {"task": self.task_config(place=PlaceConfig())}
 
     def env_key(self) -> tuple:
-        return (self.name,)
+        return (self.name, self.grasp_policy)
 
     def key_fragment(self) -> str:
-        return f"|task={self.name}"
-
-    def record_fields(self) -> dict[str, Any]:
-        return {"task": self.name, "attempt": None}
+        return f"|task={self.name}" + self.grasp_key()
