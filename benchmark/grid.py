@@ -269,5 +269,5 @@ def build_grid(estimators: list[EstimatorSpec], obj_ids: list[int], seeds: list[
         raise ValueError(f"benchmark seeds must lie in [0, {BENCH_SEED_LIMIT}) (larger ones are training data's), "
                          f"found {bad[:3]}")
     sc = scenario or default_scenario()
-    return [EpisodeSpec(e, scene, s, sc.task, sc.loop, sc.motion, depth_noise, rgb_noise)
-            for s in seeds for scene in sc.scene.for_objects(obj_ids) for e in estimators]
+    return [EpisodeSpec(e, scene, s, task, sc.loop, sc.motion, depth_noise, rgb_noise)
+            for s in seeds for scene in sc.scene.for_objects(obj_ids) for task in sc.task.variants() for e in estimators]

@@ -1,4 +1,4 @@
-"""The report's pick-and-place part (``--task place``): success per estimator at every recorded
+"""The report's pick-and-place and insertion parts (``--task place``, ``--task insert``): success per estimator at every recorded
 tolerance and against the tolerance (``place_tolerance.png``), per object, the final pose's errors,
 and the **discrimination** table: for every pair of estimators, the difference of their success on
 the episodes both ran (same object and seed), with a paired 95 % interval.
@@ -25,10 +25,10 @@ from benchmark.stats import wilson_interval
 CURVE_TOLERANCES = np.arange(1.0, 31.0, 1.0)
 
 
-def place_records(records: list[dict]) -> pd.DataFrame:
-    """The place attempts' table (none: an empty table)."""
+def place_records(records: list[dict], task: str = "place") -> pd.DataFrame:
+    """The attempts of ``task`` (``place`` or ``insert``) as a table (none: an empty table)."""
     df = table(records)
-    return df[df["task"] == "place"] if "task" in df else df.iloc[:0]
+    return df[df["task"] == task] if "task" in df else df.iloc[:0]
 
 
 def paired_difference(a: np.ndarray, b: np.ndarray, z: float = 1.96) -> dict:
@@ -108,6 +108,59 @@ def place_summary(records: list[dict]) -> dict | None:
             "discrimination": discrimination(df)}
 
 
+def insert_summary(records: list[dict]) -> dict | None:
+    """``summary.json``'s ``insert`` entry, per clearance [mm]: per estimator its episodes, outcomes and
+    success (inserted: at rest inside the tray), the tray's median wall height, and the
+    discrimination on the shared episodes (None without insertions)."""
+    df = place_records(records, "insert")
+    if not len(df):
+        return None
+    out = {}
+    for clearance, g in df.groupby("insert_clearance_mm", sort=True):
+        per = {}
+        for label, e in g.groupby("estimator", sort=False):
+            k, n = int(e["success"].sum()), len(e)
+            per[label] = {"episodes": n, "success_rate": k / n, "ci95": list(wilson_interval(k, n)),
+                          "outcomes": {str(o): int(v) for o, v in e["outcome"].value_counts(sort=False).items()},
+                          "median_wall_height_mm": _median(column(e, "tray_wall_height_mm"))}
+        out[f"{clearance:g}"] = {"estimators": per, "discrimination": discrimination(g)}
+    return out
+
+
+def _discrimination_lines(rows: list[dict]) -> list[str]:
+    if not rows:
+        return []
+    lines = ["| first | second | episodes | difference [points] | 95 % interval (paired) | only first / only second |",
+             "|---|---|---:|---:|---|---:|"]
+    for r in rows:
+        lo, hi = r["ci95"]
+        lines.append(f"| {r['first']} | {r['second']} | {r['episodes']} | {100 * r['difference']:+.1f} | "
+                     f"[{100 * lo:+.1f}, {100 * hi:+.1f}] | {r['only_first']} / {r['only_second']} |")
+    return lines
+
+
+def insert_markdown(records: list[dict]) -> list[str]:
+    """The report's insertion section (none without insertions)."""
+    summary = insert_summary(records)
+    if summary is None:
+        return []
+    lines = ["## Insertion into a tray", "", "| Estimator | clearance per side [mm] | episodes | inserted [%] | "
+             "outcomes | median wall height [mm] |", "|---|---:|---:|---:|---|---:|"]
+    for clearance, c in summary.items():
+        for label, s in c["estimators"].items():
+            lo, hi = s["ci95"]
+            outcomes = ", ".join(f"{k} {v}" for k, v in sorted(s["outcomes"].items()))
+            lines.append(f"| {label} | {clearance} | {s['episodes']} | {_pct(s['success_rate'])} [{_pct(lo)}, "
+                         f"{_pct(hi)}] | {outcomes} | {_num(s['median_wall_height_mm'])} |")
+    lines += ["", "(inserted: placed and at rest inside the tray, whose inside is the object's footprint in its "
+                  "resting pose plus the clearance on each side; 95 % Wilson intervals in brackets)", ""]
+    for clearance, c in summary.items():
+        rows = _discrimination_lines(c["discrimination"])
+        if rows:
+            lines += [f"### Discrimination at {clearance} mm clearance", ""] + rows + [""]
+    return lines
+
+
 def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.1f}"
 
@@ -148,13 +201,8 @@ def place_markdown(records: list[dict]) -> list[str]:
             f"{_pct(s['per_object'][o]['success_rate'])} ({s['per_object'][o]['episodes']})" if o in s["per_object"]
             else "-" for o in objects) + " |")
     if summary["discrimination"]:
-        lines += ["", "### Discrimination: success difference on the shared episodes", "",
-                  "| first | second | episodes | difference [points] | 95 % interval (paired) | only first / only second |",
-                  "|---|---|---:|---:|---|---:|"]
-        for r in summary["discrimination"]:
-            lo, hi = r["ci95"]
-            lines.append(f"| {r['first']} | {r['second']} | {r['episodes']} | {100 * r['difference']:+.1f} | "
-                         f"[{100 * lo:+.1f}, {100 * hi:+.1f}] | {r['only_first']} / {r['only_second']} |")
+        lines += ["", "### Discrimination: success difference on the shared episodes", ""]
+        lines += _discrimination_lines(summary["discrimination"])
         lines += ["", "(Newcombe's hybrid score interval for paired proportions, method 10: an interval that "
                       "excludes 0 tells the two apart on this task.)"]
     return lines + [""]

@@ -194,7 +194,9 @@ class PlaceFields:
     whether it is within 5 mm / 5 deg, 10 mm / 10 deg, 20 mm / 20 deg (``place_within_*``), the
     target's displacement in the hand while the fingers closed (``recentre_mm``) and from then to
     the release (``in_hand_slip_mm``), and its lowest point above the table at the release
-    (``release_height_mm``)."""
+    (``release_height_mm``); an insertion (``task == "insert"``): the tray's clearance per side
+    (every insertion's record, ``benchmark.scenarios.insert``) and wall height, and whether the target
+    rests ``inserted`` in it."""
 
     place_goal_distance_mm: float | None = _f("mm", default=None)
     place_goal_yaw_deg: float | None = _f("deg", default=None)
@@ -209,6 +211,9 @@ class PlaceFields:
     recentre_mm: float | None = _f("mm", default=None)
     in_hand_slip_mm: float | None = _f("mm", default=None)
     release_height_mm: float | None = _f("mm", default=None)
+    insert_clearance_mm: float | None = _f("mm", default=None)
+    tray_wall_height_mm: float | None = _f("mm", default=None)
+    inserted: bool | None = _f(default=None)
 
 
 # the tolerances (mm, deg) that have a place_within_* field
@@ -414,7 +419,9 @@ def _place_fields(p: PlaceFacts) -> dict[str, Any]:
                 place_symmetry_order=int(p.symmetry_order), place_contact=p.contact,
                 place_pos_err_mm=_mm(p.position), place_yaw_err_deg=finite_or_none(p.yaw_error_deg),
                 place_tilt_deg=finite_or_none(p.tilt_deg), recentre_mm=_mm(p.recentre),
-                in_hand_slip_mm=_mm(p.slip), release_height_mm=_mm(p.release_height), **within)
+                in_hand_slip_mm=_mm(p.slip), release_height_mm=_mm(p.release_height), **within,
+                **({} if p.insert is None else dict(tray_wall_height_mm=_mm(p.insert.height),
+                                                     inserted=bool(p.insert.inside))))
 
 
 def _loop_fields(loop: LoopFacts, symmetric: bool) -> dict[str, Any]:

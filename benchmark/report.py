@@ -21,7 +21,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.place_report import place_markdown, place_summary, plot_place_tolerance
+from benchmark.place_report import (insert_markdown, insert_summary, place_markdown, place_summary,
+                                    plot_place_tolerance)
 from benchmark.results import column, missing, rows, table
 from benchmark.loops_report import labelled_by_loop, loops_markdown, loops_summary, plot_success_vs_speed
 from benchmark.scenes_report import (labelled_by_scene, plot_visibility, scene_kinds, scene_of, scenes_markdown,
@@ -180,7 +181,8 @@ def markdown_report(records: list[dict], summary: dict) -> str:
         lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in outcomes) + " |")
     lines += ["", "## Time per estimate", "", "| Estimator | median [ms] |", "|---|---:|"]
     lines += [f"| {label} | {1000 * s['median_estimate_time']:.1f} |" for label, s in summary.items()]
-    lines += [""] + scenes_markdown(records) + place_markdown(records) + loops_markdown(records)
+    lines += [""] + scenes_markdown(records) + place_markdown(records) + insert_markdown(records)
+    lines += loops_markdown(records)
     lines += ["", "## Plots", "", "- `pose_to_task.png`: grasp success vs. ADD(-S) error (binned, 95 % Wilson intervals),",
               "  overall and per object.", "- `accuracy_threshold.png`: ADD and ADD-S accuracy-threshold curves with their AUC.",
               "- `outcomes.png`: outcome breakdown per estimator.", ""]
@@ -306,10 +308,11 @@ def write_report(records: list[dict], out: str | Path) -> dict:
     from benchmark.latency import stored_latencies
 
     latency = stored_latencies(out)  # the run's calibration (benchmark.latency), kept for resumes
-    place = place_summary(records)
+    place, insert = place_summary(records), insert_summary(records)
     (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study,
                                                   "scenes": scenes_summary(records), "loops": loops_summary(records),
                                                   **({"place": place} if place else {}),
+                                                  **({"insert": insert} if insert else {}),
                                                   **({"latency": latency} if latency else {})},
                                                  indent=2, allow_nan=False))
     (out / "report.md").write_text(text)

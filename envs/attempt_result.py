@@ -148,6 +148,16 @@ class NeighbourFacts:
 
 
 @dataclass(frozen=True)
+class InsertFacts:
+    """An insertion's tray (``envs.tray``): its ``clearance`` per side and wall ``height`` [m], and
+    whether the placed target rests ``inside``."""
+
+    clearance: float
+    height: float
+    inside: bool
+
+
+@dataclass(frozen=True)
 class PlaceFacts:
     """A place that followed a successful pick (``envs.place_execution``): the goal's ``distance``
     [m] and ``yaw_deg`` from the start and the object's ``symmetry_order`` about the vertical (0:
@@ -169,14 +179,17 @@ class PlaceFacts:
     slip: float
     recentre: float
     release_height: float
+    insert: InsertFacts | None = None
 
     @classmethod
-    def of(cls, goal, trace, config) -> PlaceFacts:
-        """From the goal (``envs.place_goal.PlaceGoal``), the place's trace and its config."""
+    def of(cls, goal, trace, config, insert: InsertFacts | None = None) -> PlaceFacts:
+        """From the goal (``envs.place_goal.PlaceGoal``), the place's trace and its config (and an
+        insertion's tray)."""
         e = trace.errors
         within = tuple((float(mm), float(deg), e.within(mm, deg)) for mm, deg in config.tolerances)
         return cls(goal.distance, goal.yaw_deg, goal.symmetry_order, trace.contact, e.position, e.yaw_deg,
-                   e.tilt_deg, within, tuple(config.headline), trace.slip, trace.recentre, trace.release_height)
+                   e.tilt_deg, within, tuple(config.headline), trace.slip, trace.recentre, trace.release_height,
+                   insert)
 
     def within_headline(self) -> bool:
         mm, deg = self.headline
@@ -188,7 +201,10 @@ class PlaceFacts:
                 "place_position_error": self.position, "place_yaw_error_deg": self.yaw_error_deg,
                 "place_tilt_deg": self.tilt_deg, "place_slip": self.slip, "place_recentre": self.recentre,
                 "place_release_height": self.release_height,
-                "place_within": {f"{mm:g}mm_{deg:g}deg": ok for mm, deg, ok in self.within}}
+                "place_within": {f"{mm:g}mm_{deg:g}deg": ok for mm, deg, ok in self.within},
+                **({} if self.insert is None else {"insert_clearance": self.insert.clearance,
+                                                   "tray_wall_height": self.insert.height,
+                                                   "inserted": self.insert.inside})}
 
 
 @dataclass(frozen=True)
@@ -216,7 +232,9 @@ class AttemptResult:
     @property
     def success(self) -> bool:
         """The task's success: the target held at the end of the hold; a place's, the target
-        ``placed`` within the headline tolerance of its goal."""
+        ``placed`` within the headline tolerance of its goal; an insertion's, ``placed`` inside the tray."""
+        if self.place is not None and self.place.insert is not None:
+            return self.outcome == Outcome.PLACED and self.place.insert.inside
         if self.place is not None:
             return self.outcome == Outcome.PLACED and self.place.within_headline()
         return self.outcome == Outcome.SUCCESS

@@ -296,16 +296,20 @@ class GraspExecutor:
         """Instances touched by any gripper geom."""
         return self._touched_by(self.h.gripper_bodies)
 
-    def _touches_static(self, bodies: np.ndarray) -> bool:
-        """Whether a body flagged in ``bodies`` (bool (nbody,)) touches the world's own geoms (table,
-        floor, walls)."""
+    static_bodies: tuple[int, ...] = (0,)  # the world's own body (table, floor, walls) and fixtures (a tray)
+
+    def _touches_static(self, bodies: np.ndarray) -> int | None:
+        """The static body (:attr:`static_bodies`) a body flagged in ``bodies`` (bool (nbody,))
+        touches, or None."""
         m, d = self.m, self.d
         for i in range(d.ncon):
             c = d.contact[i]
-            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-            if (bodies[b1] and b2 == 0) or (bodies[b2] and b1 == 0):
-                return True
-        return False
+            b1, b2 = int(m.geom_bodyid[c.geom1]), int(m.geom_bodyid[c.geom2])
+            if bodies[b1] and b2 in self.static_bodies:
+                return b2
+            if bodies[b2] and b1 in self.static_bodies:
+                return b1
+        return None
 
     def _obj_pose(self, k: int) -> Pose:
         b = self.body_ids[k]

@@ -64,7 +64,7 @@ class PileScenes:
         ``PileFacts``."""
         self.close_scene()
         self.motion_plan = None
-        self.place_goal = None
+        self.place_goal = self.tray = None
         cc = self.config.clutter
         pool = sorted({int(i) for i in pool})
         unknown = [i for i in pool if i not in self.library]

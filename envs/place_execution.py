@@ -159,7 +159,7 @@ class PlaceExecutor(GraspExecutor):
 class _Watch:
     """The truth during the carry and the descent, for the scoring only: whether the target left the
     pads before it touched down (``lost``), and what the gripper touched before that, other than the
-    target (``collided_with``: "the table" or "object k", the scene's instance k)."""
+    target (``collided_with``: "the table", "the tray" or "object k", the scene's instance k)."""
 
     def __init__(self, ex: PlaceExecutor, target: int) -> None:
         self.ex, self.target = ex, target
@@ -173,7 +173,7 @@ class _Watch:
         ex = self.ex
         if self._down:
             return
-        self._down = ex._touches_static(self._target_mask)
+        self._down = ex._touches_static(self._target_mask) is not None
         if self._down:
             return
         self._out_steps = 0 if self.target in ex._pad_touch() else self._out_steps + 1
@@ -182,5 +182,5 @@ class _Watch:
             others = ex._any_gripper_touch() - {self.target}
             if others:
                 self.collided_with = f"object {min(others)}"
-            elif ex._touches_static(ex.h.gripper_bodies):
-                self.collided_with = "the table"
+            elif (hit := ex._touches_static(ex.h.gripper_bodies)) is not None:
+                self.collided_with = "the table" if hit == 0 else "the tray"

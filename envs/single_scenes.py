@@ -13,6 +13,7 @@ from envs.errors import EnvConfigError
 from envs.motion import BELT_THICKNESS, draw_motion, motion_rng
 from envs.place_goal import PlaceGoal, draw_place_goal, place_rng
 from envs.placement import sample_placement
+from envs.tray import Tray, footprint, place_tray, wall_height
 from sim.pose import Pose
 from sim.scene import Scene, drop_poses
 
@@ -47,7 +48,10 @@ class SingleScenes:
         poses = [T_target] + self._distractor_poses(objects[1:], rng, T_target.t)
         park = Pose(np.diag([1.0, -1.0, -1.0]), [poses[0].t[0], poses[0].t[1], cfg.scene.table_top_z + cfg.park_height])
         belt = (T_target.t[:2], self.motion_plan.direction) if motion.on_belt else None
-        scene = self._compile(rng, obj_ids, poses, park, belt=belt)
+        tray = cfg.task.tray
+        self._tray_plane = prep.poses[pose_index].T_plane_obj
+        half_inner = None if tray is None else footprint(objects[0].points, self._tray_plane)[1] + tray.clearance
+        scene = self._compile(rng, obj_ids, poses, park, belt=belt, tray=half_inner)
         res = scene.settle()
         self.placement = SceneFacts(pose_index, bool(prep.admits_grasp), bool(res.settled) if res is not None else False,
                                     prep.poses[pose_index].probability)
@@ -55,7 +59,19 @@ class SingleScenes:
         self.aim_camera(rng)
         self._finish_build(rng)
         self.place_goal = self._place_goal(rng) if cfg.task.place is not None else None
+        self.tray = None if tray is None else self._place_tray(half_inner)
         return scene
+
+    def _place_tray(self, half_inner: np.ndarray) -> Tray:
+        """The tray around the place goal, its walls as high as the goal's grasp allows (``envs.tray``):
+        the grasp planned from the true pose, at the goal (none: the highest walls)."""
+        cfg, scene, goal = self.config, self.scene, self.place_goal
+        ref = self.reference_grasp()
+        top = cfg.scene.table_top_z
+        height = (cfg.task.tray.max_wall_height if ref is None else
+                  wall_height(goal.T_world_obj @ ref.T_obj_grasp, ref.width, top, cfg.task.tray))
+        return place_tray(scene.model, scene.data, goal.T_world_obj, self._tray_plane, scene.objects[0].points,
+                          half_inner, height, top)
 
     def _place_goal(self, rng: np.random.Generator) -> PlaceGoal:
         """The settled target's place goal (``envs.place_goal``), from a generator of its own keyed off

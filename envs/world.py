@@ -19,7 +19,7 @@ from envs.world_config import WorldConfig
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GripperHandles, resolve_gripper
 from envs.attempt_result import (AttemptResult, EstimateFacts, ExecutionFacts, LoopFacts, MotionFacts, SceneFacts,
-                                  NeighbourFacts, PlaceFacts, PlanFacts)
+                                  InsertFacts, NeighbourFacts, PlaceFacts, PlanFacts)
 from envs.closed_loop import ClosedLoop, LoopConfig
 from envs.grasp_execution import GraspExecutor, GraspTrace
 from envs.object_prep import ObjectPrep, ObjectPrepCache, prepare
@@ -28,6 +28,7 @@ from envs.outcome import Outcome
 from envs.pile_scenes import PileScenes
 from envs.place_execution import PlaceExecutor, PlaceTrace
 from envs.place_goal import PlaceGoal
+from envs.tray import Tray, add_tray, tray_body
 from envs.planner import GraspPlanner, ReferenceGrasp
 from envs.renderers import RendererPool
 from envs.robot_scene import build_grasp_scene
@@ -79,6 +80,7 @@ class GraspWorld(SingleScenes, PileScenes):
         self.render_time = 0.0  # [s] wall time of the last attempt's closed-loop frames
         self.motion_plan: MotionPlan | None = None
         self.place_goal: PlaceGoal | None = None  # where a place puts the target (config.task.place; single scenes)
+        self.tray: Tray | None = None  # an insertion's tray around the goal (config.task.tray)
 
     @property
     def placement_info(self) -> dict[str, Any]:
@@ -94,12 +96,20 @@ class GraspWorld(SingleScenes, PileScenes):
                                                       cfg.rank, cfg.scene.collision), cfg.prep_cache_size)
 
     # -- scene --------------------------------------------------------------------------
-    def _compile(self, rng: np.random.Generator, obj_ids, poses, park: Pose, belt=None) -> Scene:
+    def _compile(self, rng: np.random.Generator, obj_ids, poses, park: Pose, belt=None, tray=None) -> Scene:
         """The compiled scene with the robot, at its start posture (the look drawn from ``rng``);
-        ``belt``: (centre (x, y) [m], direction (x, y)) of a conveyor belt (``envs.motion``)."""
+        ``belt``: (centre (x, y) [m], direction (x, y)) of a conveyor belt (``envs.motion``); ``tray``:
+        the inner half sides (x, y) [m] of an insertion's tray (``envs.tray``, parked until placed)."""
         cfg = self.config
         base = Pose(np.eye(3), [cfg.panda_base[0], cfg.panda_base[1], cfg.scene.table_top_z])
-        extra = None if belt is None else (lambda spec: add_belt(spec, belt[0], belt[1], cfg.scene.table_top_z))
+
+        def extra(spec):
+            if belt is not None:
+                add_belt(spec, belt[0], belt[1], cfg.scene.table_top_z)
+            if tray is not None:
+                add_tray(spec, tray, cfg.task.tray)
+
+        extra = None if belt is None and tray is None else extra
         scene = build_grasp_scene(self.library, rng, cfg.scene, obj_ids, poses, park,
                                   menagerie_path=cfg.menagerie_path, force_limit=cfg.force_limit,
                                   robot=cfg.robot, T_world_robot_base=base, gripper=self.gripper, extra=extra)
@@ -315,8 +325,18 @@ class GraspWorld(SingleScenes, PileScenes):
                              sim_time=trace.sim_time, target_final_height=trace.target_final_height,
                              execution=execution, loop=_loop_facts(closed, estimate.errors, T_world_cam, obj.points, pads),
                              motion=self._motion_facts(), neighbours=neighbours,
-                             place=None if placed is None else PlaceFacts.of(self.place_goal, placed, self.config.task.place),
+                             place=None if placed is None else PlaceFacts.of(self.place_goal, placed, self.config.task.place,
+                                                                             self._insert_facts(placed)),
                              **head)
+
+    def _insert_facts(self, placed: PlaceTrace) -> InsertFacts | None:
+        """Whether the placed target rests inside the tray (None: no tray)."""
+        if self.tray is None:
+            return None
+        T = placed.T_world_obj_final
+        pts = self.scene.objects[self.target_k].points @ T.R.T + T.t
+        cfg = self.config.task.tray
+        return InsertFacts(cfg.clearance, self.tray.height, self.tray.inside(pts, cfg.inside_tol))
 
     def _no_grasp(self, ref: ReferenceGrasp | None) -> tuple[Outcome, str]:
         """The outcome and detail of an attempt with no grasp to execute: ``missed`` when the planner
@@ -345,6 +365,7 @@ class GraspWorld(SingleScenes, PileScenes):
             ex = GraspExecutor(*args, on_control_step=on_control_step)
             return ex.run(k, T_grasp, loop=closed, start_delay=delay, motion=motion), None
         ex = PlaceExecutor(*args, on_control_step=on_control_step)
+        ex.static_bodies = (0,) if self.tray is None else (0, tray_body(scene.model))
         return ex.run_place(k, T_grasp, believed, self.place_goal, self.config.task.place, scene.objects[k].points,
                             self.config.scene.table_top_z, loop=closed, start_delay=delay)
 

@@ -13,6 +13,7 @@ from envs.grasp_sets import GraspSetConfig, RankConfig
 from envs.motion import TargetMotion
 from envs.pile import ClutterConfig
 from envs.place_goal import PlaceConfig
+from envs.tray import TrayConfig
 from envs.placement import PlacementConfig
 from envs.robots.geometry import DEFAULT_FORCE_LIMIT
 from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES
@@ -35,12 +36,17 @@ class TaskConfig:
         there: the outcome ``grasp_infeasible``, no other grasp tried).
     place: a successful pick goes on to place the target at a goal pose drawn per scene
         (``envs.place_goal.PlaceConfig``, ``envs.place_execution``; single scenes); None: a pick.
+    tray: the goal is inside a tray (``envs.tray.TrayConfig``: the object's footprint plus a clearance
+        per side): the place is an insertion, a success when the object rests inside.
     """
 
     grasp_policy: Literal["replan", "fixed"] = "replan"
     place: PlaceConfig | None = None
+    tray: TrayConfig | None = None
 
     def __post_init__(self) -> None:
+        if self.tray is not None and self.place is None:
+            raise EnvConfigError("a tray (insert) is where a place puts the target: give place too")
         if self.grasp_policy not in GRASP_POLICIES:
             raise EnvConfigError(f"grasp_policy must be one of {GRASP_POLICIES}, found {self.grasp_policy!r}")  # WorldConfig.scene_kind: the benchmark's words (t6d bench --scene)
 

@@ -80,3 +80,20 @@ def int_pair(lo: int, hi: int):
     return parse
 
 __all__ = ["finite_float", "int_pair", "int_range", "non_negative_int", "positive_float", "positive_int"]
+
+
+def positive_floats(text: str) -> tuple[float, ...]:
+    """A comma-separated list of finite numbers > 0 (``--clearance 5,10,20``), in the order given,
+    each once."""
+    values = []
+    for part in text.split(","):
+        try:
+            value = positive_float(part.strip())
+        except argparse.ArgumentTypeError:
+            raise argparse.ArgumentTypeError(f"expected numbers > 0 separated by commas, found {text!r}") from None
+        if value not in values:
+            values.append(value)
+    return tuple(values)
+
+
+positive_floats.__name__ = "numbers"

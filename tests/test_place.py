@@ -158,6 +158,49 @@ def test_the_fixed_policy_executes_the_true_poses_grasp_at_every_estimate_or_rec
         world.close()
 
 
+@pytest.mark.parametrize("obj_id", [3, 9])
+def test_the_tray_takes_an_object_within_its_clearance_and_refuses_one_a_clearance_off(standin_library,
+                                                                                      fast_grasp_set, obj_id):
+    """An estimate off along the grasp's y axis (which closing does not take out) by half the
+    clearance: inserted; by the clearance and 4 mm more: the object lands on a wall, not inside."""
+    from envs.tray import TrayConfig
+    from envs.world import GraspWorld
+    from envs.world_config import TaskConfig, WorldConfig
+    from t6d.detection import Detection
+
+    world = GraspWorld(standin_library, WorldConfig(grasp_set=fast_grasp_set, gripper="builtin", task=TaskConfig(
+        place=PlaceConfig(), tray=TrayConfig(clearance=0.01))))
+    try:
+        inserted = {}
+        for delta in (0.005, 0.014):
+            world.build(np.random.default_rng(3), obj_id)
+            ref = world.reference_grasp()
+            T_rest = world.T_world_target_rest
+            T_est = Pose(T_rest.R, T_rest.t + delta * (T_rest.R @ ref.T_obj_grasp.R[:, 1]))
+            result = world.attempt([Detection(obj_id, 1.0, world.scene.T_world_cam.inverse() @ T_est)],
+                                   truth_scene=True)
+            assert result.place is not None, result.detail
+            assert 0.005 <= result.place.insert.height <= 0.03
+            inserted[delta] = (result.success, result.place.insert.inside)
+        assert inserted[0.005] == (True, True) and inserted[0.014] == (False, False)
+    finally:
+        world.close()
+
+
+def test_the_clearance_sweep_is_one_episode_per_clearance_each_in_the_key(tmp_path, capsys):
+    from benchmark.grid import EstimatorSpec, build_grid
+    from benchmark.scenarios.base import Scenario
+    from benchmark.scenarios.insert import Insert
+    from benchmark.scenarios.loops import OpenLoop
+    from benchmark.scenarios.motion import Motion
+    from benchmark.scenarios.single import SingleObject
+
+    scenario = Scenario(SingleObject(), Insert(clearances=(5.0, 10.0, 20.0)), OpenLoop(), Motion())
+    specs = build_grid([EstimatorSpec("oracle")], [3], [0, 1], scenario=scenario)
+    assert [s.task.clearance_mm for s in specs] == [5.0, 10.0, 20.0] * 2
+    assert len({s.key for s in specs}) == 6 and all(f"|clearance={s.task.clearance_mm:g}mm" in s.key for s in specs)
+
+
 def test_newcombes_paired_interval():
     from benchmark.place_report import paired_difference
 
@@ -184,6 +227,9 @@ def test_newcombes_paired_interval():
     (("--task", "place", "--motion", "slide:0.05"), "task place places a still target"),
     (("--task", "lift"), "invalid choice: 'lift'"),
     (("--grasp-policy", "random"), "invalid choice: 'random'"),
+    (("--task", "insert", "--clearance", "5,-2"), "expected numbers > 0 separated by commas"),
+    (("--clearance", "5"), "--clearance is for --task insert"),
+    (("--task", "insert", "--scene", "clutter"), "task insert is for scene single"),
     (("--task", "clear", "--scene", "clutter", "--grasp-policy", "fixed"), "--grasp-policy is for --task pick"),
 ])
 def test_bad_place_arguments_answer_in_one_line(tmp_path, capsys, args, message):

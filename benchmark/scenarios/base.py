@@ -177,6 +177,10 @@ class Task(Part):
         """The first episode's task of the sequence this one is in (itself for one attempt)."""
         return self
 
+    def variants(self) -> list[Task]:
+        """The tasks a grid runs for this one (a sweep of its own option: several; else itself)."""
+        return [self]
+
     @classmethod
     def run(cls, specs: list, out, episode_fn, **grid_kwargs) -> list[dict]:
         """Run (or resume) this task's episodes ``specs`` into ``out`` -> their records."""

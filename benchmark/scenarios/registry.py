@@ -13,6 +13,7 @@ from typing import Any
 
 from benchmark.scenarios.base import Part, Scenario, ScenarioError
 from benchmark.scenarios.clear import Clear
+from benchmark.scenarios.insert import Insert
 from benchmark.scenarios.loops import ClosedLoop, OpenLoop
 from benchmark.scenarios.motion import Motion
 from benchmark.scenarios.pick import Pick
@@ -21,7 +22,7 @@ from benchmark.scenarios.pile import Pile
 from benchmark.scenarios.single import SingleObject
 
 SCENE_KINDS: dict[str, type[Part]] = {t.name: t for t in (SingleObject, Pile)}
-TASKS: dict[str, type[Part]] = {t.name: t for t in (Pick, Clear, Place)}
+TASKS: dict[str, type[Part]] = {t.name: t for t in (Pick, Clear, Place, Insert)}
 LOOPS: dict[str, type[Part]] = {t.name: t for t in (OpenLoop, ClosedLoop)}
 # chooser (the option's word) -> the types it chooses among; the first is the default
 CHOOSERS: dict[str, dict[str, type[Part]]] = {"scene": SCENE_KINDS, "task": TASKS, "loop": LOOPS}
