@@ -224,12 +224,13 @@ def test_newcombes_paired_interval():
 
 @pytest.mark.parametrize("args, message", [
     (("--task", "place", "--scene", "clutter"), "task place is for scene single"),
-    (("--task", "place", "--motion", "slide:0.05"), "task place places a still target"),
+    (("--task", "place", "--motion", "slide:0.05"), "task place puts down a still target"),
     (("--task", "lift"), "invalid choice: 'lift'"),
     (("--grasp-policy", "random"), "invalid choice: 'random'"),
     (("--task", "insert", "--clearance", "5,-2"), "expected numbers > 0 separated by commas"),
     (("--clearance", "5"), "--clearance is for --task insert"),
     (("--task", "insert", "--scene", "clutter"), "task insert is for scene single"),
+    (("--task", "insert", "--motion", "push:0.1"), "task insert puts down a still target"),
     (("--task", "clear", "--scene", "clutter", "--grasp-policy", "fixed"), "--grasp-policy is for --task pick"),
 ])
 def test_bad_place_arguments_answer_in_one_line(tmp_path, capsys, args, message):

@@ -217,6 +217,15 @@ class GraspingTask(Task):
     def record_fields(self) -> dict[str, Any]:
         return {"task": self.name, "attempt": None, "grasp_policy": self.grasp_policy}
 
+    def still_single_object(self, scenario: Scenario) -> str | None:
+        """The rule of a task that puts the target somewhere (place, insert): one still object, whose
+        goal is drawn on a free table."""
+        if scenario.scene.many_objects:
+            return f"task {self.name} is for scene single (a pile has no free place for the goal yet)"
+        if scenario.motion.moves:
+            return f"task {self.name} puts down a still target: it takes no --motion"
+        return None
+
 
 class Loop(Part):
     """How an attempt uses its estimator. ``closed``: estimates during the reach (its latency

@@ -40,11 +40,7 @@ class Insert(GraspingTask):
         return [replace(self, clearances=(c,)) for c in self.clearances]
 
     def problem(self, scenario) -> str | None:
-        if scenario.scene.many_objects:
-            return "task insert is for scene single (a pile has no free place for the tray yet)"
-        if scenario.motion.moves:
-            return "task insert inserts a still target: it takes no --motion"
-        return None
+        return self.still_single_object(scenario)
 
     def world_options(self) -> dict[str, Any]:
         from envs.place_goal import PlaceConfig

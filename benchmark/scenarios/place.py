@@ -26,11 +26,7 @@ class Place(GraspingTask):
                               "placed within 10 mm / 10 deg")
 
     def problem(self, scenario) -> str | None:
-        if scenario.scene.many_objects:
-            return "task place is for scene single (a pile has no free place for the goal yet)"
-        if scenario.motion.moves:
-            return "task place places a still target: it takes no --motion"
-        return None
+        return self.still_single_object(scenario)
 
     def world_options(self) -> dict[str, Any]:
         from envs.place_goal import PlaceConfig
