@@ -86,9 +86,17 @@ def _estimator(g: pd.DataFrame) -> dict:
             "per_object": per_object}
 
 
-def discrimination(df: pd.DataFrame) -> list[dict]:
+def _by_estimator(df: pd.DataFrame, order: list[str] | None) -> list[tuple[str, pd.DataFrame]]:
+    """The table's groups per estimator label, in ``order`` (the report's: the oracle first, then
+    increasing noise), labels not in it after, as first seen."""
+    groups = {label: g for label, g in df.groupby("estimator", sort=False)}
+    first = [label for label in (order or []) if label in groups]
+    return [(label, groups[label]) for label in first + [label for label in groups if label not in first]]
+
+
+def discrimination(df: pd.DataFrame, order: list[str] | None = None) -> list[dict]:
     """Every pair of estimators: success difference on their shared episodes (object, seed)."""
-    by_label = {label: g.set_index(["obj_id", "seed"])["success"] for label, g in df.groupby("estimator", sort=False)}
+    by_label = {label: g.set_index(["obj_id", "seed"])["success"] for label, g in _by_estimator(df, order)}
     rows = []
     for (la, sa), (lb, sb) in combinations(by_label.items(), 2):
         shared = sa.index.intersection(sb.index)
@@ -98,17 +106,17 @@ def discrimination(df: pd.DataFrame) -> list[dict]:
     return rows
 
 
-def place_summary(records: list[dict]) -> dict | None:
-    """``summary.json``'s ``place`` entry (None without place attempts)."""
+def place_summary(records: list[dict], order: list[str] | None = None) -> dict | None:
+    """``summary.json``'s ``place`` entry (None without place attempts); estimators in ``order``."""
     df = place_records(records)
     if not len(df):
         return None
     return {"tolerances": [list(t) for t in PLACE_TOLERANCES], "curve_tolerances": CURVE_TOLERANCES.tolist(),
-            "estimators": {label: _estimator(g) for label, g in df.groupby("estimator", sort=False)},
-            "discrimination": discrimination(df)}
+            "estimators": {label: _estimator(g) for label, g in _by_estimator(df, order)},
+            "discrimination": discrimination(df, order)}
 
 
-def insert_summary(records: list[dict]) -> dict | None:
+def insert_summary(records: list[dict], order: list[str] | None = None) -> dict | None:
     """``summary.json``'s ``insert`` entry, per clearance [mm]: per estimator its episodes, outcomes and
     success (inserted: at rest inside the tray), the tray's median wall height, and the
     discrimination on the shared episodes (None without insertions)."""
@@ -118,12 +126,12 @@ def insert_summary(records: list[dict]) -> dict | None:
     out = {}
     for clearance, g in df.groupby("insert_clearance_mm", sort=True):
         per = {}
-        for label, e in g.groupby("estimator", sort=False):
+        for label, e in _by_estimator(g, order):
             k, n = int(e["success"].sum()), len(e)
             per[label] = {"episodes": n, "success_rate": k / n, "ci95": list(wilson_interval(k, n)),
                           "outcomes": {str(o): int(v) for o, v in e["outcome"].value_counts(sort=False).items()},
                           "median_wall_height_mm": _median(column(e, "tray_wall_height_mm"))}
-        out[f"{clearance:g}"] = {"estimators": per, "discrimination": discrimination(g)}
+        out[f"{clearance:g}"] = {"estimators": per, "discrimination": discrimination(g, order)}
     return out
 
 
@@ -139,9 +147,9 @@ def _discrimination_lines(rows: list[dict]) -> list[str]:
     return lines
 
 
-def insert_markdown(records: list[dict]) -> list[str]:
+def insert_markdown(records: list[dict], order: list[str] | None = None) -> list[str]:
     """The report's insertion section (none without insertions)."""
-    summary = insert_summary(records)
+    summary = insert_summary(records, order)
     if summary is None:
         return []
     lines = ["## Insertion into a tray", "", "| Estimator | clearance per side [mm] | episodes | inserted [%] | "
@@ -169,9 +177,9 @@ def _num(x, fmt="{:.1f}") -> str:
     return "-" if x is None else fmt.format(x)
 
 
-def place_markdown(records: list[dict]) -> list[str]:
+def place_markdown(records: list[dict], order: list[str] | None = None) -> list[str]:
     """The report's pick-and-place section (none without place attempts)."""
-    summary = place_summary(records)
+    summary = place_summary(records, order)
     if summary is None:
         return []
     tols = [f"{mm:g}mm_{deg:g}deg" for mm, deg in PLACE_TOLERANCES]
@@ -208,9 +216,10 @@ def place_markdown(records: list[dict]) -> list[str]:
     return lines + [""]
 
 
-def plot_place_tolerance(records: list[dict], out) -> list:
-    """``place_tolerance.png``: success against the tolerance (mm and deg alike), one line per estimator."""
-    summary = place_summary(records)
+def plot_place_tolerance(records: list[dict], out, order: list[str] | None = None) -> list:
+    """``place_tolerance.png``: success against the tolerance (mm and deg alike), one line per estimator,
+    and the distribution of the final centre error (its cumulative fraction over all episodes)."""
+    summary = place_summary(records, order)
     if summary is None:
         return []
     import matplotlib
@@ -218,14 +227,24 @@ def plot_place_tolerance(records: list[dict], out) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.5, 4))
+    df = place_records(records)
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for label, s in summary["estimators"].items():
         ax.plot(CURVE_TOLERANCES, s["curve"], marker=".", label=label)
+        g = df[(df["estimator"] == label) & (df["outcome"] == "placed")]
+        err = np.sort([v for v in column(g, "place_pos_err_mm") if v is not None])
+        if len(err):
+            ax2.step(err, np.arange(1, len(err) + 1) / len(df[df["estimator"] == label]), where="post", label=label)
     ax.set_xlabel("tolerance: centre [mm] and yaw, tilt [deg]")
     ax.set_ylabel("place success rate")
     ax.set_ylim(0, 1.05)
-    ax.set_title("Pick and place: success against the tolerance")
+    ax.set_title("Success against the tolerance")
     ax.legend(fontsize=7)
+    ax2.set_xlabel("final error of the model centre on the table [mm]")
+    ax2.set_ylabel("fraction of episodes placed within it")
+    ax2.set_xlim(0, 40)
+    ax2.set_ylim(0, 1.05)
+    ax2.set_title("Final position error (placed episodes; the rest never reach 1)")
     fig.tight_layout()
     path = out / "place_tolerance.png"
     fig.savefig(path, dpi=110)

@@ -181,7 +181,8 @@ def markdown_report(records: list[dict], summary: dict) -> str:
         lines.append(f"| {label} | " + " | ".join(str(s["outcomes"].get(o, 0)) for o in outcomes) + " |")
     lines += ["", "## Time per estimate", "", "| Estimator | median [ms] |", "|---|---:|"]
     lines += [f"| {label} | {1000 * s['median_estimate_time']:.1f} |" for label, s in summary.items()]
-    lines += [""] + scenes_markdown(records) + place_markdown(records) + insert_markdown(records)
+    lines += [""] + scenes_markdown(records) + place_markdown(records, list(summary))
+    lines += insert_markdown(records, list(summary))
     lines += loops_markdown(records)
     lines += ["", "## Plots", "", "- `pose_to_task.png`: grasp success vs. ADD(-S) error (binned, 95 % Wilson intervals),",
               "  overall and per object.", "- `accuracy_threshold.png`: ADD and ADD-S accuracy-threshold curves with their AUC.",
@@ -302,13 +303,13 @@ def write_report(records: list[dict], out: str | Path) -> dict:
     plot_all(records, summary, out)
     plot_visibility(records, out)
     plot_success_vs_speed(records, out)
-    plot_place_tolerance(records, out)
+    plot_place_tolerance(records, out, list(summary))
     if study is not None:
         study_plots(study, study_records, out)
     from benchmark.latency import stored_latencies
 
     latency = stored_latencies(out)  # the run's calibration (benchmark.latency), kept for resumes
-    place, insert = place_summary(records), insert_summary(records)
+    place, insert = place_summary(records, list(summary)), insert_summary(records, list(summary))
     (out / "summary.json").write_text(json.dumps({"estimators": summary, "study": study,
                                                   "scenes": scenes_summary(records), "loops": loops_summary(records),
                                                   **({"place": place} if place else {}),

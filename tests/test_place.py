@@ -227,6 +227,7 @@ def test_newcombes_paired_interval():
     (("--task", "place", "--motion", "slide:0.05"), "task place puts down a still target"),
     (("--task", "lift"), "invalid choice: 'lift'"),
     (("--grasp-policy", "random"), "invalid choice: 'random'"),
+    (("--gripper", "franka-hand"), "argument --gripper: expected one of 2f85"),
     (("--task", "insert", "--clearance", "5,-2"), "expected numbers > 0 separated by commas"),
     (("--clearance", "5"), "--clearance is for --task insert"),
     (("--task", "insert", "--scene", "clutter"), "task insert is for scene single"),
