@@ -19,7 +19,7 @@ import pandas as pd
 
 from benchmark.record import PLACE_TOLERANCES, place_within_field
 from benchmark.results import column, table
-from benchmark.stats import wilson_interval
+from benchmark.stats import median_or_none, wilson_interval
 
 # tolerances [mm and deg alike] of the success-against-tolerance curve
 CURVE_TOLERANCES = np.arange(1.0, 31.0, 1.0)
@@ -60,11 +60,6 @@ def _success_at(g: pd.DataFrame, tol: float) -> np.ndarray:
     return placed & (pos <= tol) & (yaw <= tol) & (tilt <= tol)
 
 
-def _median(values) -> float | None:
-    v = [x for x in values if x is not None]
-    return float(np.median(v)) if v else None
-
-
 def _estimator(g: pd.DataFrame) -> dict:
     n = len(g)
     within = {}
@@ -77,11 +72,11 @@ def _estimator(g: pd.DataFrame) -> dict:
     return {"episodes": n, "outcomes": {str(k): int(v) for k, v in g["outcome"].value_counts(sort=False).items()},
             "success_rate": float(g["success"].mean()), "within": within,
             "curve": [float(_success_at(g, t).mean()) for t in CURVE_TOLERANCES],
-            "median_pos_err_mm": _median(column(placed, "place_pos_err_mm")),
-            "median_yaw_err_deg": _median(column(placed, "place_yaw_err_deg")),
-            "median_tilt_deg": _median(column(placed, "place_tilt_deg")),
-            "median_slip_mm": _median(column(g, "in_hand_slip_mm")),
-            "median_recentre_mm": _median(column(g, "recentre_mm")),
+            "median_pos_err_mm": median_or_none(column(placed, "place_pos_err_mm")),
+            "median_yaw_err_deg": median_or_none(column(placed, "place_yaw_err_deg")),
+            "median_tilt_deg": median_or_none(column(placed, "place_tilt_deg")),
+            "median_slip_mm": median_or_none(column(g, "in_hand_slip_mm")),
+            "median_recentre_mm": median_or_none(column(g, "recentre_mm")),
             "contact_by_height": int(sum(c == "height" for c in column(g, "place_contact"))),
             "per_object": per_object}
 
@@ -130,7 +125,7 @@ def insert_summary(records: list[dict], order: list[str] | None = None) -> dict 
             k, n = int(e["success"].sum()), len(e)
             per[label] = {"episodes": n, "success_rate": k / n, "ci95": list(wilson_interval(k, n)),
                           "outcomes": {str(o): int(v) for o, v in e["outcome"].value_counts(sort=False).items()},
-                          "median_wall_height_mm": _median(column(e, "tray_wall_height_mm"))}
+                          "median_wall_height_mm": median_or_none(column(e, "tray_wall_height_mm"))}
         out[f"{clearance:g}"] = {"estimators": per, "discrimination": discrimination(g, order)}
     return out
 

@@ -125,7 +125,8 @@ def model_centre(points: np.ndarray) -> np.ndarray:
     return 0.5 * (points.min(0) + points.max(0))
 
 
-def _footprint_radius(points_world: np.ndarray, centre_xy: np.ndarray) -> float:
+def footprint_radius(points_world: np.ndarray, centre_xy: np.ndarray) -> float:
+    """[m] the largest horizontal distance of the points (N, 3) [m] from ``centre_xy``."""
     return float(np.linalg.norm(points_world[:, :2] - centre_xy, axis=1).max())
 
 
@@ -155,7 +156,7 @@ def draw_place_goal(rng: np.random.Generator, T_rest: Pose, obj, config: PlaceCo
         R_goal = Rz @ T_rest.R
         T_goal = Pose(R_goal, c_goal - R_goal @ centre)
         pts = points @ R_goal.T + T_goal.t
-        radius = _footprint_radius(pts, c_goal[:2])
+        radius = footprint_radius(pts, c_goal[:2])
         margins = [float((half - np.abs(pts[:, :2])).min()) - config.table_margin]
         reach = float(np.linalg.norm(c_goal[:2] - base))
         margins.append(min(reach - config.workspace[0], config.workspace[1] - reach))

@@ -11,7 +11,7 @@ import numpy as np
 from envs.attempt_result import SceneFacts
 from envs.errors import EnvConfigError
 from envs.motion import BELT_THICKNESS, draw_motion, motion_rng
-from envs.place_goal import PlaceGoal, draw_place_goal, place_rng
+from envs.place_goal import PlaceGoal, draw_place_goal, footprint_radius, model_centre, place_rng
 from envs.placement import sample_placement
 from envs.tray import Tray, footprint, place_tray, wall_height
 from sim.pose import Pose
@@ -81,8 +81,8 @@ class SingleScenes:
         for k in range(1, len(scene.objects)):
             T = scene.T_world_obj(k)
             pts = scene.objects[k].points @ T.R.T + T.t
-            c = 0.5 * (pts.min(0) + pts.max(0))
-            distractors.append((c[:2], float(np.linalg.norm(pts[:, :2] - c[:2], axis=1).max())))
+            c = model_centre(pts)
+            distractors.append((c[:2], footprint_radius(pts, c[:2])))
         return draw_place_goal(place_rng(rng), self.T_world_target_rest, scene.objects[0], cfg.task.place,
                                cfg.scene.table_half_size, cfg.panda_base, distractors)
 
