@@ -1,16 +1,23 @@
 """The collision scene a grasp is planned in, among the target's neighbours: obstacle points in
 the world frame [m], and the one test of the 2F-85's swept volume against them.
 
+The geometry is points, and the test one matrix product per chunk of grasps. Measured against
+surface samplings, a kd-tree, Open3D's ray casting and python-fcl's exact mesh test on two sets of
+10 piles (``perf/collision_test.py``), each model's surface covered by points 4 mm apart agrees
+with a dense 1 mm reference on 99.2-99.6 % of grasps at 2.8-3.3x the CPU of the former 1,500 model
+points (98.2-99.3 %): the cheapest at >= 99 %. Points 3 mm apart agree on 99.5-99.8 % at 5-6x,
+Open3D's 4 mm rays on 99.7-99.9 % at 3.8-5x (a 300 MB extra), python-fcl on 99.7-99.9 % at 6-9x.
+
 Where the points come from (``ObstacleConfig.source``):
 
-- ``truth``: every other object's model points at its true pose (the oracle's scene: the
-  truth, hidden parts included).
+- ``truth``: every other object's surface points (``ObstacleConfig.model_spacing`` apart) at its
+  true pose (the oracle's scene: the truth, hidden parts included).
 - ``depth``: the depth image back-projected to the world, minus the table (points less than
   ``table_band`` above its known plane) and minus the target's own points (within
   ``explain_radius`` of its model points at its estimated pose). Sees what is visible, known
   objects or not; blind behind them; a target pose off by more than the radius leaves part of
   the target standing in its own way.
-- ``poses``: the model points of every *other* object the estimator detected, at its
+- ``poses``: the surface points of every *other* object the estimator detected, at its
   estimated pose (SceneReplica builds its collision scene this way). Sees hidden parts of
   detected objects; blind to anything undetected.
 - ``depth+poses``: both.
@@ -58,6 +65,7 @@ import numpy as np
 from envs.errors import EnvConfigError
 from envs.robots.geometry import GRIPPER_BOXES, tip_z
 from sim.pose import Pose
+from sim.object_model import voxel_thin
 from t6d.detection import Detection
 from t6d.icp import backproject
 
@@ -78,7 +86,11 @@ class ObstacleConfig:
         pose is the target's (not an obstacle).
     table_band: depth points less than this above the table top are the table.
     stride: every ``stride``-th depth pixel in u and v.
-    voxel: obstacle points are thinned to one per cube of this edge.
+    voxel: depth points are thinned to one per cube of this edge.
+    model_spacing: models enter as their surface covered by points this far apart
+        (``ObjectModel.surface_points``; no surface point more than ~5 mm from one, inside the
+        margin's reach), the cheapest geometry measured to agree with a dense reference on >= 99 %
+        of grasps (module docstring).
     crop: obstacle points farther than this from the target's estimated centre cannot touch a
         gripper grasping it (the swept gripper reaches at most ~0.43 m from its pinch point).
     carve_margin: ``carved``: a model point is in seen free space when the observed depth at its
@@ -92,6 +104,7 @@ class ObstacleConfig:
     table_band: float = 0.006
     stride: int = 2
     voxel: float = 0.004
+    model_spacing: float = 0.004
     crop: float = 0.6
     carve_margin: float = 0.015
 
@@ -103,15 +116,6 @@ class ObstacleConfig:
     def __post_init__(self) -> None:
         if self.source not in OBSTACLE_SOURCES[1:]:
             raise EnvConfigError(f"obstacle source must be one of {OBSTACLE_SOURCES[1:]}, found {self.source!r}")
-
-
-def _voxel_thin(points: np.ndarray, voxel: float) -> np.ndarray:
-    """One point per occupied cube of edge ``voxel`` (the first in input order)."""
-    if len(points) == 0 or voxel <= 0:
-        return points
-    keys = np.floor(points / voxel).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
-    return points[np.sort(first)]
 
 
 def distinct_detections(detections: list[Detection]) -> list[Detection]:
@@ -143,17 +147,22 @@ def carve(points: np.ndarray, depth: np.ndarray, K: np.ndarray, T_world_cam: Pos
     return points[~free]
 
 
-def model_points_at(detections_or_poses, library) -> np.ndarray:
-    """(N, 3) model points of objects ``(obj_id, T_world_obj)`` in the world [m]."""
-    parts = [T.transform_points(library.by_id(obj_id).points) for obj_id, T in detections_or_poses]
+def model_points_at(detections_or_poses, library, spacing: float | None = None) -> np.ndarray:
+    """(N, 3) points of objects ``(obj_id, T_world_obj)`` in the world [m]: their 1,500 model points,
+    or with ``spacing`` their surface that far apart (``ObjectModel.surface_points``)."""
+    return _posed([(library.by_id(obj_id), T) for obj_id, T in detections_or_poses], spacing)
+
+
+def _posed(objects_and_poses, spacing: float | None) -> np.ndarray:
+    parts = [T.transform_points(obj.points if spacing is None else obj.surface_points(spacing))
+             for obj, T in objects_and_poses]
     return np.concatenate(parts) if parts else np.zeros((0, 3))
 
 
 def truth_obstacles(objects_and_poses, config: ObstacleConfig = ObstacleConfig()) -> np.ndarray:
     """The oracle's collision scene: ``(ObjectModel, T_world_obj)`` of every object but the
-    target at its true pose -> their model points in the world [m], thinned."""
-    parts = [T.transform_points(obj.points) for obj, T in objects_and_poses]
-    return _voxel_thin(np.concatenate(parts), config.voxel) if parts else np.zeros((0, 3))
+    target at its true pose -> their surfaces in the world [m], ``config.model_spacing`` apart."""
+    return _posed(objects_and_poses, config.model_spacing)
 
 
 def observed_obstacles(depth: np.ndarray | None, K: np.ndarray, T_world_cam: Pose, detections: list[Detection],
@@ -181,7 +190,7 @@ def observed_obstacles(depth: np.ndarray | None, K: np.ndarray, T_world_cam: Pos
         if target is not None and len(pts):
             centre = known[0][1].t
             pts = pts[np.linalg.norm(pts - centre, axis=1) < config.crop]
-        pts = _voxel_thin(pts, config.voxel)
+        pts = voxel_thin(pts, config.voxel)
         if target is not None and len(pts):
             from scipy.spatial import cKDTree
 
@@ -189,7 +198,7 @@ def observed_obstacles(depth: np.ndarray | None, K: np.ndarray, T_world_cam: Pos
             pts = pts[~np.isfinite(dist)]
         parts.append(pts)
     if config.source in ("poses", "depth+poses", "carved"):
-        models = _voxel_thin(model_points_at(known[1:] if target is not None else known, library), config.voxel)
+        models = model_points_at(known[1:] if target is not None else known, library, config.model_spacing)
         if config.source == "carved" and depth is not None:
             models = carve(models, depth, K, T_world_cam, config.carve_margin)
         parts.append(models)

@@ -14,8 +14,13 @@ seeded per object; spacing ~1 mm), tested with ``envs.obstacles.gripper_collides
 test) -- a grasp's verdict "collides" or "free".
 
 Candidates (each timed from the neighbours at their poses to the verdicts, structures built inside):
-  today       the library's model points (1,500 per object) thinned to 4 mm voxels (``truth_obstacles``),
-              ``gripper_collides`` -- the baseline of every ratio
+  today       the library's model points (1,500 per object) thinned to 4 mm voxels, ``gripper_collides``
+              (the planner's test until this measurement) -- the baseline of every ratio
+  library     what the planner tests now: ``envs.obstacles.truth_obstacles`` (each surface sampled
+              ``ObstacleConfig.model_spacing`` apart), ``gripper_collides``
+  surfSxO     today's test on ``ObjectModel.surface_points(S mm, O)`` (``--surface-steps``): O x
+              area / S^2 surface samples thinned to S mm voxels
+  kd-surfSxO  the same points behind the kd-tree's sphere prefilter
   vox2        the same points thinned to 2 mm voxels
   kdtree      today's points in ``scipy.spatial.cKDTree``; the swept gripper covered by spheres (its
               bounding box cut into ``KD_CELLS`` cells, each cell's circumscribed sphere), the points in
@@ -59,6 +64,19 @@ OMP_NUM_THREADS=1; two sets of 10 piles, seeds 0-9 and ``--first-seed 100``, 9,4
     embree-rays2   99.93 / 0.02 / 15.6     99.72 / 0.06 / 19.6
     o3d-rays4      99.94 / 0.04 / 3.81     99.65 / 0.16 / 4.74
     embree-rays4   99.94 / 0.04 / 6.20     99.65 / 0.16 / 7.57
+
+Surface samplings (``ObjectModel.surface_points``), measured after the pile target rule had moved
+to them (so the first set's piles hold 8,940 grasps; today's there 99.31 / 0.69 / 1.00):
+
+    surf3x1        99.69 / 0.31 / 3.47     99.02 / 0.95 / 3.21
+    surf3x2        99.73 / 0.27 / 5.03     99.65 / 0.35 / 4.87
+    surf3x4        99.78 / 0.22 / 6.11     99.48 / 0.51 / 5.41
+    surf3.5x4      99.72 / 0.28 / 4.45     99.24 / 0.74 / 4.07
+    surf4x4        99.60 / 0.40 / 3.28     99.19 / 0.79 / 2.80   (the planner's: ObstacleConfig.model_spacing)
+
+The cheapest at >= 99 % on both sets is surf4x4; the samplings' seed moves a set's figure by a few
+tenths (surf3x1 with another seed: 99.70 / 99.60). The planning step per episode with it, ``carved``:
+251-266 ms CPU on the first set (was 141), 92 ms on the second (was 50).
 
 Today's test took 48.6 and 28.3 ms CPU per plan under that load. No grasp any candidate wrongly called
 free touches a neighbour without the margin: today's misses are clearances of less than 4 mm. The
@@ -187,10 +205,20 @@ def points_at(case, points_of):
     return np.concatenate([T.transform_points(points_of(obj_id)) for obj_id, T in case.neighbours])
 
 
-def today(case, voxel=0.004, extra_margin=0.0):
-    from envs.obstacles import _voxel_thin, gripper_collides
+def library_test(case):
+    """What the planner tests now: ``truth_obstacles`` (surfaces ``model_spacing`` apart)."""
+    from envs.obstacles import ObstacleConfig, gripper_collides, truth_obstacles
 
-    pts = _voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), voxel)
+    objects = [(case.library.by_id(i), T) for i, T in case.neighbours]
+    return gripper_collides(truth_obstacles(objects, ObstacleConfig()), case.R, case.t, case.width,
+                            case.approach_start, case.margin)
+
+
+def today(case, voxel=0.004, extra_margin=0.0):
+    from envs.obstacles import gripper_collides
+    from sim.object_model import voxel_thin
+
+    pts = voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), voxel)
     return gripper_collides(pts, case.R, case.t, case.width, case.approach_start, case.margin + extra_margin)
 
 
@@ -201,6 +229,25 @@ def today_1mm(case):
 
 def vox2(case):
     return today(case, 0.002)
+
+
+def surface_points(case, spacing, oversample):
+    """The neighbours' ``ObjectModel.surface_points(spacing, oversample)`` at their poses."""
+    return np.concatenate([T.transform_points(case.library.by_id(i).surface_points(spacing, oversample))
+                           for i, T in case.neighbours])
+
+
+def surface(case, spacing, oversample):
+    """Today's box test on the surface points instead of the 1,500 model points."""
+    from envs.obstacles import gripper_collides
+
+    return gripper_collides(surface_points(case, spacing, oversample), case.R, case.t, case.width,
+                            case.approach_start, case.margin)
+
+
+def kd_surface(case, spacing, oversample):
+    """The same points behind the kd-tree's sphere prefilter (:func:`kdtree`)."""
+    return _kd_verdicts(case, surface_points(case, spacing, oversample))
 
 
 def _sphere_pairs(case, query):
@@ -214,11 +261,14 @@ def _sphere_pairs(case, query):
 
 
 def kdtree(case):
+    from sim.object_model import voxel_thin
+
+    return _kd_verdicts(case, voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), 0.004))
+
+
+def _kd_verdicts(case, pts):
     from scipy.spatial import cKDTree
 
-    from envs.obstacles import _voxel_thin
-
-    pts = _voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), 0.004)
     tree = cKDTree(pts)
 
     def query(centres, radius):
@@ -235,9 +285,9 @@ def kdtree(case):
 def o3d_kdtree(case):
     import open3d as o3d
 
-    from envs.obstacles import _voxel_thin
+    from sim.object_model import voxel_thin
 
-    pts = _voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), 0.004)
+    pts = voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), 0.004)
     tree = o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
 
     def query(centres, radius):
@@ -459,16 +509,22 @@ def main() -> int:
     ap.add_argument("--piles", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=3, help="timed runs of each candidate per pile (the best counts)")
     ap.add_argument("--ray-steps", default="2,4", help="[mm] the rays' grids over the gripper's cross-section")
+    ap.add_argument("--surface-steps", default="3x1,3x4",
+                    help="the surf candidates' sampling, MM[xOVERSAMPLE]: ObjectModel.surface_points(MM / 1000, OVERSAMPLE)")
     ap.add_argument("--first-seed", type=int, default=0, help="the first pile seed (a second set of piles)")
     ap.add_argument("--only", default="", help="comma-separated candidates (default all)")
     args = ap.parse_args()
-    candidates = {"today": today, "today+1mm": today_1mm, "vox2": vox2, "kdtree": kdtree, "o3d-kdtree": o3d_kdtree,
+    candidates = {"today": today, "library": library_test, "today+1mm": today_1mm, "vox2": vox2, "kdtree": kdtree, "o3d-kdtree": o3d_kdtree,
                   "trimesh-fcl": trimesh_fcl, "fcl": fcl_direct}
     needs = {"o3d-kdtree": "open3d", "trimesh-fcl": "fcl", "fcl": "fcl"}
     for mm in (float(v) for v in args.ray_steps.split(",") if v):
         candidates[f"o3d-rays{mm:g}"] = lambda c, step=mm / 1000: o3d_rays(c, step)
         candidates[f"embree-rays{mm:g}"] = lambda c, step=mm / 1000: embree_rays(c, step)
         needs.update({f"o3d-rays{mm:g}": "open3d", f"embree-rays{mm:g}": "embreex"})
+    for spec in (v for v in args.surface_steps.split(",") if v):
+        mm, over = (float(x) for x in (spec.split("x") + ["1"])[:2])
+        candidates[f"surf{spec}"] = lambda c, step=mm / 1000, o=over: surface(c, step, o)
+        candidates[f"kd-surf{spec}"] = lambda c, step=mm / 1000, o=over: kd_surface(c, step, o)
     for name, module in needs.items():
         try:
             __import__(module)

@@ -68,6 +68,7 @@ class ObjectModel:
     symmetric_bop: bool = False
     symmetries_mm: dict | None = None
     _collision: dict = field(default_factory=dict, repr=False)
+    _surface: dict = field(default_factory=dict, repr=False)
 
     def collision_parts(self, settings=None):
         """Convex parts for collision (list of ``(vertices (V, 3) [m], faces (F, 3))``).
@@ -81,6 +82,22 @@ class ObjectModel:
         if settings not in self._collision:
             self._collision[settings] = convex_parts(self, settings)
         return self._collision[settings]
+
+    def surface_points(self, spacing: float, oversample: float = 4.0) -> np.ndarray:
+        """(N, 3) points [m] covering the surface about ``spacing`` apart, memoised: ``oversample x
+        area / spacing^2`` uniform samples (seed ``obj_id``) thinned to one per ``spacing`` voxel.
+        The oversampling leaves few of the surface's voxels empty (e^-4, where one sample per voxel
+        leaves e^-1): at 4 mm no point of a YCB-Video surface is more than 4.2-5.2 mm from a kept
+        one (3.5 mm for 99 % of it), where the 1,500 :attr:`points` leave holes of 9-15 mm on the
+        boxes -- what a collision test with a 4 mm margin needs."""
+        key = (float(spacing), float(oversample))
+        if key not in self._surface:
+            import trimesh
+
+            n = max(NUM_MODEL_POINTS, int(np.ceil(oversample * float(self.mesh.area) / spacing ** 2)))
+            samples, _ = trimesh.sample.sample_surface(self.mesh, n, seed=self.obj_id)
+            self._surface[key] = voxel_thin(np.ascontiguousarray(samples, dtype=np.float64), spacing)
+        return self._surface[key]
 
     @property
     def bounding_sphere(self) -> tuple[np.ndarray, float]:
@@ -96,6 +113,15 @@ def sample_model_points(mesh, seed: int, count: int = NUM_MODEL_POINTS) -> np.nd
 
     points, _ = trimesh.sample.sample_surface(mesh, count, seed=seed)
     return np.ascontiguousarray(points, dtype=np.float64)
+
+
+def voxel_thin(points: np.ndarray, voxel: float) -> np.ndarray:
+    """One point per occupied cube of edge ``voxel`` [m] (the first in input order)."""
+    if len(points) == 0 or voxel <= 0:
+        return points
+    keys = np.floor(points / voxel).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    return points[np.sort(first)]
 
 
 def mesh_diameter(mesh) -> float:

@@ -32,6 +32,25 @@ def test_model_points_are_the_same_on_every_load(standin_library):
         assert np.array_equal(a.points, b.points)
 
 
+def test_surface_points_cover_the_surface_at_their_spacing(standin_library):
+    """The collision scene's geometry: no gap on a face much wider than the spacing (the 1,500
+    model points leave ~9 mm gaps on a cracker box), on the surface, the same on every load."""
+    from scipy.spatial import cKDTree
+
+    box = standin_library.by_id(2)  # the cracker box stand-in, the largest faces
+    for spacing in (0.003, 0.005):
+        pts = box.surface_points(spacing)
+        assert pts is box.surface_points(spacing)  # memoised
+        probe, _ = __import__("trimesh").sample.sample_surface(box.mesh, 20000, seed=7)
+        gap = cKDTree(pts).query(probe)[0]
+        assert np.percentile(gap, 99) < 1.5 * spacing
+        if spacing == 0.003:  # much denser than the model points
+            assert np.percentile(cKDTree(box.points).query(probe)[0], 99) > 2 * np.percentile(gap, 99)
+        lo, hi = box.mesh.bounds
+        assert np.all(pts >= lo - 1e-9) and np.all(pts <= hi + 1e-9)
+    assert np.array_equal(ObjectLibrary.standins().by_id(2).surface_points(0.003), box.surface_points(0.003))
+
+
 def test_lookup_by_id_and_by_name(standin_library):
     obj = standin_library.by_id(21)
     assert standin_library.by_name(obj.name) is obj
