@@ -1,6 +1,7 @@
 """The depth refiner: it recovers a rendered pose from a perturbed estimate, its box-only
 ablation ignores the estimate's pose, it never reads ground truth, ``X+depth`` names build
-it, and a box without depth or a non-finite estimate passes through unrefined."""
+it, a box without depth or a non-finite estimate passes through unrefined, and a bad start is
+registered again from the stable poses and the network's other queries (only a bad one)."""
 
 from __future__ import annotations
 
@@ -188,3 +189,66 @@ def test_only_each_objects_most_confident_detection_is_refined(standin_library, 
     out = DepthRefiner(StubEstimator([dup_low, best, dup_mid]), standin_library, collision=HULL).estimate(rgb, depth, K)
     assert out[0] is dup_low and out[2] is dup_mid  # duplicates pass unchanged
     assert max(_errors(out[1].T_cam_obj, T_gt)) < 5.0 and out[1].score == 0.9
+
+
+@pytest.fixture(scope="module")
+def raised_frame(standin_library):
+    """The box of ``frame`` in the same stable pose but 6 cm above the table (as on a neighbour in
+    a pile, out of reach of the first pass's starts, which stand it on the plane)."""
+    obj = standin_library.by_name(OBJECT)
+    config = SceneConfig(collision=HULL)
+    T_plane_obj = stable_poses(obj, settings=HULL)[0].T_plane_obj
+    T_world_obj = Pose(Rotation.from_rotvec([0, 0, 0.7]).as_matrix(), [0.05, -0.03, config.table_top_z + 0.06]) @ T_plane_obj
+    scene = build_scene(standin_library, np.random.default_rng(0), config, obj_ids=[obj.obj_id], poses=[T_world_obj])
+    eye = T_world_obj.t + 0.75 * np.array([np.cos(0.8) * np.cos(2.0), np.cos(0.8) * np.sin(2.0), np.sin(0.8)])
+    scene.set_camera(look_at(eye, T_world_obj.t))
+    with SceneRenderer(scene, shadows=False, full_masks=False) as renderer:
+        f = renderer.render()
+    (gt,) = f.objects
+    x, y, w, h = gt.bbox_visib
+    return obj, f.rgb, f.depth, f.K, gt.T_cam_obj, np.array([x, y, x + w, y + h], dtype=np.float64)
+
+
+def _refined(library, frame, detections, **config):
+    from t6d.estimators.refine_depth import RefineConfig
+
+    obj, rgb, depth, K, T_gt, box = frame
+    refiner = DepthRefiner(StubEstimator(detections), library, config=RefineConfig(**config), collision=HULL)
+    return refiner, refiner.estimate(rgb, depth, K)
+
+
+def test_a_bad_start_restarts_from_the_stable_poses_and_the_other_queries(standin_library, raised_frame, monkeypatch):
+    """A first pass that ends on the wrong face (forced: its starts are the estimate's alone) fits
+    the depth poorly; the restart's stable poses find the pose, and so does the network's other
+    query when there are no stable poses."""
+    from t6d.estimators.refine_depth import _pose_starts
+
+    obj, rgb, depth, K, T_gt, box = raised_frame
+    monkeypatch.setattr(DepthRefiner, "_hypotheses", lambda self, det, scene, plane, poses, half, centre:
+                        np.array(_pose_starts(det, scene.mean(axis=0), half, centre)))
+    bad = Detection(obj.obj_id, 0.9, _perturbed(T_gt, mm=40.0, deg=90.0, seed=0), box)
+    _, (first,) = _refined(standin_library, raised_frame, [bad], restarts=False)
+    assert not ADDS_OK(first, T_gt, obj)  # the first pass alone ends ~90 deg off (else no test)
+    _, (out,) = _refined(standin_library, raised_frame, [bad])
+    assert ADDS_OK(out, T_gt, obj)
+    model = DepthRefiner._model
+    monkeypatch.setattr(DepthRefiner, "_model", lambda self, i: model(self, i)[:1] + ([],) + model(self, i)[2:])
+    _, (no_poses,) = _refined(standin_library, raised_frame, [bad])
+    good = Detection(obj.obj_id, 0.4, _perturbed(T_gt, seed=6), box)
+    _, (with_other, passed) = _refined(standin_library, raised_frame, [bad, good])
+    assert not ADDS_OK(no_poses, T_gt, obj) and ADDS_OK(with_other, T_gt, obj)
+    assert passed is good  # the other query itself passes unchanged
+
+
+def ADDS_OK(det, T_gt, obj, mm: float = 5.0) -> bool:
+    """ADD-S within ``mm``: the box's half turns explain the depth equally."""
+    return adds(det.R, det.t, T_gt.R, T_gt.t, obj.points) < mm / 1000
+
+
+def test_a_good_first_fit_is_not_restarted(standin_library, frame, monkeypatch):
+    calls = []
+    original = DepthRefiner._restart_hypotheses
+    monkeypatch.setattr(DepthRefiner, "_restart_hypotheses", lambda self, *a: calls.append(1) or original(self, *a))
+    obj, rgb, depth, K, T_gt, box = frame
+    _, (out,) = _refined(standin_library, frame, [Detection(obj.obj_id, 0.9, _perturbed(T_gt, seed=0), box)])
+    assert max(_errors(out.T_cam_obj, T_gt)) < 5.0 and not calls

@@ -25,6 +25,13 @@ Per detection (poses ``T_cam_obj``, OpenCV camera frame, metres):
    (a box's half turns, a can's turns): pose mode takes the one nearest the estimate's
    rotation, box mode the lowest inlier RMS. The pose is kept when its inlier fraction
    reaches ``min_inlier_fraction``.
+5. **Restarts.** A bad start -- no acceptable fit, a fit scoring less than ``restart_score``
+   (a wrong face fitted: points unexplained or free space filled), or (pose mode) one turned more than
+   ``restart_rotation_deg`` from the estimate -- is registered again (steps 3-4, ties to the lowest
+   RMS) from other starts: the inner estimator's other detections of the object (a network's other
+   queries) and every stable pose centred on the cloud above the plane rather than on it (in a pile
+   an object rests on its neighbours). The restart's fit is kept when it scores
+   ``restart_margin`` more than the first.
 
 A detection that cannot be refined -- no box, fewer than ``min_points`` object points, a
 non-finite estimate in pose mode, no acceptable fit -- is returned **unrefined** (the inner
@@ -70,6 +77,10 @@ class RefineConfig:
     tie_score: fits scoring within this of the best are ties (broken toward the estimate).
     best_per_object: refine only the most confident detection of each object (one instance per
         object, as in YCB-Video and the benchmark; the others pass unchanged); False refines all.
+    restarts: a bad start is registered again from other starts (module docstring, step 5).
+    restart_score: a fit scoring less than this (step 4's score) is a bad start.
+    restart_rotation_deg: so is a fit turned further than this from the estimate (pose mode).
+    restart_margin: a restart's fit replaces the first only when it scores this much higher.
     """
 
     max_points: int = 1000
@@ -90,6 +101,10 @@ class RefineConfig:
     min_inlier_fraction: float = 0.3
     max_stable_poses: int = 6
     tie_score: float = 0.05
+    restarts: bool = True
+    restart_score: float = 0.85
+    restart_rotation_deg: float = 90.0
+    restart_margin: float = 0.02
 
 
 def _turn(axis: int, angle: float) -> np.ndarray:
@@ -185,7 +200,8 @@ class DepthRefiner(Estimator):
         # One instance per object (YCB-Video, the benchmark): refine each object's most
         # confident detection; its duplicates (DETR queries on the same object) pass unchanged.
         keep = {id(select_target_detection(dets, obj_id)) for obj_id in {d.obj_id for d in dets}}
-        return [self.refine(d, depth, K) if id(d) in keep else d for d in dets]
+        return [self.refine(d, depth, K, [o for o in dets if o.obj_id == d.obj_id and o is not d])
+                if id(d) in keep else d for d in dets]
 
     # -- one detection ------------------------------------------------------------------
     def _model(self, obj_id: int):
@@ -201,8 +217,9 @@ class DepthRefiner(Estimator):
             self._models[obj_id] = (cloud, poses[: self.config.max_stable_poses], half, obj.bounding_sphere[0])
         return self._models[obj_id]
 
-    def refine(self, det: Detection, depth: np.ndarray, K: np.ndarray) -> Detection:
-        """The detection with its pose registered to ``depth``, or unchanged (see module)."""
+    def refine(self, det: Detection, depth: np.ndarray, K: np.ndarray, others=()) -> Detection:
+        """The detection with its pose registered to ``depth``, or unchanged (see module).
+        ``others``: the inner estimator's other detections of the object (a restart's starts)."""
         if det.obj_id not in self.library:
             return det
         finite = bool(np.all(np.isfinite(det.R)) and np.all(np.isfinite(det.t)))
@@ -220,7 +237,23 @@ class DepthRefiner(Estimator):
             return det
         R_est = det.R if self.use_estimate_pose else None
         best = self._register(scene, plane, cloud, hyps, depth, K, R_est)
-        return det if best is None else Detection(det.obj_id, det.score, Pose.from_matrix(best), det.box_xyxy)
+        if self.config.restarts and self._bad_start(best, R_est):
+            starts = self._restart_hypotheses(others, scene, plane, poses, half, centre)
+            again = self._register(scene, plane, cloud, starts, depth, K) if len(starts) else None
+            if again is not None and (best is None or again[1] > best[1] + self.config.restart_margin):
+                best = again
+        return det if best is None else Detection(det.obj_id, det.score, Pose.from_matrix(best[0]), det.box_xyxy)
+
+    def _bad_start(self, fit, R_est) -> bool:
+        """Whether a fit ``(T, score, inlier fraction)`` (or None: none acceptable) explains the
+        depth poorly or ended turned far from the estimate ``R_est`` (None in box mode)."""
+        cfg = self.config
+        if fit is None or fit[1] < cfg.restart_score:
+            return True
+        if R_est is None:
+            return False
+        cos = (np.trace(fit[0][:3, :3].T @ R_est) - 1) / 2
+        return bool(cos < np.cos(np.deg2rad(cfg.restart_rotation_deg)))
 
     def _box(self, det, shape, K, cloud, finite):
         """(x0, y0, x1, y1) [px]: the detection's box, else the estimate's projected model."""
@@ -258,10 +291,7 @@ class DepthRefiner(Estimator):
         c = scene.mean(axis=0)
         hyps = []
         if self.use_estimate_pose:
-            back = c + half * c / np.linalg.norm(c)  # cloud centroid pushed back along its ray
-            for R in [det.R] + [det.R @ _turn(a, np.pi) for a in range(3)]:
-                hyps.append(_homogeneous(R, det.t))
-                hyps.append(_homogeneous(R, back - R @ centre))
+            hyps += _pose_starts(det, c, half, centre)
         if plane is not None:
             R_cam_plane = _frame_from_normal(plane.normal)
             # The cloud centroid pushed back along its ray, dropped onto the plane: the foot
@@ -274,7 +304,29 @@ class DepthRefiner(Estimator):
                     hyps.append(_homogeneous(R_cam_rest @ T_plane_obj.R, foot + R_cam_rest @ T_plane_obj.t))
         return np.array(hyps).reshape(-1, 4, 4)
 
-    def _register(self, scene, plane, cloud, hyps, depth, K, R_est=None) -> np.ndarray | None:
+    def _restart_hypotheses(self, others, scene, plane, poses, half, centre) -> np.ndarray:
+        """(H, 4, 4) a restart's starts: the inner estimator's other detections of the object (pose
+        mode; each with its half turns, at its translation and at the cloud), and every stable pose
+        turned about the support plane's normal with the object centred on the cloud, off the plane
+        (in a pile it may rest on a neighbour, where the first pass's starts stand it on the table)."""
+        c = scene.mean(axis=0)
+        back = c + half * c / np.linalg.norm(c)
+        hyps = []
+        if self.use_estimate_pose:
+            for o in others:
+                if np.all(np.isfinite(o.R)) and np.all(np.isfinite(o.t)):
+                    hyps += _pose_starts(o, c, half, centre)
+        if plane is not None:
+            R_cam_plane = _frame_from_normal(plane.normal)
+            for T_plane_obj in poses:
+                for yaw in np.arange(self.config.yaw_steps) * 2 * np.pi / self.config.yaw_steps:
+                    R = R_cam_plane @ _turn(2, yaw) @ T_plane_obj.R
+                    hyps.append(_homogeneous(R, back - R @ centre))
+        return np.array(hyps).reshape(-1, 4, 4)
+
+    def _register(self, scene, plane, cloud, hyps, depth, K, R_est=None):
+        """The best fit ``(T_cam_obj (4, 4), score, inlier fraction)`` from starts ``hyps``, or None
+        when none reaches ``min_inlier_fraction`` (steps 3-4 of the module docstring)."""
         cfg = self.config
         coarse = scene[self.rng.choice(len(scene), min(cfg.coarse_points, len(scene)), replace=False)]
         hyps = icp_point_to_plane(coarse, cloud, hyps, cfg.coarse_dist, cfg.coarse_iterations)
@@ -296,7 +348,7 @@ class DepthRefiner(Estimator):
         else:
             best = int(near[np.argmin(rms[near])])
         ok = inlier_frac[best] >= cfg.min_inlier_fraction and np.all(np.isfinite(top[best]))
-        return top[best] if ok else None
+        return (top[best], float(score[best]), float(inlier_frac[best])) if ok else None
 
     def _score(self, scene, plane, cloud, hyps, depth, K):
         """(H,) score, (H,) inlier fraction, (H,) inlier RMS [m] of hypotheses (H, 4, 4)."""
@@ -328,6 +380,19 @@ class DepthRefiner(Estimator):
             below = (plane.signed_distance(all_m).reshape(len(hyps), -1) < -cfg.free_space_tol).mean(axis=1)
         score = np.where(np.isfinite(frac), frac - violation - below, -np.inf)
         return score, frac, rms
+
+
+def _pose_starts(det: Detection, cloud_centroid: np.ndarray, half: float, centre: np.ndarray) -> list[np.ndarray]:
+    """A pose estimate's starts: its rotation and its half turns about the model axes (the usual
+    flips of boxes and cans), each at its translation and with the model ``centre`` at the cloud
+    centroid pushed back along its ray by ``half`` (the object's mean half extent) [m]."""
+    c = cloud_centroid
+    back = c + half * c / np.linalg.norm(c)
+    out = []
+    for R in [det.R] + [det.R @ _turn(a, np.pi) for a in range(3)]:
+        out.append(_homogeneous(R, det.t))
+        out.append(_homogeneous(R, back - R @ centre))
+    return out
 
 
 def _distinct(hyps: np.ndarray, order: np.ndarray, count: int, cos_tol: float = 0.996,
