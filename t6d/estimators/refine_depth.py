@@ -26,12 +26,14 @@ Per detection (poses ``T_cam_obj``, OpenCV camera frame, metres):
    rotation, box mode the lowest inlier RMS. The pose is kept when its inlier fraction
    reaches ``min_inlier_fraction``.
 5. **Restarts.** A bad start -- no acceptable fit, a fit scoring less than ``restart_score``
-   (a wrong face fitted: points unexplained or free space filled), or (pose mode) one turned more than
-   ``restart_rotation_deg`` from the estimate -- is registered again (steps 3-4, ties to the lowest
-   RMS) from other starts: the inner estimator's other detections of the object (a network's other
-   queries) and every stable pose centred on the cloud above the plane rather than on it (in a pile
-   an object rests on its neighbours). The restart's fit is kept when it scores
-   ``restart_margin`` more than the first.
+   (a wrong face fitted, or a neighbour's points in the cloud that dragged ICP off), or (pose mode)
+   one turned more than ``restart_rotation_deg`` from the estimate -- is registered again (steps
+   3-4, ties to the lowest RMS) with ICP rejecting matches beyond ``restart_dist`` instead of
+   ``coarse_dist`` (a neighbour touching the object joins its cloud; beyond 1.5 cm its points no
+   longer pull), from the first pass's starts and more: the inner estimator's other detections of
+   the object (a network's other queries) and every stable pose centred on the cloud above the
+   plane rather than on it (in a pile an object rests on its neighbours). The restart's fit is kept
+   when it scores ``restart_margin`` more than the first.
 
 A detection that cannot be refined -- no box, fewer than ``min_points`` object points, a
 non-finite estimate in pose mode, no acceptable fit -- is returned **unrefined** (the inner
@@ -81,6 +83,7 @@ class RefineConfig:
     restart_score: a fit scoring less than this (step 4's score) is a bad start.
     restart_rotation_deg: so is a fit turned further than this from the estimate (pose mode).
     restart_margin: a restart's fit replaces the first only when it scores this much higher.
+    restart_dist: a restart's ICP rejects matches farther than this (the first pass: ``coarse_dist``).
     """
 
     max_points: int = 1000
@@ -105,6 +108,7 @@ class RefineConfig:
     restart_score: float = 0.85
     restart_rotation_deg: float = 90.0
     restart_margin: float = 0.02
+    restart_dist: float = 0.015
 
 
 def _turn(axis: int, angle: float) -> np.ndarray:
@@ -238,8 +242,8 @@ class DepthRefiner(Estimator):
         R_est = det.R if self.use_estimate_pose else None
         best = self._register(scene, plane, cloud, hyps, depth, K, R_est)
         if self.config.restarts and self._bad_start(best, R_est):
-            starts = self._restart_hypotheses(others, scene, plane, poses, half, centre)
-            again = self._register(scene, plane, cloud, starts, depth, K) if len(starts) else None
+            starts = np.concatenate([hyps, self._restart_hypotheses(others, scene, plane, poses, half, centre)])
+            again = self._register(scene, plane, cloud, starts, depth, K, reject=self.config.restart_dist)
             if again is not None and (best is None or again[1] > best[1] + self.config.restart_margin):
                 best = again
         return det if best is None else Detection(det.obj_id, det.score, Pose.from_matrix(best[0]), det.box_xyxy)
@@ -305,10 +309,11 @@ class DepthRefiner(Estimator):
         return np.array(hyps).reshape(-1, 4, 4)
 
     def _restart_hypotheses(self, others, scene, plane, poses, half, centre) -> np.ndarray:
-        """(H, 4, 4) a restart's starts: the inner estimator's other detections of the object (pose
-        mode; each with its half turns, at its translation and at the cloud), and every stable pose
-        turned about the support plane's normal with the object centred on the cloud, off the plane
-        (in a pile it may rest on a neighbour, where the first pass's starts stand it on the table)."""
+        """(H, 4, 4) a restart's starts beyond the first pass's: the inner estimator's other
+        detections of the object (pose mode; each with its half turns, at its translation and at the
+        cloud), and every stable pose turned about the support plane's normal with the object
+        centred on the cloud, off the plane (in a pile an object may rest on a neighbour, where the
+        first pass's starts stand it on the table)."""
         c = scene.mean(axis=0)
         back = c + half * c / np.linalg.norm(c)
         hyps = []
@@ -324,18 +329,20 @@ class DepthRefiner(Estimator):
                     hyps.append(_homogeneous(R, back - R @ centre))
         return np.array(hyps).reshape(-1, 4, 4)
 
-    def _register(self, scene, plane, cloud, hyps, depth, K, R_est=None):
+    def _register(self, scene, plane, cloud, hyps, depth, K, R_est=None, reject: float | None = None):
         """The best fit ``(T_cam_obj (4, 4), score, inlier fraction)`` from starts ``hyps``, or None
-        when none reaches ``min_inlier_fraction`` (steps 3-4 of the module docstring)."""
+        when none reaches ``min_inlier_fraction`` (steps 3-4 of the module docstring). ``reject``
+        [m]: the coarse passes' match rejection (default ``coarse_dist``)."""
         cfg = self.config
+        reject = cfg.coarse_dist if reject is None else reject
         coarse = scene[self.rng.choice(len(scene), min(cfg.coarse_points, len(scene)), replace=False)]
-        hyps = icp_point_to_plane(coarse, cloud, hyps, cfg.coarse_dist, cfg.coarse_iterations)
+        hyps = icp_point_to_plane(coarse, cloud, hyps, reject, cfg.coarse_iterations)
         score, _, _ = self._score(coarse, plane, cloud, hyps, depth, K)
         keep = _distinct(hyps, np.argsort(-score), cfg.fine_keep)
         if R_est is not None:  # the estimate's own two hypotheses always get the fine pass
             keep += [0, 1]
         top = hyps[keep]
-        top = icp_point_to_plane(scene, cloud, top, cfg.coarse_dist, cfg.fine_iterations // 2)
+        top = icp_point_to_plane(scene, cloud, top, reject, cfg.fine_iterations // 2)
         top = icp_point_to_plane(scene, cloud, top, cfg.fine_dist, cfg.fine_iterations - cfg.fine_iterations // 2)
         score, inlier_frac, rms = self._score(scene, plane, cloud, top, depth, K)
         # Fits within ``tie_score`` of the best explain the depth equally (a box turned by a
