@@ -4,8 +4,9 @@ the world frame [m], and the one test of the 2F-85's swept volume against them.
 The geometry is points, and the test one matrix product per chunk of grasps. Measured against
 surface samplings, a kd-tree, Open3D's ray casting and python-fcl's exact mesh test on two sets of
 10 piles (``perf/collision_test.py``), each model's surface covered by points 4 mm apart agrees
-with a dense 1 mm reference on 99.2-99.6 % of grasps at 2.8-3.3x the CPU of the former 1,500 model
-points (98.2-99.3 %): the cheapest at >= 99 %. Points 3 mm apart agree on 99.5-99.8 % at 5-6x,
+with a dense 1 mm reference on 99.2-99.7 % of grasps at 2.7-3.4x the CPU of the former 1,500 model
+points (98.2-99.4 %): the cheapest at >= 99 %. A clutter episode's planning step (``carved``) takes
+a median 83-190 ms CPU with it (52-143 ms before). Points 3 mm apart agree on 99.5-99.8 % at 5-6x,
 Open3D's 4 mm rays on 99.7-99.9 % at 3.8-5x (a 300 MB extra), python-fcl on 99.7-99.9 % at 6-9x.
 
 Where the points come from (``ObstacleConfig.source``):

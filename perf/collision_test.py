@@ -75,8 +75,10 @@ to them (so the first set's piles hold 8,940 grasps; today's there 99.31 / 0.69 
     surf4x4        99.60 / 0.40 / 3.28     99.19 / 0.79 / 2.80   (the planner's: ObstacleConfig.model_spacing)
 
 The cheapest at >= 99 % on both sets is surf4x4; the samplings' seed moves a set's figure by a few
-tenths (surf3x1 with another seed: 99.70 / 99.60). The planning step per episode with it, ``carved``:
-251-266 ms CPU on the first set (was 141), 92 ms on the second (was 50).
+tenths (surf3x1 with another seed: 99.70 / 99.60). As the planner's (``library``, the pile target
+rule on it too, so the first set is the 9,428 grasps again): 99.65 / 0.35 / 3.41 and 99.19 / 0.79 /
+2.72; the planning step per episode, ``carved``, median 190 and 83 ms CPU (the 1,500 points: 143 and
+52), ``poses`` 153 and 49 ms.
 
 Today's test took 48.6 and 28.3 ms CPU per plan under that load. No grasp any candidate wrongly called
 free touches a neighbour without the margin: today's misses are clearances of less than 4 mm. The
