@@ -47,16 +47,15 @@ class StubEstimator(Estimator):
         self.closed = True
 
 
-@pytest.fixture(scope="module")
-def frame(standin_library):
-    """(object, rgb, depth, K, T_cam_obj, box_xyxy): the box resting on the table in a stable
-    pose, seen from ~0.75 m at ~45 deg elevation, rendered 640x480."""
-    obj = standin_library.by_name(OBJECT)
-    rng = np.random.default_rng(0)
+def _box_frame(library, raised: float = 0.0):
+    """(object, rgb, depth, K, T_cam_obj, box_xyxy): the box in a stable pose, ``raised`` [m] above
+    the table, seen from ~0.75 m at ~45 deg elevation, rendered 640x480."""
+    obj = library.by_name(OBJECT)
     config = SceneConfig(collision=HULL)
     T_plane_obj = stable_poses(obj, settings=HULL)[0].T_plane_obj
-    T_world_obj = Pose(Rotation.from_rotvec([0, 0, 0.7]).as_matrix(), [0.05, -0.03, config.table_top_z]) @ T_plane_obj
-    scene = build_scene(standin_library, rng, config, obj_ids=[obj.obj_id], poses=[T_world_obj])
+    T_world_obj = Pose(Rotation.from_rotvec([0, 0, 0.7]).as_matrix(),
+                       [0.05, -0.03, config.table_top_z + raised]) @ T_plane_obj
+    scene = build_scene(library, np.random.default_rng(0), config, obj_ids=[obj.obj_id], poses=[T_world_obj])
     eye = T_world_obj.t + 0.75 * np.array([np.cos(0.8) * np.cos(2.0), np.cos(0.8) * np.sin(2.0), np.sin(0.8)])
     scene.set_camera(look_at(eye, T_world_obj.t))
     with SceneRenderer(scene, shadows=False, full_masks=False) as renderer:
@@ -64,6 +63,12 @@ def frame(standin_library):
     (gt,) = f.objects
     x, y, w, h = gt.bbox_visib
     return obj, f.rgb, f.depth, f.K, gt.T_cam_obj, np.array([x, y, x + w, y + h], dtype=np.float64)
+
+
+@pytest.fixture(scope="module")
+def frame(standin_library):
+    """The box resting on the table (:func:`_box_frame`)."""
+    return _box_frame(standin_library)
 
 
 def _perturbed(T: Pose, mm: float = 15.0, deg: float = 15.0, seed: int = 0) -> Pose:
@@ -193,20 +198,9 @@ def test_only_each_objects_most_confident_detection_is_refined(standin_library, 
 
 @pytest.fixture(scope="module")
 def raised_frame(standin_library):
-    """The box of ``frame`` in the same stable pose but 6 cm above the table (as on a neighbour in
-    a pile, out of reach of the first pass's starts, which stand it on the plane)."""
-    obj = standin_library.by_name(OBJECT)
-    config = SceneConfig(collision=HULL)
-    T_plane_obj = stable_poses(obj, settings=HULL)[0].T_plane_obj
-    T_world_obj = Pose(Rotation.from_rotvec([0, 0, 0.7]).as_matrix(), [0.05, -0.03, config.table_top_z + 0.06]) @ T_plane_obj
-    scene = build_scene(standin_library, np.random.default_rng(0), config, obj_ids=[obj.obj_id], poses=[T_world_obj])
-    eye = T_world_obj.t + 0.75 * np.array([np.cos(0.8) * np.cos(2.0), np.cos(0.8) * np.sin(2.0), np.sin(0.8)])
-    scene.set_camera(look_at(eye, T_world_obj.t))
-    with SceneRenderer(scene, shadows=False, full_masks=False) as renderer:
-        f = renderer.render()
-    (gt,) = f.objects
-    x, y, w, h = gt.bbox_visib
-    return obj, f.rgb, f.depth, f.K, gt.T_cam_obj, np.array([x, y, x + w, y + h], dtype=np.float64)
+    """The box of ``frame`` 6 cm above the table (as on a neighbour in a pile, out of reach of the
+    first pass's starts, which stand it on the plane)."""
+    return _box_frame(standin_library, raised=0.06)
 
 
 def _refined(library, frame, detections, **config):
