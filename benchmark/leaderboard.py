@@ -120,7 +120,7 @@ def pair_row(first: str, second: str, a: np.ndarray, b: np.ndarray) -> dict:
             "only_second": d["only_second"], "p_mcnemar": mcnemar_exact(d["only_first"], d["only_second"])}
 
 
-def _folder(folder: str) -> pd.DataFrame:
+def folder_records(folder: str) -> pd.DataFrame:
     """A folder's records (``benchmark.results.load``) with their episode and folder; a clearing run's
     first attempts only."""
     if not Path(folder).is_dir():
@@ -141,10 +141,10 @@ def _folder(folder: str) -> pd.DataFrame:
     return df
 
 
-def _setup(df: pd.DataFrame) -> dict:
-    """The setup fields constant in a folder's records -> their value."""
+def _setup(df: pd.DataFrame, fields=SETUP_FIELDS) -> dict:
+    """The setup ``fields`` constant in a folder's records -> their value."""
     out = {}
-    for name in SETUP_FIELDS:
+    for name in fields:
         values = set(column(df, name))
         if len(values) == 1:
             out[name] = values.pop()
@@ -179,13 +179,13 @@ def _models_difference(a: dict, b: dict) -> str | None:
     return None
 
 
-def check_setups(frames: dict[str, pd.DataFrame]) -> dict[str, str]:
-    """Refuse folders whose setups differ (:class:`LeaderboardError`, naming the two folders and the
-    first difference); the setup they share, as shown."""
-    setups = {f: _setup(df) for f, df in frames.items()}
+def check_setups(frames: dict[str, pd.DataFrame], fields=SETUP_FIELDS) -> dict[str, str]:
+    """Refuse folders whose setups (``fields``) differ (:class:`LeaderboardError`, naming the two
+    folders and the first difference); the setup they share, as shown."""
+    setups = {f: _setup(df, fields) for f, df in frames.items()}
     models = {f: _models(df) for f, df in frames.items()}
     for fa, fb in combinations(frames, 2):
-        for name in SETUP_FIELDS:
+        for name in fields:
             if name in setups[fa] and name in setups[fb] and setups[fa][name] != setups[fb][name]:
                 raise LeaderboardError(f"{fa} and {fb} differ in {name}: {_shown(name, setups[fa][name])} vs "
                                        f"{_shown(name, setups[fb][name])}")
@@ -197,7 +197,7 @@ def check_setups(frames: dict[str, pd.DataFrame]) -> dict[str, str]:
             if v is not None and all(s.get(name) == v for s in setups.values())}
 
 
-def _merged(df: pd.DataFrame) -> pd.DataFrame:
+def merged_records(df: pd.DataFrame) -> pd.DataFrame:
     """All folders' records (``df``), each key once; a key whose records differ (timings aside) is
     refused, and so is an estimator's episode under two keys."""
     twice = df[df.duplicated("key", keep=False)]
@@ -223,11 +223,11 @@ def leaderboard(folders: list[str]) -> Leaderboard:
     """The leaderboard of the records in ``folders`` (module docstring); :class:`LeaderboardError`
     for folders that make none."""
     folders = list(dict.fromkeys(str(f) for f in folders))
-    frames = {f: _folder(f) for f in folders}
+    frames = {f: folder_records(f) for f in folders}
     setup = check_setups(frames)
     held = pd.concat(list(frames.values()), ignore_index=True)
     held_in = {label: list(dict.fromkeys(g["folder"])) for label, g in held.groupby("estimator", sort=False)}
-    df = _merged(held)
+    df = merged_records(held)
     labels = list(dict.fromkeys(df["estimator"]))
     if len(labels) < 2:
         raise LeaderboardError(f"only one estimator ({labels[0]}) in {', '.join(folders)}: a leaderboard "
@@ -316,7 +316,7 @@ def plot(board: Leaderboard) -> bytes:
     return buf.getvalue()
 
 
-def _write_all(out: Path, files: dict[str, bytes]) -> list[Path]:
+def write_all(out: Path, files: dict[str, bytes]) -> list[Path]:
     """Write every file into ``out`` through temporary files, renamed into place only once all are
     written: an error leaves no half-written output (nor a mix of old and new files)."""
     out.mkdir(parents=True, exist_ok=True)
@@ -341,8 +341,8 @@ def write_leaderboard(board: Leaderboard, out: str | os.PathLike) -> list[Path]:
     pandas, the plot), all or none. Returns the paths written."""
     files = {"leaderboard.md": markdown(board).encode(), "leaderboard.csv": board.table.to_csv(index=False).encode(),
              "pairs.csv": board.pairs.to_csv(index=False).encode(), "leaderboard.png": plot(board)}
-    return _write_all(Path(out), files)
+    return write_all(Path(out), files)
 
 
-__all__ = ["Leaderboard", "LeaderboardError", "SETUP_FIELDS", "bop_average_recalls", "check_setups", "leaderboard",
-           "markdown", "write_leaderboard"]
+__all__ = ["Leaderboard", "LeaderboardError", "SETUP_FIELDS", "bop_average_recalls", "check_setups", "folder_records",
+           "leaderboard", "markdown", "merged_records", "write_all", "write_leaderboard"]

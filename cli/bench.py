@@ -29,19 +29,20 @@ from envs.robots.gripper import GRIPPER_CHOICES, GRIPPER_MODELS
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("action", nargs="?", choices=["run", "export", "leaderboard"], default="run",
+    parser.add_argument("action", nargs="?", choices=["run", "export", "leaderboard", "tasks"], default="run",
                         help="run the benchmark (default), or export its episodes (objects x seeds, with the same "
                              "--robot and --depth-noise) as a BOP split into --out (benchmark.export: scene_id = "
                              "obj_id, im_id = seed) for an estimator elsewhere, whose results CSV replays with "
                              "--estimator bop:CSV -- open loop, one frame per episode (closed loop needs a plug-in "
                              "or t6d serve); or 'leaderboard DIR [DIR ...]': rank every estimator of finished "
-                             "folders on their shared episodes (cli.leaderboard)")
+                             "folders on their shared episodes (cli.leaderboard); or 'tasks DIR [DIR ...]': "
+                             "success across the tasks of finished folders on the same episodes (cli.tasks)")
     from cli.leaderboard import add_arguments as add_leaderboard_arguments
 
     add_leaderboard_arguments(parser)  # its DIRs
     parser.add_argument("--out", default=None,
-                        help="output folder (default runs/bench; a rerun resumes it); leaderboard: default DIR/leaderboard "
-                             "of the first DIR")
+                        help="output folder (default runs/bench; a rerun resumes it); leaderboard / tasks: default "
+                             "DIR/leaderboard / DIR/tasks of the first DIR")
     add_options(parser)  # --scene, --task, --loop and each type's own options (benchmark.scenarios)
     parser.add_argument("--latency", choices=["measured"], default="measured",
                         help="closed loop or moving target: an estimate of a frame taken at sim time t is applied "
@@ -222,6 +223,10 @@ def run(args: argparse.Namespace) -> int:
     from sim.errors import SimError
     from t6d.errors import T6DError
 
+    if args.action == "tasks":  # cli.tasks: finished runs of several tasks
+        from cli.tasks import run as run_tasks
+
+        return run_tasks(args)
     if args.action == "leaderboard" or args.folders:  # cli.leaderboard: the records of finished runs
         from cli.leaderboard import run as run_leaderboard
 
