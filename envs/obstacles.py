@@ -41,7 +41,7 @@ objects (seeds 9100-9139) ``t6d+depth`` lifted 85 % of the targets it detected w
 lifted 91 % of the same piles, no failure with a target pose within 5 mm / 5 deg was the scene
 model's, and no collision hit a neighbour first; planning among the estimated poses alone lifted
 29 % before one detection per object was kept (``poses`` was the default then), and planning costs
-about twice ``poses``'s (``perf/collision_test.py``: 52-143 ms per episode against 21-70 ms).
+1.3-1.7x ``poses``'s (``perf/collision_test.py``: a median 83-190 ms CPU per episode against 49-153 ms).
 
 Nothing here reads a scene: an estimated episode's collision scene is a function of the
 image, the intrinsics, the camera pose and the detections only
