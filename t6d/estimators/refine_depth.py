@@ -297,16 +297,21 @@ class DepthRefiner(Estimator):
         if self.use_estimate_pose:
             hyps += _pose_starts(det, c, half, centre)
         if plane is not None:
-            R_cam_plane = _frame_from_normal(plane.normal)
             # The cloud centroid pushed back along its ray, dropped onto the plane: the foot
             # of the object's centre of mass (a stable pose puts the COM over its origin).
-            back = c + half * c / np.linalg.norm(c)
+            back = _pushed_back(c, half)
             foot = back - plane.signed_distance(back[None])[0] * plane.normal
-            for T_plane_obj in poses:
-                for yaw in np.arange(self.config.yaw_steps) * 2 * np.pi / self.config.yaw_steps:
-                    R_cam_rest = R_cam_plane @ _turn(2, yaw)
-                    hyps.append(_homogeneous(R_cam_rest @ T_plane_obj.R, foot + R_cam_rest @ T_plane_obj.t))
+            for R_cam_rest, T_plane_obj in self._rests(plane, poses):
+                hyps.append(_homogeneous(R_cam_rest @ T_plane_obj.R, foot + R_cam_rest @ T_plane_obj.t))
         return np.array(hyps).reshape(-1, 4, 4)
+
+    def _rests(self, plane, poses):
+        """(R_cam_rest, T_plane_obj) of every stable pose turned about the plane's normal in
+        ``yaw_steps`` steps (R_cam_rest: the plane's frame turned, z along its normal)."""
+        R_cam_plane = _frame_from_normal(plane.normal)
+        for T_plane_obj in poses:
+            for yaw in np.arange(self.config.yaw_steps) * 2 * np.pi / self.config.yaw_steps:
+                yield R_cam_plane @ _turn(2, yaw), T_plane_obj
 
     def _restart_hypotheses(self, others, scene, plane, poses, half, centre) -> np.ndarray:
         """(H, 4, 4) a restart's starts beyond the first pass's: the inner estimator's other
@@ -315,18 +320,16 @@ class DepthRefiner(Estimator):
         centred on the cloud, off the plane (in a pile an object may rest on a neighbour, where the
         first pass's starts stand it on the table)."""
         c = scene.mean(axis=0)
-        back = c + half * c / np.linalg.norm(c)
+        back = _pushed_back(c, half)
         hyps = []
         if self.use_estimate_pose:
             for o in others:
                 if np.all(np.isfinite(o.R)) and np.all(np.isfinite(o.t)):
                     hyps += _pose_starts(o, c, half, centre)
         if plane is not None:
-            R_cam_plane = _frame_from_normal(plane.normal)
-            for T_plane_obj in poses:
-                for yaw in np.arange(self.config.yaw_steps) * 2 * np.pi / self.config.yaw_steps:
-                    R = R_cam_plane @ _turn(2, yaw) @ T_plane_obj.R
-                    hyps.append(_homogeneous(R, back - R @ centre))
+            for R_cam_rest, T_plane_obj in self._rests(plane, poses):
+                R = R_cam_rest @ T_plane_obj.R
+                hyps.append(_homogeneous(R, back - R @ centre))
         return np.array(hyps).reshape(-1, 4, 4)
 
     def _register(self, scene, plane, cloud, hyps, depth, K, R_est=None, reject: float | None = None):
@@ -389,12 +392,17 @@ class DepthRefiner(Estimator):
         return score, frac, rms
 
 
+def _pushed_back(cloud_centroid: np.ndarray, half: float) -> np.ndarray:
+    """The cloud centroid (camera frame) pushed back along its ray by ``half`` [m]: the camera sees
+    an object's front, so its centre lies about half its extent behind the seen points' centroid."""
+    return cloud_centroid + half * cloud_centroid / np.linalg.norm(cloud_centroid)
+
+
 def _pose_starts(det: Detection, cloud_centroid: np.ndarray, half: float, centre: np.ndarray) -> list[np.ndarray]:
     """A pose estimate's starts: its rotation and its half turns about the model axes (the usual
     flips of boxes and cans), each at its translation and with the model ``centre`` at the cloud
     centroid pushed back along its ray by ``half`` (the object's mean half extent) [m]."""
-    c = cloud_centroid
-    back = c + half * c / np.linalg.norm(c)
+    back = _pushed_back(cloud_centroid, half)
     out = []
     for R in [det.R] + [det.R @ _turn(a, np.pi) for a in range(3)]:
         out.append(_homogeneous(R, det.t))
