@@ -30,22 +30,35 @@ def run(args: argparse.Namespace) -> int:
         print(f"t6d bench: folders ({' '.join(args.folders)}) are for 't6d bench leaderboard DIR [DIR ...]'",
               file=sys.stderr)
         return 2
-    if not args.folders:
-        print("t6d bench leaderboard: no folder given: t6d bench leaderboard DIR [DIR ...] [--out D]", file=sys.stderr)
-        return 2
-    from benchmark.leaderboard import LeaderboardError, leaderboard, write_leaderboard
-    from cli.args import writable_folder
+    from benchmark.leaderboard import leaderboard, write_leaderboard
 
-    try:
-        board = leaderboard(args.folders)  # every check before the output folder is made
-    except LeaderboardError as e:
-        print(f"t6d bench leaderboard: {e}", file=sys.stderr)
-        return 2
-    out = args.out if args.out is not None else str(Path(args.folders[0]) / "leaderboard")
-    paths = write_leaderboard(board, writable_folder(out))
+    done = from_folders(args, "leaderboard", leaderboard, write_leaderboard)
+    if isinstance(done, int):
+        return done
+    board, paths = done
     for r in board.table.to_dict("records"):
         print(f"{r['rank']:3d}  {r['estimator']:32s} {100 * r['success_rate']:5.1f} % "
               f"[{100 * r['ci95_lo']:.1f}, {100 * r['ci95_hi']:.1f}]  AUC ADD(-S) {100 * r['auc_add_s']:.1f} %")
     print(f"{len(board.table)} estimators on {board.episodes} shared episodes; written: "
           + ", ".join(str(p) for p in paths))
     return 0
+
+
+def from_folders(args: argparse.Namespace, verb: str, build, write, hint: str = ""):
+    """A ``t6d bench VERB DIR [DIR ...]`` run on finished folders: ``build(folders)`` (every check
+    before an output folder is made; its ``LeaderboardError`` one line on stderr), written by
+    ``write(result, out)`` into ``--out`` (default: ``VERB/`` in the first folder). Returns
+    ``(result, paths written)``, or the exit status 2 after a bad input."""
+    if not args.folders:
+        print(f"t6d bench {verb}: no folder given: t6d bench {verb} DIR [DIR ...] [--out D]{hint}", file=sys.stderr)
+        return 2
+    from benchmark.leaderboard import LeaderboardError
+    from cli.args import writable_folder
+
+    try:
+        result = build(args.folders)
+    except LeaderboardError as e:
+        print(f"t6d bench {verb}: {e}", file=sys.stderr)
+        return 2
+    out = args.out if args.out is not None else str(Path(args.folders[0]) / verb)
+    return result, write(result, writable_folder(out))

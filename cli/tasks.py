@@ -9,27 +9,19 @@ against the pick's, their difference and ratio with intervals; ``tasks.md`` and 
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the comparison of ``args.folders`` into ``args.out`` (None: the first folder's ``tasks/``);
     a bad input is one line on stderr and exit status 2."""
-    if not args.folders:
-        print("t6d bench tasks: no folder given: t6d bench tasks DIR [DIR ...] [--out D] (a pick folder and a "
-              "place or insert folder of the same episodes)", file=sys.stderr)
-        return 2
-    from benchmark.task_sweep import TaskSweepError, task_sweep, write_task_sweep
-    from cli.args import writable_folder
+    from benchmark.task_sweep import task_sweep, write_task_sweep
+    from cli.leaderboard import from_folders
 
-    try:
-        sweep = task_sweep(args.folders)  # every check before the output folder is made
-    except TaskSweepError as e:
-        print(f"t6d bench tasks: {e}", file=sys.stderr)
-        return 2
-    out = args.out if args.out is not None else str(Path(args.folders[0]) / "tasks")
-    paths = write_task_sweep(sweep, writable_folder(out))
+    done = from_folders(args, "tasks", task_sweep, write_task_sweep,
+                        " (a pick folder and a place or insert folder of the same episodes)")
+    if isinstance(done, int):
+        return done
+    sweep, paths = done
     rate = {(r["task"], r["estimator"]): r["success_rate"] for r in sweep.table.to_dict("records")}
     print(f"{'estimator':32s} " + " ".join(f"{t:>14s}" for t in sweep.tasks))
     for e in sweep.estimators:
