@@ -11,9 +11,10 @@ Phases after the hold (``envs.place_goal.PlaceConfig``, metres, seconds of sim t
 (to ``carry_height`` above the goal's grasp, the load's sag compensated as in the lift),
 ``lower`` (fast, to ``lower_clearance`` above it), ``hover`` (there, while the load's swing on
 the soft weld dies down: it would read as a force), ``descend`` (at ``place_speed``, the
-compensation frozen, until the hand lags its command upwards by ``contact_threshold`` more than
-at the start: the arm's own force, the weld's or the servos' spring; or ``max_overtravel`` below
-the believed contact: the commanded height's stop), ``release`` (the command held where the
+compensation frozen, until what the robot senses of a push from below grows: the floating
+mount's hand lagging its command upwards (the weld's spring), the Panda's joint-torque estimate of
+the force at its hand (``GripperHandles.contact_signal``); or ``max_overtravel`` below the
+believed contact: the commanded height's stop), ``release`` (the command held where the
 hand is, the fingers opened), ``retreat`` (back along the approach axis), ``settle``. What the
 robot senses never includes the object's contacts; the scoring reads the truth
 (``envs.outcome.place_verdict``, ``envs.place_goal.place_errors``).
@@ -119,23 +120,23 @@ class PlaceExecutor(GraspExecutor):
         self._checked_step(phase)
 
     def _descend(self, T_pre: Pose, cfg: PlaceConfig, watch: _Watch) -> str:
-        """Lower at ``place_speed`` from ``T_pre`` (the compensation frozen) until the hand's upward lag
-        behind its command has grown by ``contact_threshold`` over the last ``contact_window`` s
-        ("force": a steady lag, the weld's or the servos' at a steady speed, does not grow), or the
-        command is ``max_overtravel`` below the believed contact ("height")."""
+        """Lower at ``place_speed`` from ``T_pre`` (the compensation frozen) until the robot's own
+        contact signal (``GripperHandles.contact_signal``) has grown by its ``contact_rise`` over
+        the last ``contact_window`` s ("force": a steady lag or load at a steady speed does not
+        grow), or the command is ``max_overtravel`` below the believed contact ("height")."""
         d, h = self.d, self.h
         dz = cfg.place_speed * self.cfg.control_dt
         travel = cfg.lower_clearance + cfg.max_overtravel
         window = max(1, int(round(cfg.contact_window / self.cfg.control_dt)))
-        lags: list[float] = []
-        self.descent_lags = lags  # what the robot sensed, for the tests and plots
+        sensed: list[float] = []
+        self.descent_signal = sensed  # what the robot sensed, for the tests and plots
         for i in range(1, int(np.ceil(travel / dz)) + 1):
             T = Pose(T_pre.R, T_pre.t - min(i * dz, travel) * _UP)
             h.set_target(d, Pose(T.R, T.t + self._offset))
             self._hold_closed("descend")
             watch.look()
-            lags.append(float(h.T_world_grasp(d).t[2] - T.t[2]))
-            if len(lags) > window and lags[-1] - lags[-1 - window] > cfg.contact_threshold:
+            sensed.append(h.contact_signal(self.m, d, T))
+            if len(sensed) > window and sensed[-1] - sensed[-1 - window] > h.contact_rise(cfg):
                 return "force"
         return "height"
 

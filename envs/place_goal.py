@@ -48,9 +48,12 @@ class PlaceConfig:
         wait there before the slow descent, while the load's swing dies down.
     place_speed: [m/s] the slow descent from there, until contact is sensed or
         ``max_overtravel`` below the believed contact (the commanded height's stop).
-    contact_threshold, contact_window: contact is sensed when the hand's upward lag behind its
-        command grew by this much over the last ``contact_window`` [s] of the slow descent (the
-        arm's own force: the weld's or the servos' spring), never from the object's contacts.
+    contact_threshold, contact_force, contact_window: contact is sensed when what the robot itself
+        senses of a push from below (``GripperHandles.contact_signal``) grew over the last
+        ``contact_window`` [s] of the slow descent by ``contact_threshold`` [m] of the floating
+        mount's upward lag behind its command (the weld's spring) or by ``contact_force`` [N] of the
+        Panda's joint-torque estimate of the upward force at its hand (a few N of noise before
+        contact, 20-70 N after); never from the object's contacts.
     release_time, retreat, retreat_time, settle_time: open the fingers, back off along the
         approach axis, wait with the hand away before measuring.
     drop_height: the object's lowest point higher than this above the table at the release is
@@ -74,6 +77,7 @@ class PlaceConfig:
     place_speed: float = 0.03
     max_overtravel: float = 0.03
     contact_threshold: float = 0.004
+    contact_force: float = 10.0
     contact_window: float = 0.2
     release_time: float = 0.5
     retreat: float = 0.10

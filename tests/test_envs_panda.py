@@ -111,3 +111,35 @@ def test_panda_carries_the_builtin_gripper_through_the_same_handles(panda_scene,
     _, reward, terminated, _, info = env.step(0)
     assert terminated and info["outcome"] == "success" and reward == 1.0, info["detail"]
     env.close()
+
+
+def test_the_panda_senses_the_table_through_its_joint_torques_when_placing(panda_scene, standin_library, fast_world,
+                                                                           monkeypatch):
+    """A place on the Panda stops on its own force estimate ("force"), not at the commanded
+    height's stop: its stiff servos let the hand lag ~1 mm per 0.2 s while pushing the object into
+    the table, which the floating mount's lag signal misses; the joint-torque estimate of the upward
+    force at the hand stays within a few N in free air and grows by tens of N on contact."""
+    import dataclasses
+
+    import gymnasium as gym
+
+    import envs  # noqa: F401
+    from envs.place_execution import PlaceExecutor
+    from envs.place_goal import PlaceConfig
+    from envs.world_config import TaskConfig
+
+    seen = []
+    descend = PlaceExecutor._descend
+    monkeypatch.setattr(PlaceExecutor, "_descend", lambda self, *a: seen.append(self) or descend(self, *a))
+    config = dataclasses.replace(_panda_config(fast_world), task=TaskConfig(place=PlaceConfig()))
+    env = gym.make("t6d/YCBGraspTask-v2", library=standin_library, target_obj_ids=[9], config=config)
+    env.reset(seed=0)
+    _, _, terminated, _, info = env.step(0)
+    assert terminated and info["outcome"] == "placed", info["detail"]
+    attempt = env.unwrapped.last_attempt
+    assert attempt.place.contact == "force"
+    sensed = np.asarray(seen[0].descent_signal)
+    window = int(round(PlaceConfig().contact_window / env.unwrapped.world.config.execution.control_dt))
+    rises = sensed[window:] - sensed[:-window]
+    assert rises[:-1].max() < PlaceConfig().contact_force < rises[-1]  # quiet until the step it fired
+    env.close()

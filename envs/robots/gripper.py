@@ -227,6 +227,17 @@ class GripperHandles:
         data.qvel[self.base_dof:self.base_dof + 6] = 0.0
         mujoco.mj_forward(model, data)
 
+    def contact_signal(self, model, data, T_command: Pose) -> float:
+        """What the robot senses of a push from below while it lowers what it holds, in the unit of
+        :meth:`contact_rise`: the floating mount's hand lagging its command upwards [m] (the weld's
+        spring is its force sensor), never the object's contacts."""
+        return float(self.T_world_grasp(data).t[2] - T_command.t[2])
+
+    def contact_rise(self, config) -> float:
+        """How much :meth:`contact_signal` must grow over ``config.contact_window`` to be a
+        contact (``envs.place_goal.PlaceConfig``): ``contact_threshold`` [m]."""
+        return config.contact_threshold
+
     def opening(self, data) -> float:
         """Approximate distance between the pads [m]: ``MAX_OPENING`` at the driver range's open
         end, 0 at its closed end, linear in between (exact for the built-in gripper)."""

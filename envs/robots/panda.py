@@ -164,6 +164,25 @@ class PandaHandles(GripperHandles):
         q, _ = self.ik.solve(data, T_world_grasp)
         self.ik.command(data, q)
 
+    def contact_signal(self, model, data, T_command: Pose) -> float:
+        """The upward force [N] the arm's joints say the world pushes its hand with -- what Franka's
+        external-wrench estimate reports: the arm's actuator torques less gravity and Coriolis
+        (``qfrc_bias``) are ``-J^T F`` at rest, solved for F through the pinch site's translational
+        Jacobian (least squares). The arm's stiff servos let the hand lag only ~1 mm per 0.2 s while
+        it pushes an object into the table, which the floating mount's lag signal missed."""
+        import mujoco
+
+        jacp = np.zeros((3, model.nv))
+        mujoco.mj_jacSite(model, data, jacp, None, self.pinch_site)
+        dofs = self.ik.dadr
+        tau = (data.qfrc_actuator - data.qfrc_bias)[dofs]
+        F = np.linalg.lstsq(jacp[:, dofs].T, tau, rcond=None)[0]
+        return float(-F[2])
+
+    def contact_rise(self, config) -> float:
+        """``config.contact_force`` [N] (``envs.place_goal.PlaceConfig``)."""
+        return config.contact_force
+
     def reachable(self, data, T_world_grasp: Pose, q0: np.ndarray | None = None) -> bool:
         """Whether IK from ``q0`` (default: the home posture) reaches the pose within tolerance."""
         return self.plan_ik.solve(data, T_world_grasp, HOME if q0 is None else q0)[1]
