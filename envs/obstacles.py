@@ -67,7 +67,7 @@ from envs.errors import EnvConfigError
 from envs.robots.geometry import GRIPPER_BOXES, tip_z
 from sim.pose import Pose
 from sim.object_model import voxel_thin
-from t6d.detection import Detection
+from t6d.detection import Detection, select_target_detection
 from t6d.icp import backproject
 
 OBSTACLE_SOURCES = ("truth", "depth", "poses", "depth+poses", "carved")
@@ -120,13 +120,11 @@ class ObstacleConfig:
 
 
 def distinct_detections(detections: list[Detection]) -> list[Detection]:
-    """The best-scoring detection of each object, best first: a benchmark pile (like a YCB-Video frame)
+    """The best-scoring detection of each object (``t6d.detection.select_target_detection``, the one
+    ranking rule), objects in the order they first appear: a benchmark pile (like a YCB-Video frame)
     holds each object at most once (``envs.pile_scenes`` draws its objects without replacement), so a
     second detection of an object is a duplicate query of the network, wherever it lies."""
-    kept: dict[int, Detection] = {}
-    for d in sorted(detections, key=lambda d: -float(d.score) if np.isfinite(d.score) else np.inf):
-        kept.setdefault(int(d.obj_id), d)
-    return list(kept.values())
+    return [select_target_detection(detections, obj_id) for obj_id in dict.fromkeys(int(d.obj_id) for d in detections)]
 
 
 def carve(points: np.ndarray, depth: np.ndarray, K: np.ndarray, T_world_cam: Pose, margin: float) -> np.ndarray:
