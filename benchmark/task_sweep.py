@@ -68,15 +68,16 @@ def task_of(task: str, clearance) -> str:
     return str(task)
 
 
-def _records(folders: list[str]) -> pd.DataFrame:
+def _records(folders: list[str]) -> tuple[pd.DataFrame, dict[str, str]]:
+    """The folders' records, each with its ``task_name`` and its episode across tasks (``across``),
+    and the setup they share (``benchmark.leaderboard.check_setups``, the task aside)."""
     frames = {f: folder_records(f) for f in folders}
     setup = check_setups(frames, TASK_SETUP_FIELDS)
     df = merged_records(pd.concat(list(frames.values()), ignore_index=True))
     clearance = df["insert_clearance_mm"] if "insert_clearance_mm" in df else [None] * len(df)
     df["task_name"] = [task_of(t, c) for t, c in zip(df["task"], clearance)]
     df["across"] = [_TASK_FRAGMENT.sub("", e) for e in df["episode"]]
-    df.attrs["setup"] = setup
-    return df
+    return df, setup
 
 
 def _drop_samples(a: np.ndarray, b: np.ndarray, idx: np.ndarray) -> np.ndarray:
@@ -94,9 +95,7 @@ def task_sweep(folders: list[str], reference: str = "pick", n_boot: int = 2000, 
     folders that make none."""
     folders = list(dict.fromkeys(str(f) for f in folders))
     try:
-        df = _records(folders)
-    except TaskSweepError:
-        raise
+        df, setup = _records(folders)
     except LeaderboardError as e:
         raise TaskSweepError(str(e)) from None
     tasks = list(dict.fromkeys(df["task_name"]))
@@ -153,7 +152,7 @@ def task_sweep(folders: list[str], reference: str = "pick", n_boot: int = 2000, 
                            "drop": own_drop, "reference_drop": ref_drop,
                            "difference": own_drop - ref_drop, "difference_ci95": _interval(own - ref),
                            "ratio": own_drop / ref_drop if ref_drop else None, "ratio_ci95": ratio_ci})
-    return TaskSweep(tuple(folders), df.attrs["setup"], reference, tuple(tasks), tuple(estimators), len(shared),
+    return TaskSweep(tuple(folders), setup, reference, tuple(tasks), tuple(estimators), len(shared),
                      pd.DataFrame(table), steps, pd.DataFrame(ratios))
 
 
