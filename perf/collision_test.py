@@ -216,11 +216,17 @@ def library_test(case):
                             case.approach_start, case.margin)
 
 
-def today(case, voxel=0.004, extra_margin=0.0):
-    from envs.obstacles import gripper_collides
+def model_points(case, voxel=0.004):
+    """The neighbours' 1,500 model points at their poses, thinned to ``voxel`` cubes (today's)."""
     from sim.object_model import voxel_thin
 
-    pts = voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), voxel)
+    return voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), voxel)
+
+
+def today(case, voxel=0.004, extra_margin=0.0):
+    from envs.obstacles import gripper_collides
+
+    pts = model_points(case, voxel)
     return gripper_collides(pts, case.R, case.t, case.width, case.approach_start, case.margin + extra_margin)
 
 
@@ -235,8 +241,7 @@ def vox2(case):
 
 def surface_points(case, spacing, oversample):
     """The neighbours' ``ObjectModel.surface_points(spacing, oversample)`` at their poses."""
-    return np.concatenate([T.transform_points(case.library.by_id(i).surface_points(spacing, oversample))
-                           for i, T in case.neighbours])
+    return points_at(case, lambda i: case.library.by_id(i).surface_points(spacing, oversample))
 
 
 def surface(case, spacing, oversample):
@@ -263,9 +268,7 @@ def _sphere_pairs(case, query):
 
 
 def kdtree(case):
-    from sim.object_model import voxel_thin
-
-    return _kd_verdicts(case, voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), 0.004))
+    return _kd_verdicts(case, model_points(case))
 
 
 def _kd_verdicts(case, pts):
@@ -287,9 +290,7 @@ def _kd_verdicts(case, pts):
 def o3d_kdtree(case):
     import open3d as o3d
 
-    from sim.object_model import voxel_thin
-
-    pts = voxel_thin(points_at(case, lambda i: case.library.by_id(i).points), 0.004)
+    pts = model_points(case)
     tree = o3d.geometry.KDTreeFlann(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts)))
 
     def query(centres, radius):
