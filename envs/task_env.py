@@ -146,7 +146,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     - v2: a pile's estimated episodes plan among the scene a robot would build (``--obstacles carved``:
       the depth points and the detected models where the image does not show free space, one detection
       per object), not the estimated poses alone; a refused or colliding pile grasp says in ``info``
-      whether the scene model caused it (``scene_model_failure``). Single scenes are v1's.
+      whether the scene model caused it (``scene_model_failure``); the collision scene's models are their
+      surfaces 4 mm apart. ``+depth`` restarts a bad fit, and a place on the Panda senses the table through
+      its joint torques; single scenes are otherwise v1's (``CHANGELOG.md``).
       ``t6d/YCBGraspTask-v1`` and ``-v0`` remain as deprecated aliases.
     - v1: what is rendered follows what is read (``observe_images``, ``full_masks``,
       ``Estimator.reads_images``), replacing ``WorldConfig.lean``; frames carry visible masks
