@@ -34,7 +34,8 @@ MAPPING = "scene_id = obj_id, im_id = seed"
 
 def export_episodes(out: str | Path, obj_ids: list[int], seeds: list[int], models_dir: str | None = None,
                     depth_noise: str = "off", robot: str = "2f85", gripper: str = "auto",
-                    rgb_noise: str = "off", estimator=None, bop19_out: str | Path | None = None) -> Path:
+                    rgb_noise: str = "off", estimator=None, bop19_out: str | Path | None = None,
+                    gripper_model: str = "2f85") -> Path:
     """Write the episodes (object x seed) of a benchmark grid as a BOP split into ``out``; with
     ``estimator`` (a ``benchmark.grid.EstimatorSpec``) also its BOP19 results CSV on the exported
     frames into ``bop19_out`` (:func:`estimate_rows`' rules)."""
@@ -44,7 +45,8 @@ def export_episodes(out: str | Path, obj_ids: list[int], seeds: list[int], model
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    worker.init_worker(models_dir, "cpu", 1, robot, resolve_gripper(gripper).kind)
+    worker.init_worker(models_dir, "cpu", 1, robot, resolve_gripper(gripper, hand=gripper_model).kind,
+                       gripper_model=gripper_model)
     library = worker.library()
     # Not the benchmark's own env: that one renders no images for the oracle it holds. The full
     # render is the frame an image-reading estimator receives in the episode, bit for bit

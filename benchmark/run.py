@@ -20,16 +20,17 @@ from envs.robots.gripper import resolve_gripper
 def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, backend: str = "local",
                   models_dir: str | None = None, device: str = "cpu", ray_address: str | None = None,
                   progress: bool = True, robot: str = "2f85", gripper: str = "auto", report: bool = True,
-                  library=None) -> dict:
+                  library=None, gripper_model: str = "2f85") -> dict:
     """Run (or resume) the grid into ``out`` and write its report (``report=False``: not, and
     return {} -- the tolerance study's intermediate rounds); returns the summary.
 
-    ``gripper`` (``envs.world_config.WorldConfig.gripper``) is resolved here, once: the workers get the
+    ``gripper`` (``envs.world_config.WorldConfig.gripper``: where model ``gripper_model`` comes from) is
+    resolved here, once: the workers get the
     gripper found (no second lookup, no second fallback warning), and so is which objects have no
     grasp set (one warning per object and run, not one per worker). A folder holds one robot's
     and one gripper's records: resuming it with another is an error. ``library``: the object
     library this process already holds (the command line's), so it is not loaded again here."""
-    found = resolve_gripper(gripper)
+    found = resolve_gripper(gripper, hand=gripper_model)
     existing = read_records(out)
     others = sorted({r.get("robot", "2f85") for r in existing} - {robot})
     if others:
@@ -39,8 +40,8 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
         raise EnvConfigError(f"{out}: holds records of gripper {others}, not {found.label!r}; use another --out")
     if models_dir:  # as this process sees it: a worker's working directory may be another (Ray)
         models_dir = str(Path(models_dir).expanduser().absolute())
-    initializer = partial(init_worker, models_dir, device, 1, robot, found.kind,
-                          reported_ungraspable=report_ungraspable_targets(specs, models_dir, library))
+    initializer = partial(init_worker, models_dir, device, 1, robot, found.kind, gripper_model=gripper_model,
+                          reported_ungraspable=report_ungraspable_targets(specs, models_dir, library, found.geometry))
     kwargs = dict(workers=workers, backend=backend, ray_address=ray_address, progress=progress, initializer=initializer)
     by_task: dict[type, list[EpisodeSpec]] = {}
     for spec in specs:
@@ -49,8 +50,10 @@ def run_benchmark(specs: list[EpisodeSpec], out: str | Path, workers: int = 1, b
     return write_report(records, out) if report else {}
 
 
-def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None, library=None) -> tuple[str, ...]:
-    """The objects of ``specs`` (single scenes' targets, piles' pools) that the 2F-85 cannot grasp,
+def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None, library=None,
+                               hand=None) -> tuple[str, ...]:
+    """The objects of ``specs`` (single scenes' targets, piles' pools) that the gripper ``hand``
+    (``envs.robots.geometry.HandGeometry``; None: the 2F-85) cannot grasp,
     warned about here, once each; their grasp sets (and these verdicts) are then in the disk
     cache for the workers. A driver that does not have the models (a Ray cluster whose nodes
     hold the data, ``docs/ray.md``) decides nothing: the workers do, and each says what it finds."""
@@ -67,4 +70,6 @@ def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None,
             library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.from_env()
         except SimError:
             return ()
-    return tuple(ungraspable_objects([library.by_id(i) for i in ids], WorldConfig().grasp_set))
+    from envs.robots.geometry import ROBOTIQ_2F85
+
+    return tuple(ungraspable_objects([library.by_id(i) for i in ids], WorldConfig().grasp_set, hand or ROBOTIQ_2F85))

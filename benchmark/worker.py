@@ -18,9 +18,10 @@ _WORKER: dict = {}
 
 
 def init_worker(models_dir: str | None = None, device: str = "cpu", torch_threads: int = 1,
-                robot: str = "2f85", gripper: str = "auto", reported_ungraspable: tuple[str, ...] = ()) -> None:
+                robot: str = "2f85", gripper: str = "auto", reported_ungraspable: tuple[str, ...] = (),
+                gripper_model: str = "2f85") -> None:
     """Per-process setup: the object library, the device, the robot and the gripper
-    (``envs.world_config.WorldConfig.robot`` / ``.gripper``) and few torch threads -- the renderer and
+    (``envs.world_config.WorldConfig.robot`` / ``.gripper`` / ``.gripper_model``) and few torch threads -- the renderer and
     the network share two cores, and oversubscribing them made a forward pass 3-15x slower.
     ``reported_ungraspable``:
     objects the parent process found without a grasp set and already warned about
@@ -29,7 +30,7 @@ def init_worker(models_dir: str | None = None, device: str = "cpu", torch_thread
 
     mark_reported(reported_ungraspable)
     _WORKER.clear()
-    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper)
+    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper, gripper_model=gripper_model)
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import torch
@@ -78,6 +79,7 @@ def task_env(depth_noise: str = "off", rgb_noise: str = "off", scene=None, motio
         from sim.rgb_noise import parse_rgb_noise
 
         config = WorldConfig(robot=_WORKER.get("robot", "2f85"), gripper=_WORKER.get("gripper", "auto"),
+                             gripper_model=_WORKER.get("gripper_model", "2f85"),
                              depth_noise=parse_depth_noise(depth_noise), rgb_noise=parse_rgb_noise(rgb_noise),
                              motion=motion.target_motion, **scene.world_options(), **task.world_options())
         envs_by_noise[key] = gymnasium.make("t6d/YCBGraspTask-v2", library=library(), estimator="oracle",

@@ -104,7 +104,9 @@ def _add_machine_arguments(parser: argparse.ArgumentParser) -> None:
                         help="what carries the gripper: nothing (a free-floating hand, the default) or the Franka "
                              "Panda (differential IK; needs MuJoCo Menagerie)")
     parser.add_argument("--gripper", type=gripper_choice, default="2f85", metavar="|".join(GRIPPER_MODELS),
-                        help="the gripper's model: the Robotiq 2F-85")
+                        help="the gripper's model: the Robotiq 2F-85 (adaptive, the default) or the Franka Hand "
+                             "(franka_hand: rigid parallel fingers, 2 x 40 mm, 70 N; from MuJoCo Menagerie's Panda), "
+                             "on either robot, each with its own grasp sets")
     parser.add_argument("--gripper-source", choices=GRIPPER_CHOICES, default=None,
                         help="where the gripper's model comes from: Menagerie's ('auto', the default: when "
                              "MENAGERIE_ROOT or the mujoco_menagerie package has it, else the built-in parallel jaw "
@@ -265,6 +267,10 @@ def _checked_estimators(args: argparse.Namespace):
     from benchmark.scenarios.registry import scenario_from_args
 
     args.gripper_source = gripper_source(args)
+    args.gripper_model = args.gripper[0]
+    if args.gripper_model != "2f85" and args.gripper_source == "builtin":
+        raise _Refused(f"--gripper-source builtin is the 2F-85's stand-in: the {args.gripper_model} comes from "
+                       "Menagerie (--gripper-source auto or menagerie)")
     args.scenario = scenario = scenario_from_args(args)
     problem = _action_problem(args, scenario)
     if problem:
@@ -349,25 +355,26 @@ def _run_grid(args: argparse.Namespace, parsed, names, displays) -> dict | None:
     if args.scenario.loop.camera == "wrist":
         from envs.robots.wrist_camera import wrist_mount
 
-        wrist_mount(args.robot)
+        wrist_mount(args.gripper_model)
     if args.action == "export":
         from benchmark.export import export_episodes
 
         exported = _exported_estimator(args, estimators)
         export_episodes(args.out, obj_ids, seeds, models_dir=args.models_dir, depth_noise=args.depth_noise,
-                        robot=args.robot, gripper=args.gripper_source, rgb_noise=args.rgb_noise,
+                        robot=args.robot, gripper=args.gripper_source, gripper_model=args.gripper_model,
+                        rgb_noise=args.rgb_noise,
                         estimator=exported, bop19_out=args.bop19_out)
         if exported is not None:
             print(f"{exported.label}: BOP19 results {args.bop19_out}")
         print(f"exported {len(obj_ids) * len(seeds)} episodes to {args.out} (BOP split 'test': scene_id = obj_id, "
               f"im_id = seed)")
         return None
-    gripper = resolve_gripper(args.gripper_source)  # the fallback warning, once, before the run
+    gripper = resolve_gripper(args.gripper_source, hand=args.gripper_model)  # the fallback warning, once, before the run
     if any(s.uses_latency for s in specs):
         specs = _with_latency(specs, args)
     run_kwargs = dict(workers=args.workers, backend=args.backend, models_dir=args.models_dir, device=args.device,
                       ray_address=args.ray_address, progress=not args.no_progress, robot=args.robot,
-                      gripper=gripper.kind, library=library)
+                      gripper=gripper.kind, gripper_model=args.gripper_model, library=library)
     where = f"({library.source}); robot {args.robot}, gripper {gripper.label}; {args.workers} workers"
     if args.study:
         return _run_study(args, obj_ids, seeds, specs, where, run_kwargs)
@@ -399,7 +406,7 @@ def _with_latency(specs, args: argparse.Namespace):
     from benchmark.worker import init_worker
 
     if args.latency_ms is None:
-        init_worker(args.models_dir, args.device, 1, args.robot, args.gripper_source)
+        init_worker(args.models_dir, args.device, 1, args.robot, args.gripper_source, gripper_model=args.gripper_model)
     specs, latency = resolve_latencies(specs, args.out, fixed_ms=args.latency_ms)
     how = "fixed (--latency-ms)" if args.latency_ms is not None else f"measured (summary.json of {args.out})"
     print("latency " + how + ": " + ", ".join(f"{label} {ms:g} ms" for label, ms in latency.items()))

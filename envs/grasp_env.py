@@ -11,7 +11,6 @@ from gymnasium import spaces
 from envs.errors import ActionError, EnvConfigError
 from envs.grasp_execution import clear_instability_warnings, instability_warned
 from envs.outcome import RUNNING, SUCCESS_INFO_KEY, Outcome
-from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, MAX_OPENING
 from envs.rl_camera import depth_to_uint8
 from envs.task_env import image_spaces
 from envs.world import GraspWorld, choose_target
@@ -119,7 +118,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
                 obs["K"] = spaces.Box(0.0, np.inf, (3, 3), np.float64)
         obs.update(
             gripper_pose=spaces.Box(-np.inf, np.inf, (7,), np.float64),
-            gripper_opening=spaces.Box(0.0, MAX_OPENING, (1,), np.float64),
+            gripper_opening=spaces.Box(0.0, self.world.gripper.model.max_opening, (1,), np.float64),
             contacts=spaces.MultiBinary(2),
         )
         self.observation_space = spaces.Dict(obs)
@@ -145,7 +144,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
                 out["mask"] = w.renderer.render_instances().astype(np.int16)
         T = w.handles.T_world_grasp(w.scene.data)
         out["gripper_pose"] = np.concatenate([T.t, mat_to_quat_wxyz(T.R)])
-        out["gripper_opening"] = np.array([np.clip(w.handles.opening(w.scene.data), 0.0, MAX_OPENING)])
+        out["gripper_opening"] = np.array([np.clip(w.handles.opening(w.scene.data), 0.0, w.handles.max_opening)])
         out["contacts"] = np.array(w.handles.pad_contacts(w.scene.model, w.scene.data,
                                                           lambda g: w.scene.geom_instance[g] >= 0), dtype=np.int8)
         return out
@@ -170,7 +169,7 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
             self._camera = SmallCamera(w.scene, *self.camera_size)
         start = Pose(np.diag([1.0, -1.0, -1.0]), w.T_world_target_rest.t + np.array([0.0, 0.0, self.start_height]))
         w.handles.teleport(w.scene.model, w.scene.data, start)
-        w.scene.data.ctrl[w.handles.actuator] = CTRL_OPEN
+        w.scene.data.ctrl[w.handles.actuator] = w.handles.ctrl_open
         self._T_cmd = start
         self._done = False
         self._rest_com_z = float(w.scene.data.xipos[w.scene.body_ids[w.target_k]][2])
@@ -197,7 +196,8 @@ class YCBGraspEnv(gym.Env[dict, np.ndarray]):
         dR = Rotation.from_rotvec(a[3:6] * self.max_rotation).as_matrix()
         self._T_cmd = Pose(dR @ self._T_cmd.R, self._T_cmd.t + a[:3] * self.max_translation)
         w.handles.set_target(d, self._T_cmd)
-        d.ctrl[w.handles.actuator] = CTRL_OPEN + (CTRL_CLOSED - CTRL_OPEN) * (a[6] + 1.0) / 2.0
+        h = w.handles
+        d.ctrl[h.actuator] = h.ctrl_open + (h.ctrl_closed - h.ctrl_open) * (a[6] + 1.0) / 2.0
         clear_instability_warnings(d)
         mujoco.mj_step(m, d, nstep=self.n_substeps)
         # A MuJoCo divergence warning means it has reset the state itself (time 0, the

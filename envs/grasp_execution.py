@@ -21,7 +21,7 @@ import numpy as np
 
 from envs.closed_loop import step_towards
 from envs.outcome import AfterHold, Outcome, approach_verdict, hold_verdict
-from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN, GripperHandles
+from envs.robots.gripper import GripperHandles
 from sim.pose import Pose
 from sim.scene import over_table
 from t6d.metrics import rotation_error_deg
@@ -370,7 +370,7 @@ class GraspExecutor:
         """The hand open at its start for ``start_delay`` [s] (the loop's clock ticking); its pose."""
         cfg, d, h = self.cfg, self.d, self.h
         T_now = h.T_world_grasp(d)
-        d.ctrl[h.actuator] = CTRL_OPEN
+        d.ctrl[h.actuator] = h.ctrl_open
         for _ in range(int(round(start_delay / cfg.control_dt))):
             if loop is not None:
                 loop.tick(float(d.time) - t0)
@@ -400,7 +400,7 @@ class GraspExecutor:
                 else:
                     self._command_towards(_interp(T_from, T_to, _min_jerk(i / n)))
                 if name == "move":
-                    d.ctrl[self.h.actuator] = CTRL_OPEN
+                    d.ctrl[self.h.actuator] = self.h.ctrl_open
                 self._checked_step(name)
             if name == "pregrasp":
                 trace.phase_end_time["pregrasp"] = float(d.time) - t0
@@ -430,7 +430,7 @@ class GraspExecutor:
         trace.T_hand_obj_approach = h.T_world_grasp(d).inverse() @ self._obj_pose(target)
         n_ramp = max(1, int(round(cfg.close_ramp / cfg.control_dt)))
         for i in range(1, n_ramp + 1):
-            d.ctrl[h.actuator] = CTRL_OPEN + (CTRL_CLOSED - CTRL_OPEN) * i / n_ramp
+            d.ctrl[h.actuator] = h.ctrl_open + (h.ctrl_closed - h.ctrl_open) * i / n_ramp
             self._follow(loop, t0)
             self._checked_step("close")
         waited = 0.0

@@ -10,13 +10,14 @@ import numpy as np
 
 from envs.errors import GraspSetError
 from envs.grasp_sets import GraspSet, GraspSetConfig, RankConfig, grasp_set_for, report_ungraspable
+from envs.robots.geometry import ROBOTIQ_2F85, HandGeometry
 from envs.placement import PlacementConfig, admissible_stable_poses
 from sim.stable_poses import StablePose, center_of_mass, stable_poses
 
 
 @dataclass
 class ObjectPrep:
-    """Per-object data computed once: grasp set (None: the 2F-85 cannot grasp it), centre of mass
+    """Per-object data computed once: grasp set (None: the gripper cannot grasp it), centre of mass
     [m, model frame], stable poses (admissible first), and whether any admits a grasp."""
 
     grasps: GraspSet | None
@@ -25,12 +26,14 @@ class ObjectPrep:
     admits_grasp: bool
 
 
-def prepare(obj, grasp_set: GraspSetConfig, placement: PlacementConfig, rank: RankConfig, collision) -> ObjectPrep:
-    """``obj``'s :class:`ObjectPrep` (``collision``: the scene's collision geometry setting, which
-    the centre of mass is computed for); an object without a grasp set is reported once."""
+def prepare(obj, grasp_set: GraspSetConfig, placement: PlacementConfig, rank: RankConfig, collision,
+            hand: HandGeometry = ROBOTIQ_2F85) -> ObjectPrep:
+    """``obj``'s :class:`ObjectPrep` for the gripper ``hand`` (``collision``: the scene's collision
+    geometry setting, which the centre of mass is computed for); an object without a grasp set is
+    reported once."""
     com = center_of_mass(obj, collision)
     try:
-        gs = grasp_set_for(obj, grasp_set)
+        gs = grasp_set_for(obj, grasp_set, hand)
     except GraspSetError as e:
         report_ungraspable(e, obj.name)
         gs = None

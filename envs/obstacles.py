@@ -48,8 +48,8 @@ image, the intrinsics, the camera pose and the detections only
 (:func:`observed_obstacles`; ``tests/test_clutter.py`` checks that moving a neighbour after
 the image leaves it unchanged).
 
-The gripper (:func:`gripper_collides`) is the boxes of ``envs.robots.geometry.GRIPPER_BOXES``
-(open fingers, links, palm), each from the back of the gripper (``GRIPPER_BACK_Z``) to its
+The gripper (:func:`gripper_collides`) is the boxes of its ``envs.robots.geometry.HandGeometry``
+(open fingers, links, palm), each from the back of the gripper (``HandGeometry.back_z``) to its
 front, swept along the approach axis from ``approach_start`` behind the grasp; plus, at the
 grasp itself, the slot between the fingers up to the closed fingertips -- a neighbour there is
 squeezed with the target. Grasp frame: x = closing axis, z = approach axis, origin between the
@@ -64,16 +64,13 @@ from typing import Literal
 import numpy as np
 
 from envs.errors import EnvConfigError
-from envs.robots.geometry import GRIPPER_BOXES, tip_z
+from envs.robots.geometry import ROBOTIQ_2F85, HandGeometry
 from sim.pose import Pose
 from sim.object_model import voxel_thin
 from t6d.detection import Detection, select_target_detection
 from t6d.icp import backproject
 
 OBSTACLE_SOURCES = ("truth", "depth", "poses", "depth+poses", "carved")
-GRIPPER_BACK_Z = -0.16  # [m] the back of the 2F-85 (its base mount) in the grasp frame
-FINGER_HALF_Y = GRIPPER_BOXES[0][1]  # the fingers' half width across the closing axis [m]
-FINGER_OUTER_X = GRIPPER_BOXES[0][0][1]  # the fingers' outer face, open [m]
 
 
 @dataclass(frozen=True)
@@ -206,17 +203,18 @@ def observed_obstacles(depth: np.ndarray | None, K: np.ndarray, T_world_cam: Pos
 
 
 def gripper_collides(points: np.ndarray, R: np.ndarray, t: np.ndarray, width: np.ndarray,
-                     approach_start: float, margin: float = 0.004, chunk: int = 64) -> np.ndarray:
-    """(N,) bool: whether grasp ``i`` (``R[i]``, ``t[i]``: ``T_world_grasp`` [m]; jaws closing to
-    ``width[i]`` [m]) puts the gripper into an obstacle point, at the grasp or on its straight
-    approach from ``approach_start`` [m] behind it (module docstring)."""
+                     approach_start: float, margin: float = 0.004, chunk: int = 64,
+                     hand: HandGeometry = ROBOTIQ_2F85) -> np.ndarray:
+    """(N,) bool: whether grasp ``i`` of ``hand`` (``R[i]``, ``t[i]``: ``T_world_grasp`` [m]; jaws
+    closing to ``width[i]`` [m]) puts the gripper into an obstacle point, at the grasp or on its
+    straight approach from ``approach_start`` [m] behind it (module docstring)."""
     n = len(t)
     out = np.zeros(n, dtype=bool)
     if n == 0 or len(points) == 0:
         return out
     # (|x| range, |y| max, z range) in the grasp frame, grown by the margin
     swept = [((x0 - margin if x0 > 0 else -1.0, x1 + margin), y + margin,
-              (GRIPPER_BACK_Z - approach_start - margin, z1 + margin)) for (x0, x1), y, (_, z1) in GRIPPER_BOXES]
+              (hand.back_z - approach_start - margin, z1 + margin)) for (x0, x1), y, (_, z1) in hand.boxes]
     y_max = max(y for _, y, _ in swept)
     x_max = max(x1 for (_, x1), _, _ in swept)
     pts = np.asarray(points, dtype=np.float32)
@@ -229,12 +227,13 @@ def gripper_collides(points: np.ndarray, R: np.ndarray, t: np.ndarray, width: np
         local -= np.einsum("cj,cji->ci", tc, Rc)[None]
         ax, ay, z = np.abs(local[..., 0]), np.abs(local[..., 1]), local[..., 2]
         near = (ay <= y_max) & (ax <= x_max)  # prunes most pairs before the box tests
-        front = (tip_z(np.asarray(width[s:s + chunk])) + margin).astype(np.float32)[None]
+        front = (hand.tip_z(np.asarray(width[s:s + chunk])) + margin).astype(np.float32)[None]
         hit = np.zeros(ax.shape, dtype=bool)
         for (x0, x1), y, (z0, z1) in swept:
             hit |= near & (ax >= x0) & (ax <= x1) & (ay <= y) & (z >= z0) & (z <= z1)
         # the slot between the fingers at the grasp, up to the fingertips once closed
-        hit |= near & (ax <= FINGER_OUTER_X + margin) & (ay <= FINGER_HALF_Y + margin) & (z >= GRIPPER_BACK_Z) & (z <= front)
+        hit |= near & (ax <= hand.finger_outer_x + margin) & (ay <= hand.finger_half_y + margin) & (z >= hand.back_z) \
+            & (z <= front)
         out[s:s + c] = hit.any(axis=0)
     return out
 

@@ -30,7 +30,6 @@ import numpy as np
 from envs.grasp_execution import GraspExecutor, GraspTrace, _Diverged
 from envs.outcome import AfterPlace, Outcome, place_verdict
 from envs.place_goal import PlaceConfig, PlaceErrors, PlaceGoal, place_errors
-from envs.robots.gripper import CTRL_CLOSED, CTRL_OPEN
 from sim.pose import Pose
 
 _UP = np.array([0.0, 0.0, 1.0])
@@ -116,7 +115,7 @@ class PlaceExecutor(GraspExecutor):
         self.h.set_target(self.d, Pose(T.R, T.t + self._offset))
 
     def _hold_closed(self, phase: str) -> None:
-        self.d.ctrl[self.h.actuator] = CTRL_CLOSED
+        self.d.ctrl[self.h.actuator] = self.h.ctrl_closed
         self._checked_step(phase)
 
     def _descend(self, T_pre: Pose, cfg: PlaceConfig, watch: _Watch) -> str:
@@ -147,10 +146,10 @@ class PlaceExecutor(GraspExecutor):
         n = max(1, int(round(cfg.release_time / c.control_dt)))
         for i in range(1, n + 1):
             h.set_target(d, T_here)
-            d.ctrl[h.actuator] = CTRL_CLOSED + (CTRL_OPEN - CTRL_CLOSED) * i / n
+            d.ctrl[h.actuator] = h.ctrl_closed + (h.ctrl_open - h.ctrl_closed) * i / n
             self._checked_step("release")
         T_back = Pose(T_here.R, T_here.t - cfg.retreat * T_here.R[:, 2])  # the approach axis is the grasp's z
-        if not self._move(T_here, T_back, cfg.retreat_time, ctrl=CTRL_OPEN):
+        if not self._move(T_here, T_back, cfg.retreat_time, ctrl=h.ctrl_open):
             raise _Diverged("retreat")
         for _ in range(max(1, int(round(cfg.settle_time / c.control_dt)))):
             h.set_target(d, T_back)

@@ -93,7 +93,7 @@ class GraspPlanner:
             self.refusal = "it would approach from below or reach into the table"
         if obstacles is not None and len(obstacles) and len(idx):
             free = ~gripper_collides(obstacles, R, t, prep.grasps.width[idx], cfg.execution.approach_start,
-                                     cfg.clutter.obstacles.margin)
+                                     cfg.clutter.obstacles.margin, hand=prep.grasps.hand)
             idx, R, t, score = idx[free], R[free], t[free], score[free]
             self.refusal = "" if len(idx) else "the gripper would hit the neighbours"
         keep = self.handles.reachable_grasps(self.scene.data, R, t, cfg.execution.approach_start,

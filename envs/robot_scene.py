@@ -1,6 +1,6 @@
 """A sim/ scene with the robot (the floating gripper, or the Panda carrying it) and a viewer
 camera added before compilation. The gripper is Menagerie's 2F-85 or the built-in parallel
-jaw (:func:`envs.robots.gripper.resolve_gripper`).
+jaw, or the Franka Hand (:func:`envs.robots.gripper.resolve_gripper`).
 
 ``sim.scene.scene_spec`` gives the uncompiled scene; this module adds the viewer camera and the
 gripper and compiles it with ``sim.scene.compile_scene``; the result is an ordinary
@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from envs.robots.gripper import GripperModel, add_floating_gripper, resolve_gripper
-from envs.robots.panda import ARM_JOINTS, HOME, PandaIK, add_panda, add_panda_2f85
+from envs.robots.panda import ARM_JOINTS, HOME, PandaIK, add_panda, add_panda_carrying
 from sim.camera import YCBV_INTRINSICS, Intrinsics
 from sim.errors import SceneError
 from sim.objects import ObjectLibrary
@@ -66,7 +66,7 @@ def build_grasp_scene(library: ObjectLibrary, rng: np.random.Generator, config: 
     if robot == "2f85":
         add_floating_gripper(spec, T_world_gripper, gripper, force_limit=force_limit)
     elif robot == "panda":
-        add_panda_2f85(spec, T_world_robot_base, menagerie_path, force_limit=force_limit, gripper=gripper)
+        add_panda_carrying(spec, T_world_robot_base, menagerie_path, force_limit=force_limit, gripper=gripper)
     else:
         raise SceneError(f"robot must be '2f85' or 'panda', found {robot!r}")
     if extra is not None:

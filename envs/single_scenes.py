@@ -69,7 +69,7 @@ class SingleScenes:
         ref = self.reference_grasp()
         top = cfg.scene.table_top_z
         height = (cfg.task.tray.max_wall_height if ref is None else
-                  wall_height(goal.T_world_obj @ ref.T_obj_grasp, ref.width, top, cfg.task.tray))
+                  wall_height(goal.T_world_obj @ ref.T_obj_grasp, ref.width, top, cfg.task.tray, self.hand))
         return place_tray(scene.model, scene.data, goal.T_world_obj, self._tray_plane, scene.objects[0].points,
                           half_inner, height, top)
 

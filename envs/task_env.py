@@ -205,14 +205,14 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
     @property
     def loop(self) -> LoopConfig:
         """How the attempt uses its estimator (``envs.closed_loop.LoopConfig``); settable between
-        episodes (the benchmark's worker does). A wrist camera on a robot without a mount for it
+        episodes (the benchmark's worker does). A wrist camera on a gripper without a mount for it
         is refused here, in one line."""
         return self._loop
 
     @loop.setter
     def loop(self, loop: LoopConfig) -> None:
         if loop.camera == "wrist":
-            wrist_mount(self.world.config.robot)
+            wrist_mount(self.world.gripper.hand)
         self._loop = loop
 
     # -- helpers ------------------------------------------------------------------------

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.robots.geometry import PAD_HALF_Y, tip_z
+from envs.robots.geometry import ROBOTIQ_2F85, HandGeometry
 from sim.pose import Pose
 
 TRAY_BODY = "place_tray"
@@ -74,10 +74,12 @@ def add_tray(spec, half_inner: np.ndarray, config: TrayConfig) -> None:
                       rgba=[0.35, 0.45, 0.6, 1.0], friction=[0.8, 0.005, 0.0001])
 
 
-def wall_height(T_world_grasp_goal: Pose, width: float, table_top_z: float, config: TrayConfig) -> float:
-    """[m] ``finger_margin`` below the lowest fingertip of the grasp ``T_world_grasp_goal`` (jaws
+def wall_height(T_world_grasp_goal: Pose, width: float, table_top_z: float, config: TrayConfig,
+                hand: HandGeometry = ROBOTIQ_2F85) -> float:
+    """[m] ``finger_margin`` below the lowest fingertip of ``hand``'s grasp ``T_world_grasp_goal`` (jaws
     ``width`` [m] apart, closed on the object), within the config's range."""
-    tips = np.array([[sx * 0.5 * width, sy * PAD_HALF_Y, float(tip_z(width))] for sx in (-1, 1) for sy in (-1, 1)])
+    tips = np.array([[sx * 0.5 * width, sy * hand.pad_half_y, float(hand.tip_z(width))]
+                     for sx in (-1, 1) for sy in (-1, 1)])
     lowest = float((tips @ T_world_grasp_goal.R.T + T_world_grasp_goal.t)[:, 2].min()) - table_top_z
     return float(np.clip(lowest - config.finger_margin, config.min_wall_height, config.max_wall_height))
 

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from envs.world_config import WorldConfig
-from envs.robots.geometry import DEFAULT_FORCE_LIMIT
+from envs.robots.geometry import DEFAULT_FORCE_LIMIT, HandGeometry
 from envs.robots.gripper import GripperHandles, resolve_gripper
 from envs.attempt_result import (AttemptResult, EstimateFacts, ExecutionFacts, LoopFacts, MotionFacts, SceneFacts,
                                   InsertFacts, NeighbourFacts, PlaceFacts, PlanFacts)
@@ -66,7 +66,7 @@ class GraspWorld(SingleScenes, PileScenes):
             library = ObjectLibrary.load(library)
         self.library = library
         self.config = config or WorldConfig()
-        self.gripper = resolve_gripper(self.config.gripper, self.config.menagerie_path)
+        self.gripper = resolve_gripper(self.config.gripper, self.config.menagerie_path, self.config.gripper_model)
         self._prep = ObjectPrepCache()  # LRU, config.prep_cache_size entries
         self.scene: Scene | None = None
         self.renderers = RendererPool()  # the OpenGL contexts, kept across scenes
@@ -93,7 +93,12 @@ class GraspWorld(SingleScenes, PileScenes):
         computed on first use and kept in an LRU of ``config.prep_cache_size`` objects."""
         cfg = self.config
         return self._prep.get(obj_id, lambda: prepare(self.library.by_id(obj_id), cfg.grasp_set, cfg.placement_config,
-                                                      cfg.rank, cfg.scene.collision), cfg.prep_cache_size)
+                                                      cfg.rank, cfg.scene.collision, self.hand), cfg.prep_cache_size)
+
+    @property
+    def hand(self) -> HandGeometry:
+        """The gripper's planning geometry (its grasp sets, its collision boxes)."""
+        return self.gripper.geometry
 
     # -- scene --------------------------------------------------------------------------
     def _compile(self, rng: np.random.Generator, obj_ids, poses, park: Pose, belt=None, tray=None) -> Scene:
@@ -116,10 +121,10 @@ class GraspWorld(SingleScenes, PileScenes):
         if cfg.robot == "panda":
             from envs.robots.panda import PandaHandles
 
-            self.handles = PandaHandles.from_model(scene.model, scene.data)
+            self.handles = PandaHandles.from_model(scene.model, scene.data, hand=self.gripper.model)
             self.handles.teleport(scene.model, scene.data, None)  # home posture
         else:
-            self.handles = GripperHandles.from_model(scene.model, scene.data)
+            self.handles = GripperHandles.from_model(scene.model, scene.data, hand=self.gripper.model)
             self.handles.teleport(scene.model, scene.data, park)
         self.planner = GraspPlanner(scene, self.handles, cfg, self.prep, self.library, clutter=self.clutter,
                                     support_z=self.support_z, true_obstacles=lambda k: self.true_obstacles(k))
@@ -191,7 +196,7 @@ class GraspWorld(SingleScenes, PileScenes):
         (one per scene, its OpenGL context kept across scenes, as the scene camera's); its depth with the D405's noise when the world has depth noise, its RGB with
         the colour sensor's."""
         intr = wrist_intrinsics(size)
-        T_world_cam = self.handles.T_world_grasp(self.scene.data) @ wrist_mount(self.config.robot)
+        T_world_cam = self.handles.T_world_grasp(self.scene.data) @ wrist_mount(self.gripper.hand)
         with self.scene.viewed_from(T_world_cam, intr):
             return self.render(full_masks=full_masks, images=images, renderer=self.renderers.wrist(self.scene, size, intr, self.config.shadows),
                                depth_noise=WRIST_DEPTH_NOISE if self.config.depth_noise is not None else None)

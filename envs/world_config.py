@@ -15,8 +15,7 @@ from envs.pile import ClutterConfig
 from envs.place_goal import PlaceConfig
 from envs.tray import TrayConfig
 from envs.placement import PlacementConfig
-from envs.robots.geometry import DEFAULT_FORCE_LIMIT
-from envs.robots.gripper import GRIPPER_CHOICES, ROBOT_CHOICES
+from envs.robots.gripper import GRIPPER_CHOICES, GRIPPER_MODELS, ROBOT_CHOICES
 from sim.camera import ViewpointConfig
 from sim.depth_noise import DepthNoiseConfig
 from sim.rgb_noise import RgbNoiseConfig
@@ -67,11 +66,17 @@ class WorldConfig:
         a belt sliding it, a push; ``single`` only). A ``slide`` scene has the belt under the
         target, which rests ``envs.motion.BELT_THICKNESS`` higher.
     park_height: gripper start height above the table (out of the camera's view).
-    robot: ``"2f85"`` (the free-floating 2F-85, the default) or ``"panda"`` (the Franka Panda
-        with the 2F-85 on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
+    robot: ``"2f85"`` (the free-floating gripper, the default) or ``"panda"`` (the Franka Panda
+        with the gripper on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
         facing +x, starting from its home posture; grasps it cannot reach are skipped).
-    gripper: ``"auto"`` (Menagerie's 2F-85 when found, else the built-in parallel jaw, with a
-        warning), ``"menagerie"`` (or an error) or ``"builtin"``; see ``envs.robots.gripper.resolve_gripper``.
+    gripper: where the gripper's model comes from: ``"auto"`` (Menagerie's when found, else -- the
+        2F-85 only -- the built-in parallel jaw, with a warning), ``"menagerie"`` (or an error) or
+        ``"builtin"``; see ``envs.robots.gripper.resolve_gripper``.
+    gripper_model: ``"2f85"`` (the Robotiq 2F-85, adaptive) or ``"franka_hand"`` (the Franka Hand, rigid
+        parallel fingers, 2 x 40 mm at 70 N each), on either robot; its own grasp sets, width limit
+        and wrist-camera mount (``envs.robots.gripper.HAND_MODELS``).
+    force_limit: the gripper actuator's force limit [N]; None: the model's own
+        (``HandModel.default_force_limit``: the 2F-85's 20 N, the Franka Hand's 2 x 70 N).
     depth_noise: sensor noise added to every depth image the world renders
         (:mod:`sim.depth_noise`; None = the renderer's exact depth). Seeded per scene.
     rgb_noise: colour-sensor noise on every RGB image of the scene camera
@@ -86,7 +91,7 @@ class WorldConfig:
     n_distractors: tuple[int, int] = (0, 0)
     distractor_clearance: float = 0.12
     viewpoint: ViewpointConfig = field(default_factory=ViewpointConfig)
-    force_limit: float | None = DEFAULT_FORCE_LIMIT
+    force_limit: float | None = None
     grasp_set: GraspSetConfig = field(default_factory=GraspSetConfig)
     rank: RankConfig = field(default_factory=RankConfig)
     execution: GraspExecConfig = field(default_factory=GraspExecConfig)
@@ -96,6 +101,7 @@ class WorldConfig:
     menagerie_path: str | None = None
     robot: Literal["2f85", "panda"] = "2f85"
     gripper: Literal["auto", "menagerie", "builtin"] = "auto"
+    gripper_model: Literal["2f85", "franka_hand"] = "2f85"
     panda_base: tuple[float, float] = (-0.55, 0.0)
     max_reach_checks: int = 200  # Panda: ranked grasps tried for reachability before giving up
     reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
@@ -116,6 +122,8 @@ class WorldConfig:
             object.__setattr__(self, "scene_kind", {"stable": "single"}.get(placement, placement))
         if self.gripper not in GRIPPER_CHOICES:
             raise EnvConfigError(f"gripper must be one of {GRIPPER_CHOICES}, found {self.gripper!r}")
+        if self.gripper_model not in GRIPPER_MODELS:
+            raise EnvConfigError(f"gripper_model must be one of {GRIPPER_MODELS}, found {self.gripper_model!r}")
         if self.robot not in ROBOT_CHOICES:
             raise EnvConfigError(f"robot must be one of {ROBOT_CHOICES}, found {self.robot!r}")
         if self.scene_kind not in SCENE_KINDS:

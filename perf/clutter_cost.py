@@ -41,8 +41,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def _einsum_collides(points, R, t, width, approach_start, margin):
-    from envs.obstacles import FINGER_HALF_Y, FINGER_OUTER_X, GRIPPER_BACK_Z
-    from envs.robots.geometry import GRIPPER_BOXES, tip_z
+    from envs.robots.geometry import ROBOTIQ_2F85 as _H
+    FINGER_HALF_Y, FINGER_OUTER_X, GRIPPER_BACK_Z = _H.finger_half_y, _H.finger_outer_x, _H.back_z
+    GRIPPER_BOXES, tip_z = _H.boxes, _H.tip_z
     import numpy as np
 
     local = np.einsum("nji,npj->npi", R, points[None] - t[:, None])
@@ -61,7 +62,10 @@ def _kdtree_collides(points, R, t, width, approach_start, margin):
     import numpy as np
     from scipy.spatial import cKDTree
 
-    from envs.obstacles import GRIPPER_BACK_Z, gripper_collides
+    from envs.obstacles import gripper_collides
+    from envs.robots.geometry import ROBOTIQ_2F85
+
+    GRIPPER_BACK_Z = ROBOTIQ_2F85.back_z
 
     tree = cKDTree(points)
     # every point of the swept gripper lies within this of the middle of its sweep
@@ -80,8 +84,9 @@ def _fcl_collides(neighbours, R, t, width, approach_start, margin):
     import fcl
     import numpy as np
 
-    from envs.obstacles import FINGER_HALF_Y, FINGER_OUTER_X, GRIPPER_BACK_Z
-    from envs.robots.geometry import GRIPPER_BOXES
+    from envs.robots.geometry import ROBOTIQ_2F85 as _H
+    FINGER_HALF_Y, FINGER_OUTER_X, GRIPPER_BACK_Z = _H.finger_half_y, _H.finger_outer_x, _H.back_z
+    GRIPPER_BOXES = _H.boxes
 
     manager = fcl.DynamicAABBTreeCollisionManager()
     objs = []

@@ -113,8 +113,9 @@ def swept_boxes(approach_start: float, margin: float):
     """The swept boxes in the grasp frame: ((x_lo, x_hi) on |x| (x_lo -1: any), y half, (z_lo, z_hi))
     exactly as ``envs.obstacles.gripper_collides`` builds them, and the slot's (x half, y half, z_lo);
     the slot's z_hi is the closed fingertips' ``tip_z(width) + margin``."""
-    from envs.obstacles import FINGER_HALF_Y, FINGER_OUTER_X, GRIPPER_BACK_Z
-    from envs.robots.geometry import GRIPPER_BOXES
+    from envs.robots.geometry import ROBOTIQ_2F85 as _H
+    FINGER_HALF_Y, FINGER_OUTER_X, GRIPPER_BACK_Z = _H.finger_half_y, _H.finger_outer_x, _H.back_z
+    GRIPPER_BOXES = _H.boxes
 
     swept = [((x0 - margin if x0 > 0 else -1.0, x1 + margin), y + margin,
               (GRIPPER_BACK_Z - approach_start - margin, z1 + margin)) for (x0, x1), y, (_, z1) in GRIPPER_BOXES]
@@ -137,7 +138,8 @@ def solid_boxes(approach_start: float, margin: float):
 
 
 def slot_top(width, margin):
-    from envs.robots.geometry import tip_z
+    from envs.robots.geometry import ROBOTIQ_2F85 as _H
+    tip_z = _H.tip_z
 
     return tip_z(np.asarray(width)) + margin
 

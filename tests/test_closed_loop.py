@@ -68,11 +68,11 @@ def test_the_wrist_camera_sees_a_known_point_where_its_pose_and_intrinsics_put_i
     env.close()
 
 
-def test_a_robot_without_a_wrist_mount_answers_in_one_line(monkeypatch, standin_library, fast_world):
+def test_a_gripper_without_a_wrist_mount_answers_in_one_line(monkeypatch, standin_library, fast_world):
     from envs.robots import wrist_camera
 
-    monkeypatch.setattr(wrist_camera, "WRIST_MOUNTS", {"panda": wrist_camera.T_GRASP_WRIST_CAM})
-    with pytest.raises(EnvConfigError, match="robot '2f85' has no wrist camera mount"):
+    monkeypatch.setattr(wrist_camera, "WRIST_MOUNTS", {"franka_hand": wrist_camera.T_GRASP_WRIST_CAM})
+    with pytest.raises(EnvConfigError, match="gripper '2f85' has no wrist camera mount"):
         _env(standin_library, fast_world, loop=LoopConfig("closed", "wrist"))
 
 

@@ -10,7 +10,8 @@ import json
 import numpy as np
 import pytest
 
-from envs.obstacles import GRIPPER_BACK_Z, gripper_collides, observed_obstacles
+from envs.obstacles import gripper_collides, observed_obstacles
+from envs.robots.geometry import ROBOTIQ_2F85
 from envs.pile import ClutterConfig, PileState
 from envs.world import GraspWorld
 from sim.pose import Pose
@@ -25,6 +26,7 @@ from benchmark.scenarios.pile import Pile
 from benchmark.scenarios.single import SingleObject
 from bench_cli import bench_main, run_bench
 
+GRIPPER_BACK_Z = ROBOTIQ_2F85.back_z
 PILE = Scenario(Pile(), Pick(), OpenLoop(), Motion())  # the pile a clutter grid makes by default
 
 SUGAR, SOUP, GELATIN, WOOD, PUDDING, CRACKER = 3, 4, 8, 16, 7, 2
@@ -73,8 +75,9 @@ def _upright(obj, x, y, top=0.4):
 # -- the gripper's swept volume -------------------------------------------------------------
 def _naive_collides(points, R, t, width, approach_start, margin):
     """The same test, one grasp and one point at a time (the reference)."""
-    from envs.robots.geometry import GRIPPER_BOXES, tip_z
-    from envs.obstacles import FINGER_HALF_Y, FINGER_OUTER_X
+    from envs.robots.geometry import ROBOTIQ_2F85 as _H
+    GRIPPER_BOXES, tip_z = _H.boxes, _H.tip_z
+    FINGER_HALF_Y, FINGER_OUTER_X = _H.finger_half_y, _H.finger_outer_x
 
     out = []
     for Ri, ti, wi in zip(R, t, width):

@@ -1,11 +1,14 @@
-"""The 2F-85 gripper -- MuJoCo Menagerie's Robotiq 2F-85, or the built-in parallel jaw of
-:mod:`envs.robots.builtin_gripper` when no Menagerie copy is found -- on a free-floating 6-DoF base or
-on a robot's flange, and the ids the controllers read from a compiled model.
+"""The grippers -- MuJoCo Menagerie's Robotiq 2F-85 (or the built-in parallel jaw of
+:mod:`envs.robots.builtin_gripper` when no Menagerie copy is found) and the Franka Hand of Menagerie's
+Panda (``hand.xml``) -- on a free-floating 6-DoF base or on a robot's flange, and the ids the
+controllers read from a compiled model.
 
-Which model: :func:`resolve_gripper` (``"auto"``: an explicit Menagerie path,
-``$MENAGERIE_ROOT``, the ``mujoco_menagerie`` package, then the built-in gripper with one
-warning saying so; ``"menagerie"``: Menagerie or an error; ``"builtin"``). Both carry the
-names :class:`GripperHandles` reads, so everything downstream is the same code.
+Which model: :class:`HandModel` (``--gripper 2f85|franka_hand``: :data:`HAND_MODELS`) names the
+gripper; :func:`resolve_gripper` finds where it comes from (``"auto"``: an explicit Menagerie path,
+``$MENAGERIE_ROOT``, the ``mujoco_menagerie`` package, then -- for the 2F-85 only -- the built-in
+gripper with one warning saying so; ``"menagerie"``: Menagerie or an error; ``"builtin"``: the
+2F-85's stand-in). Every model carries the names :class:`GripperHandles` reads (prefixed
+``gripper/``), so everything downstream is the same code.
 
 A gripper parented to a mocap body cannot lift (mocap bodies have no velocity, the pads
 slide), so the gripper hangs from its own free body ``gripper_base``, welded to the mocap
@@ -14,12 +17,13 @@ its contacts then see real velocities. Gripper bodies get ``gravcomp=1`` so the 
 carries accelerations (without it the 1 kg gripper sags ~2 mm under the soft weld).
 
 Frames (all metres, MuJoCo quaternions (w, x, y, z)):
-- ``base``: the free body, which is the 2F-85's ``base_mount`` parent frame.
+- ``base``: the free body (or the flange), the gripper's root body's parent frame.
 - ``grasp``: origin at the ``pinch`` site (between the pads), z = approach axis (from the
   palm towards the fingertips), x = closing axis (the fingers move along +-x), y = z cross x.
-  In the Menagerie model the pinch site is 0.1558 m along the mount's +z and the fingers
-  close along the mount's x axis, so ``R_base_grasp = I`` and ``t_base_grasp = (0, 0, d)``,
-  with d read from the compiled model.
+  The 2F-85's pinch site is 0.1558 m along the mount's +z and its fingers close along the mount's
+  x axis, so ``R_base_grasp = I``. The Franka Hand gets a pinch site at Franka's tool centre
+  point, 0.1034 m along the hand's z axis, its x along the hand's y axis (the fingers slide along
+  it); ``T_base_grasp`` is that site's pose in the base frame, read from the compiled model.
 """
 
 from __future__ import annotations
@@ -32,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from envs.errors import EnvConfigError, MenagerieNotFoundError
-from envs.robots.menagerie import MENAGERIE_ENV_VAR, ROBOTIQ_2F85, resolve_robot_folder
+from envs.robots.geometry import DEFAULT_FORCE_LIMIT, FRANKA_GRIP_FORCE, FRANKA_HAND, ROBOTIQ_2F85, HandGeometry
+from envs.robots.menagerie import FRANKA_PANDA, MENAGERIE_ENV_VAR, ROBOTIQ_2F85 as ROBOTIQ_2F85_FOLDER, resolve_robot_folder
 from sim.camera import mat_to_quat_wxyz
 from sim.pose import Pose
 
@@ -40,59 +45,128 @@ PREFIX = "gripper/"
 MOCAP_BODY = "gripper_mocap"
 BASE_BODY = "gripper_base"
 WELD_NAME = "gripper_weld"
-ACTUATOR = PREFIX + "fingers_actuator"
 PINCH_SITE = PREFIX + "pinch"
-PAD_BODIES = (PREFIX + "left_pad", PREFIX + "right_pad")
-CTRL_OPEN, CTRL_CLOSED = 0.0, 255.0  # fingers_actuator ctrlrange (0 open .. 255 closed)
-MAX_OPENING = 0.085  # [m] 2F-85 stroke
 # Weld softness: time constant 0.01 s, critically damped (the prototype's value).
 WELD_SOLREF = (0.01, 1.0)
-DRIVER_JOINT = PREFIX + "right_driver_joint"  # its range runs from open to closed
 GRIPPER_CHOICES = ("auto", "menagerie", "builtin")  # WorldConfig.gripper, --gripper-source: where its model comes from
 ROBOT_CHOICES = ("2f85", "panda")  # WorldConfig.robot (and records' robot): the floating gripper, or the Panda carrying it
 # t6d bench --robot: the word a user says -> WorldConfig.robot ("2f85" stays the records' word for the floating hand)
 ROBOT_WORDS = {"floating": "2f85", "panda": "panda"}
-GRIPPER_MODELS = ("2f85",)  # t6d bench --gripper: the gripper's model, whatever the robot carrying it
-MENAGERIE_LABEL = "robotiq_2f85 (Menagerie)"
 
 log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
+class HandModel:
+    """One gripper model: its Menagerie file and root body, the names (unprefixed) of its actuator,
+    driver joint and pad bodies, its controls, its default force limit [N] and its planning geometry.
+
+    ctrl_open, ctrl_closed: the actuator's control when open / closed (the 2F-85: 0 .. 255; the Franka
+        Hand the reverse, 255 open .. 0 closed). driver_joint: the joint whose range maps the opening
+        linearly (``driver_open_high``: its range's upper end is open). pinch: the model's own pinch
+        site, or None for one added at ``pinch_offset`` [m] on the root body, x along its y axis.
+    """
+
+    name: str
+    label: str
+    geometry: HandGeometry
+    menagerie_folder: str
+    xml: str
+    root_body: str
+    actuator: str
+    driver_joint: str
+    pad_bodies: tuple[str, str]
+    ctrl_open: float
+    ctrl_closed: float
+    max_opening: float  # [m] the pads' distance when open
+    default_force_limit: float  # [N] the actuator's limit a world sets (WorldConfig.force_limit None)
+    driver_open_high: bool = False
+    pinch: str | None = "pinch"
+    pinch_offset: float = 0.0
+    has_builtin: bool = False  # a built-in stand-in exists (envs.robots.builtin_gripper)
+
+
+ROBOTIQ_2F85_MODEL = HandModel(
+    name="2f85", label="robotiq_2f85 (Menagerie)", geometry=ROBOTIQ_2F85, menagerie_folder=ROBOTIQ_2F85_FOLDER,
+    xml="2f85.xml", root_body="base_mount", actuator="fingers_actuator", driver_joint="right_driver_joint",
+    pad_bodies=("left_pad", "right_pad"), ctrl_open=0.0, ctrl_closed=255.0, max_opening=0.085,
+    default_force_limit=DEFAULT_FORCE_LIMIT, has_builtin=True)
+# The Franka Hand: its one actuator drives the mean of the two finger slides (a tendon), so each
+# finger squeezes half the actuator's force: the limit is twice the real hand's 70 N per finger.
+FRANKA_HAND_MODEL = HandModel(
+    name="franka_hand", label="franka_hand (Menagerie)", geometry=FRANKA_HAND, menagerie_folder=FRANKA_PANDA,
+    xml="hand.xml", root_body="hand", actuator="actuator8", driver_joint="finger_joint1",
+    pad_bodies=("left_finger", "right_finger"), ctrl_open=255.0, ctrl_closed=0.0, max_opening=0.080,
+    default_force_limit=2 * FRANKA_GRIP_FORCE, driver_open_high=True, pinch=None, pinch_offset=0.1034)
+HAND_MODELS: dict[str, HandModel] = {m.name: m for m in (ROBOTIQ_2F85_MODEL, FRANKA_HAND_MODEL)}
+GRIPPER_MODELS = tuple(HAND_MODELS)  # t6d bench --gripper: the gripper's model, whatever the robot carrying it
+MENAGERIE_LABEL = ROBOTIQ_2F85_MODEL.label  # what records without a gripper field were made with
+# The 2F-85's names, as the built-in gripper and older callers know them
+ACTUATOR = PREFIX + ROBOTIQ_2F85_MODEL.actuator
+CTRL_OPEN, CTRL_CLOSED = ROBOTIQ_2F85_MODEL.ctrl_open, ROBOTIQ_2F85_MODEL.ctrl_closed
+MAX_OPENING = ROBOTIQ_2F85_MODEL.max_opening
+
+
+def hand_model(name: str) -> HandModel:
+    """The :class:`HandModel` called ``name`` (one of :data:`GRIPPER_MODELS`), or an ``EnvConfigError``."""
+    if name not in HAND_MODELS:
+        raise EnvConfigError(f"the gripper model is one of {', '.join(GRIPPER_MODELS)}, found {name!r}")
+    return HAND_MODELS[name]
+
+
+@dataclass(frozen=True)
 class GripperModel:
-    """The gripper a scene gets: ``kind`` ``"menagerie"`` (its ``folder``) or ``"builtin"``."""
+    """The gripper a scene gets: ``kind`` ``"menagerie"`` (its ``folder``) or ``"builtin"`` (the
+    2F-85's stand-in), of model ``hand`` (:data:`GRIPPER_MODELS`)."""
 
     kind: str
     folder: Path | None = None
+    hand: str = "2f85"
+
+    @property
+    def model(self) -> HandModel:
+        return HAND_MODELS[self.hand]
+
+    @property
+    def geometry(self) -> HandGeometry:
+        """The planning geometry (the built-in gripper is made to the 2F-85's)."""
+        return self.model.geometry
 
     @property
     def label(self) -> str:
-        """The name records and reports carry: ``robotiq_2f85 (Menagerie)`` or ``builtin_parallel_jaw``."""
+        """The name records and reports carry: ``robotiq_2f85 (Menagerie)``, ``franka_hand (Menagerie)``
+        or ``builtin_parallel_jaw``."""
         from envs.robots.builtin_gripper import LABEL
 
-        return MENAGERIE_LABEL if self.kind == "menagerie" else LABEL
+        return self.model.label if self.kind == "menagerie" else LABEL
 
 
-def resolve_gripper(choice: str = "auto", menagerie_path: str | os.PathLike | None = None) -> GripperModel:
-    """The gripper for ``choice`` (one of :data:`GRIPPER_CHOICES`).
+def resolve_gripper(choice: str = "auto", menagerie_path: str | os.PathLike | None = None,
+                    hand: str = "2f85") -> GripperModel:
+    """The gripper of model ``hand`` for ``choice`` (one of :data:`GRIPPER_CHOICES`).
 
-    ``"auto"``: Menagerie's 2F-85 when :func:`envs.robots.menagerie.resolve_robot_folder` finds it
-    (explicit path, ``$MENAGERIE_ROOT``, the ``mujoco_menagerie`` package), else the built-in
-    gripper, with one warning saying so. ``"menagerie"``: raises
-    :class:`envs.errors.MenagerieNotFoundError` when not found. ``"builtin"``: never looks.
+    ``"auto"``: Menagerie's model when :func:`envs.robots.menagerie.resolve_robot_folder` finds it
+    (explicit path, ``$MENAGERIE_ROOT``, the ``mujoco_menagerie`` package), else -- the 2F-85 only --
+    the built-in gripper, with one warning saying so. ``"menagerie"``, and a model without a
+    built-in stand-in: raises :class:`envs.errors.MenagerieNotFoundError` when not found.
+    ``"builtin"``: never looks (the 2F-85's stand-in; another model is an ``EnvConfigError``).
     """
     if choice not in GRIPPER_CHOICES:
         raise EnvConfigError(f"gripper must be one of {GRIPPER_CHOICES}, found {choice!r}")
+    spec = hand_model(hand)
     if choice == "builtin":
-        return GripperModel("builtin")
+        if not spec.has_builtin:
+            raise EnvConfigError(f"there is no built-in {spec.name}: it comes from Menagerie "
+                                 f"(--gripper-source auto or menagerie, {MENAGERIE_ENV_VAR}=/path/to/mujoco_menagerie)")
+        return GripperModel("builtin", hand=hand)
     try:
-        return GripperModel("menagerie", resolve_robot_folder(ROBOTIQ_2F85, menagerie_path))
+        return GripperModel("menagerie", resolve_robot_folder(spec.menagerie_folder, menagerie_path), hand)
     except MenagerieNotFoundError:
-        if choice == "menagerie":
+        if choice == "menagerie" or not spec.has_builtin:
             raise
     log.warning("no MuJoCo Menagerie Robotiq 2F-85 found: using the built-in parallel-jaw gripper "
                 "(set %s=/path/to/mujoco_menagerie for Menagerie's)", MENAGERIE_ENV_VAR)
-    return GripperModel("builtin")
+    return GripperModel("builtin", hand=hand)
 
 
 def add_floating_gripper(spec, T_world_base: Pose, gripper: GripperModel, force_limit: float | None = None) -> None:
@@ -116,36 +190,61 @@ def add_floating_gripper(spec, T_world_base: Pose, gripper: GripperModel, force_
 
 
 def mount_gripper(spec, parent_body, gripper: GripperModel, force_limit: float | None = None) -> None:
-    """Attach ``gripper`` (names prefixed ``gripper/``) to ``parent_body`` at its origin.
+    """Attach ``gripper`` (names prefixed ``gripper/``) to ``parent_body`` at its origin, its bodies
+    ``gravcomp=1``, elliptic friction cones (``attach`` does not carry the child's ``<option>`` over;
+    impratio 10, Menagerie's "for better noslip", is ``sim.scene.SceneConfig.impratio``'s default),
+    and the actuator's ``forcerange`` +-``force_limit`` [N] (None: the model's
+    ``HandModel.default_force_limit``).
 
-    Menagerie's 2F-85 (``base_mount``): ``gravcomp=1`` on its bodies, elliptic friction cones
-    (``attach`` does not carry the child's ``<option>`` over; its impratio 10, Menagerie's "for
-    better noslip", is ``sim.scene.SceneConfig.impratio``'s default, which the scene sets), and ``force_limit`` [N] overriding the tendon
-    actuator's +-5 N ``forcerange`` (None keeps Menagerie's value). The built-in gripper:
-    :func:`envs.robots.builtin_gripper.mount_builtin_gripper`.
+    Menagerie's 2F-85 (``base_mount``): the tendon actuator's +-5 N overridden. The Franka Hand
+    (``hand.xml``'s ``hand``, as Menagerie's ``panda.xml`` carries it): a pinch site added at the tool
+    centre point, and its finger servo made to squeeze the real hand's force -- Menagerie's maps ctrl
+    0..255 to a mean finger slide of 0..40 mm with 100 N/m, ~1.5 N per finger on a 60 mm object; here
+    ctrl 0..255 maps to -70..40 mm with 2,000 N/m and 40 N s/m (critically damped on the fingers'
+    0.23 kg with their armature), so a closed hand pushes its force limit at any width, open it
+    holds 40 mm per finger. The built-in gripper: :func:`envs.robots.builtin_gripper.mount_builtin_gripper`.
     """
     import mujoco
 
+    hand = gripper.model
+    force_limit = hand.default_force_limit if force_limit is None else force_limit
     if gripper.kind == "builtin":
         from envs.robots.builtin_gripper import mount_builtin_gripper
 
         mount_builtin_gripper(spec, parent_body, force_limit)
         return
-    child = mujoco.MjSpec.from_file(str(Path(gripper.folder) / "2f85.xml"))
+    child = mujoco.MjSpec.from_file(str(Path(gripper.folder) / hand.xml))
+    if hand.pinch is None:
+        s45 = float(np.sqrt(0.5))
+        child.body(hand.root_body).add_site(name="pinch", pos=[0.0, 0.0, hand.pinch_offset], quat=[s45, 0.0, 0.0, s45],
+                                            size=[0.005, 0, 0], group=5)
     spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
-    parent_body.add_frame().attach_body(child.body("base_mount"), PREFIX, "")
+    child.option.integrator = spec.option.integrator  # the scene's (hand.xml says implicitfast: no conflict)
+    parent_body.add_frame().attach_body(child.body(hand.root_body), PREFIX, "")
     for b in spec.bodies:
         if b.name.startswith(PREFIX):
             b.gravcomp = 1.0
-    if force_limit is not None:
-        spec.actuator(ACTUATOR).forcerange = [-force_limit, force_limit]
+    act = spec.actuator(PREFIX + hand.actuator)
+    if hand is FRANKA_HAND_MODEL:
+        closed, opened, kp = -0.070, 0.040, 2000.0
+        act.gainprm[0] = kp * (opened - closed) / 255.0
+        act.biasprm[:3] = [kp * closed, -kp, -40.0]
+        # Closed on nothing the fingers meet at their stops with the full force: the default soft
+        # limits (20 ms) let 70 N push each 10 mm past, the fingers' convex hulls into each other,
+        # and their contact then locked them shut. Stiff limits, and no finger-finger contact (the
+        # stops keep them apart, as the real hand's mechanism does).
+        for j in ("finger_joint1", "finger_joint2"):
+            spec.joint(PREFIX + j).solref_limit = [0.004, 1.0]
+        spec.add_exclude(bodyname1=PREFIX + "left_finger", bodyname2=PREFIX + "right_finger")
+    act.forcerange = [-force_limit, force_limit]
 
 
 @dataclass
 class GripperHandles:
     """Ids into a compiled model with a floating gripper (see :func:`add_floating_gripper`) or
-    one on a flange. ``opening`` maps the driver joint linearly from its range's start (open)
-    to its end (closed): 0..0.8 rad on Menagerie's 2F-85, 0..``TRAVEL`` m on the built-in one."""
+    one on a flange, and the gripper model's controls. ``opening`` maps the driver joint linearly
+    from its open to its closed value (``driver_range``): 0..0.8 rad on Menagerie's 2F-85,
+    0..``TRAVEL`` m on the built-in one, 40..0 mm on the Franka Hand's finger."""
 
     mocap_id: int
     base_body: int
@@ -158,11 +257,14 @@ class GripperHandles:
     driver_qpos: int  # right driver joint [rad or m]
     T_base_grasp: Pose
     driver_range: tuple[float, float] = (0.0, 0.8)  # driver qpos when open, when closed
+    ctrl_open: float = CTRL_OPEN  # the actuator's control when open, when closed
+    ctrl_closed: float = CTRL_CLOSED
+    max_opening: float = MAX_OPENING  # [m]
 
     @classmethod
-    def from_model(cls, model, data, base_body: str = BASE_BODY) -> GripperHandles:
-        """Ids of the 2F-85 mounted on ``base_body`` (the floating base, or a robot's flange
-        body); mocap and free-joint fields are -1 when the base has neither."""
+    def from_model(cls, model, data, base_body: str = BASE_BODY, hand: HandModel = ROBOTIQ_2F85_MODEL) -> GripperHandles:
+        """Ids of gripper model ``hand`` mounted on ``base_body`` (the floating base, or a robot's
+        flange body); mocap and free-joint fields are -1 when the base has neither."""
         import mujoco
 
         def bid(name):
@@ -182,17 +284,22 @@ class GripperHandles:
         mujoco.mj_kinematics(model, data)
         T_world_base = Pose(data.xmat[base].reshape(3, 3), data.xpos[base])
         T_world_pinch = Pose(data.site_xmat[site].reshape(3, 3), data.site_xpos[site])
-        # The pinch site's own axes are the Menagerie ``base`` body's (rotated -90 deg about z);
-        # the grasp frame keeps only its position and takes the mount's axes (x = closing).
-        t = (T_world_base.inverse() @ T_world_pinch).t
-        driver = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, DRIVER_JOINT)
+        # The 2F-85's pinch site's own axes are the Menagerie ``base`` body's (rotated -90 deg about
+        # z): the grasp frame keeps only its position and takes the mount's axes (x = closing). A
+        # pinch site added here (the Franka Hand's) carries the grasp frame's axes.
+        T_base_pinch = T_world_base.inverse() @ T_world_pinch
+        T_base_grasp = Pose(np.eye(3), T_base_pinch.t) if hand.pinch is not None else T_base_pinch
+        driver = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, PREFIX + hand.driver_joint)
+        lo, hi = float(model.jnt_range[driver, 0]), float(model.jnt_range[driver, 1])
         return cls(
             mocap_id=int(model.body_mocapid[mocap]) if mocap >= 0 else -1, base_body=base,
             base_qpos=int(model.jnt_qposadr[jnt]) if free else -1, base_dof=int(model.jnt_dofadr[jnt]) if free else -1,
-            actuator=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, ACTUATOR),
-            pinch_site=site, gripper_bodies=gripper, pad_bodies=(bid(PAD_BODIES[0]), bid(PAD_BODIES[1])),
-            driver_qpos=int(model.jnt_qposadr[driver]), T_base_grasp=Pose(np.eye(3), t),
-            driver_range=(float(model.jnt_range[driver, 0]), float(model.jnt_range[driver, 1])),
+            actuator=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, PREFIX + hand.actuator),
+            pinch_site=site, gripper_bodies=gripper,
+            pad_bodies=(bid(PREFIX + hand.pad_bodies[0]), bid(PREFIX + hand.pad_bodies[1])),
+            driver_qpos=int(model.jnt_qposadr[driver]), T_base_grasp=T_base_grasp,
+            driver_range=(hi, lo) if hand.driver_open_high else (lo, hi),
+            ctrl_open=hand.ctrl_open, ctrl_closed=hand.ctrl_closed, max_opening=hand.max_opening,
         )
 
     # -- planning -------------------------------------------------------------------------
@@ -239,11 +346,11 @@ class GripperHandles:
         return config.contact_threshold
 
     def opening(self, data) -> float:
-        """Approximate distance between the pads [m]: ``MAX_OPENING`` at the driver range's open
-        end, 0 at its closed end, linear in between (exact for the built-in gripper)."""
+        """Approximate distance between the pads [m]: ``max_opening`` at the driver's open value, 0 at
+        its closed one, linear in between (exact for the built-in gripper and the Franka Hand)."""
         q_open, q_closed = self.driver_range
         frac = (data.qpos[self.driver_qpos] - q_open) / (q_closed - q_open)
-        return float(MAX_OPENING * (1.0 - np.clip(frac, 0.0, 1.0)))
+        return float(self.max_opening * (1.0 - np.clip(frac, 0.0, 1.0)))
 
     def pad_contacts(self, model, data, geom_filter=None) -> tuple[bool, bool]:
         """Whether the left / right pad touches any geom (or one with ``geom_filter(g)`` True)."""

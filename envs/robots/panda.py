@@ -1,11 +1,12 @@
-"""The Franka Panda (MuJoCo Menagerie) attached to a scene spec -- with its own hand, or with
-the Robotiq 2F-85 on its flange (what the envs use: the 2F-85's grasp sets then hold as they
-are) -- and differential inverse kinematics on MuJoCo's Jacobians with the joint limits respected.
+"""The Franka Panda (MuJoCo Menagerie) attached to a scene spec -- ``panda.xml`` with its own hand, or
+``panda_nohand.xml`` with a gripper of :mod:`envs.robots.gripper` on its flange (what the envs use: the
+2F-85, or the Franka Hand mounted as ``panda.xml`` mounts it, with the grasp sets of that gripper) --
+and differential inverse kinematics on MuJoCo's Jacobians with the joint limits respected.
 
 Frames: the Panda's base (``link0``) stands at ``T_world_base`` (z up). With its own hand the
 tool frame is 0.1034 m along the hand's z axis, between the fingertips (site ``panda/tcp``; z =
 approach axis, the fingers close along the hand's y axis). With the 2F-85 (``panda_nohand.xml``,
-the gripper on the ``attachment`` body) the tool frame is the 2F-85's grasp frame of
+the gripper on the ``attachment`` body) the tool frame is the gripper's grasp frame of
 :mod:`envs.robots.gripper` (pinch point, x = closing axis, z = approach axis).
 Joint angles in radians. The Menagerie joints carry position actuators (``actuator1..7``:
 PD servos whose ctrl is the joint target) and ``actuator8`` for the fingers (0 closed .. 255
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from envs.robots.gripper import GripperHandles, GripperModel, mount_gripper, resolve_gripper
+from envs.robots.gripper import ROBOTIQ_2F85_MODEL, GripperHandles, GripperModel, HandModel, mount_gripper, resolve_gripper
 from envs.robots.menagerie import FRANKA_PANDA, resolve_robot_folder
 from sim.camera import mat_to_quat_wxyz
 from sim.pose import Pose
@@ -120,10 +121,12 @@ class PandaIK:
         data.ctrl[self.actuators] = np.clip(q, self.lo, self.hi)
 
 
-def add_panda_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLike | None = None,
-                   force_limit: float | None = None, gripper: GripperModel | None = None) -> None:
-    """Attach Menagerie's ``panda_nohand.xml`` at ``T_world_base`` and the 2F-85 on its flange
-    (``gripper``: Menagerie's or the built-in one, None: ``resolve_gripper("auto", menagerie_path)``).
+def add_panda_carrying(spec, T_world_base: Pose, menagerie_path: str | os.PathLike | None = None,
+                       force_limit: float | None = None, gripper: GripperModel | None = None) -> None:
+    """Attach Menagerie's ``panda_nohand.xml`` at ``T_world_base`` and ``gripper`` on its flange
+    (:func:`envs.robots.gripper.mount_gripper`; None: ``resolve_gripper("auto", menagerie_path)``, the 2F-85).
+    The flange (``attachment``) is where ``panda.xml`` carries its hand, so the Franka Hand sits as on
+    the real arm.
     The Panda itself has no built-in fallback: without Menagerie this raises
     :class:`envs.errors.MenagerieNotFoundError`.
 
@@ -145,15 +148,15 @@ def add_panda_2f85(spec, T_world_base: Pose, menagerie_path: str | os.PathLike |
 
 @dataclass
 class PandaHandles(GripperHandles):
-    """The 2F-85 on the Panda: the same ids and grasp frame as the floating gripper's, but
+    """A gripper on the Panda: the same ids and grasp frame as the floating gripper's, but
     ``set_target`` / ``teleport`` go through the arm's IK and joint servos."""
 
     ik: PandaIK | None = None  # tracking: few iterations per control step, warm-started
     plan_ik: PandaIK | None = None  # planning: full solves from the home posture
 
     @classmethod
-    def from_model(cls, model, data, base_body: str = FLANGE_BODY) -> PandaHandles:
-        h = GripperHandles.from_model(model, data, base_body)
+    def from_model(cls, model, data, base_body: str = FLANGE_BODY, hand: HandModel = ROBOTIQ_2F85_MODEL) -> PandaHandles:
+        h = GripperHandles.from_model(model, data, base_body, hand)
         fields = {f: getattr(h, f) for f in h.__dataclass_fields__}
         return cls(**fields, ik=PandaIK(model, IKConfig(max_iterations=30), base_body, h.T_base_grasp),
                    plan_ik=PandaIK(model, IKConfig(), base_body, h.T_base_grasp))

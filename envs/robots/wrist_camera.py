@@ -7,13 +7,17 @@ stream: a 4:3 window of its 1280 x 800 imager scaled by 0.6, so fx = fy = 0.6 x 
 to 320 x 240 (``WRIST_IMAGES``). Its depth noise is
 ``sim.depth_noise.D405`` (Intel's stereo RMS formula, nothing nearer than 7 cm).
 
-The mount, in the grasp (pinch) frame of ``envs.robots.gripper`` (x = closing axis, z = approach
-axis, origin between the pads; metres): the camera sits 13 cm behind the pinch point and 7 cm off
-the approach axis along y (clear of the fingers, which move along x), as a D405 bracket on the
-2F-85's coupling does, and looks at the point 10 cm beyond the pinch point, so an object stays
-in view from the start of the approach (20 cm away) until the pads close on it (14.5 cm from the
-lens, inside the D405's range). Image x runs along the closing axis. The same mount serves the
-free-floating 2F-85 and the 2F-85 on the Panda's flange: it is fixed to the gripper, and both
+The mounts, in the grasp (pinch) frame of ``envs.robots.gripper`` (x = closing axis, z = approach
+axis, origin between the pads; metres), one per gripper model; each looks at the point 10 cm
+beyond the pinch point, image x along the closing axis, so an object stays in view from the start
+of the approach (20 cm away) until the pads close on it:
+- the 2F-85: 13 cm behind the pinch point and 7 cm off the approach axis along y (clear of the
+  fingers, which move along x), as a D405 bracket on the 2F-85's coupling does (14.5 cm from the
+  object at closing, inside the D405's range);
+- the Franka Hand: 9 cm behind the pinch point, 6 cm off the axis along y -- on the hand's broad
+  face (31.6 mm off the axis) with the camera's 23 mm depth, beside the fingers' base, as the
+  D405 brackets for the Franka Hand sit (10.8 cm from the object at closing).
+A mount is fixed to the gripper, so it serves the floating mount and the Panda's flange alike: both
 robots give the grasp frame's pose (``GripperHandles.T_world_grasp`` / ``PandaHandles``).
 """
 
@@ -38,22 +42,23 @@ WRIST_IMAGES: dict[str, Intrinsics] = {
 DEFAULT_WRIST_IMAGE = "320x240"
 WRIST_DEPTH_NOISE: DepthNoiseConfig = D405
 
-_LENS = np.array([0.0, 0.07, -0.13])  # [m] in the grasp frame
 _LOOK_AT = np.array([0.0, 0.0, 0.10])  # [m] in the grasp frame
 
 
-def _mount() -> Pose:
-    """OpenCV ``T_grasp_cam``: optical axis from the lens to ``_LOOK_AT``, image x = grasp x."""
-    z = _LOOK_AT - _LENS
+def _mount(lens: tuple[float, float, float]) -> Pose:
+    """OpenCV ``T_grasp_cam`` of a lens at ``lens`` [m]: optical axis to ``_LOOK_AT``, image x = grasp x."""
+    lens = np.asarray(lens, dtype=float)
+    z = _LOOK_AT - lens
     z /= np.linalg.norm(z)
     x = np.array([1.0, 0.0, 0.0])
     y = np.cross(z, x)
-    return Pose(np.stack([x, y, z], axis=1), _LENS)
+    return Pose(np.stack([x, y, z], axis=1), lens)
 
 
-T_GRASP_WRIST_CAM = _mount()
-# The robots that carry a wrist camera, and where (OpenCV camera pose in the grasp frame).
-WRIST_MOUNTS: dict[str, Pose] = {"2f85": T_GRASP_WRIST_CAM, "panda": T_GRASP_WRIST_CAM}
+T_GRASP_WRIST_CAM = _mount((0.0, 0.07, -0.13))  # the 2F-85's
+# The grippers that carry a wrist camera (envs.robots.gripper.GRIPPER_MODELS), and where (OpenCV
+# camera pose in the grasp frame).
+WRIST_MOUNTS: dict[str, Pose] = {"2f85": T_GRASP_WRIST_CAM, "franka_hand": _mount((0.0, 0.06, -0.09))}
 
 
 def wrist_intrinsics(size: str = DEFAULT_WRIST_IMAGE) -> Intrinsics:
@@ -63,9 +68,10 @@ def wrist_intrinsics(size: str = DEFAULT_WRIST_IMAGE) -> Intrinsics:
     return WRIST_IMAGES[size]
 
 
-def wrist_mount(robot: str) -> Pose:
-    """``T_grasp_cam`` of ``robot``'s wrist camera, or an ``EnvConfigError`` saying it has none."""
-    if robot not in WRIST_MOUNTS:
-        raise EnvConfigError(f"robot {robot!r} has no wrist camera mount (the wrist camera is mounted on: "
+def wrist_mount(gripper: str) -> Pose:
+    """``T_grasp_cam`` of the wrist camera on gripper model ``gripper``, or an ``EnvConfigError``
+    saying it has none."""
+    if gripper not in WRIST_MOUNTS:
+        raise EnvConfigError(f"gripper {gripper!r} has no wrist camera mount (the wrist camera is mounted on: "
                              f"{', '.join(sorted(WRIST_MOUNTS))})")
-    return WRIST_MOUNTS[robot]
+    return WRIST_MOUNTS[gripper]
