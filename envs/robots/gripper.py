@@ -200,9 +200,10 @@ def mount_gripper(spec, parent_body, gripper: GripperModel, force_limit: float |
     (``hand.xml``'s ``hand``, as Menagerie's ``panda.xml`` carries it): a pinch site added at the tool
     centre point, and its finger servo made to squeeze the real hand's force -- Menagerie's maps ctrl
     0..255 to a mean finger slide of 0..40 mm with 100 N/m, ~1.5 N per finger on a 60 mm object; here
-    ctrl 0..255 maps to -70..40 mm with 2,000 N/m and 40 N s/m (critically damped on the fingers'
-    0.23 kg with their armature), so a closed hand pushes its force limit at any width, open it
-    holds 40 mm per finger. The built-in gripper: :func:`envs.robots.builtin_gripper.mount_builtin_gripper`.
+    ctrl 0..255 maps to -14..40 mm with 10,000 N/m and 100 N s/m (about critically damped on the
+    fingers' 0.23 kg with their armature), so a closed hand pushes its force limit at any width (the
+    closed target lies 14 mm = 140 N / 10,000 N/m past the stops), open it holds 40 mm per finger;
+    the executor's 0.5 s ramp then moves each finger at ~0.11 m/s. The built-in gripper: :func:`envs.robots.builtin_gripper.mount_builtin_gripper`.
     """
     import mujoco
 
@@ -226,9 +227,9 @@ def mount_gripper(spec, parent_body, gripper: GripperModel, force_limit: float |
             b.gravcomp = 1.0
     act = spec.actuator(PREFIX + hand.actuator)
     if hand is FRANKA_HAND_MODEL:
-        closed, opened, kp = -0.070, 0.040, 2000.0
+        closed, opened, kp, kv = -0.014, 0.040, 10_000.0, 100.0
         act.gainprm[0] = kp * (opened - closed) / 255.0
-        act.biasprm[:3] = [kp * closed, -kp, -40.0]
+        act.biasprm[:3] = [kp * closed, -kp, -kv]
         # Closed on nothing the fingers meet at their stops with the full force: the default soft
         # limits (20 ms) let 70 N push each 10 mm past, the fingers' convex hulls into each other,
         # and their contact then locked them shut. Stiff limits, and no finger-finger contact (the
