@@ -1,11 +1,11 @@
-"""One scripted grasp attempt with the gripper (Menagerie's 2F-85 or the built-in parallel jaw;
-floating, or on the Panda), traced step by step.
+"""One scripted grasp attempt with the gripper (Menagerie's 2F-85 or the built-in parallel jaw, or the
+Franka Hand; floating, or on the Panda), traced step by step.
 
-Phases (all driven through ``handles.set_target``: the mocap of the floating 2F-85, or the
+Phases (all driven through ``handles.set_target``: the mocap of the floating gripper, or the
 Panda's IK; metres and seconds of simulated time):
 ``move`` (park -> a point ``approach_start`` behind the grasp, along its approach axis) ->
 ``pregrasp`` (straight to ``pregrasp_distance`` behind) -> ``approach`` (straight, slowly, to
-the grasp) -> ``close`` (ramp the actuator 0 -> 255 over ``close_ramp``, then wait until the
+the grasp) -> ``close`` (ramp the actuator from open to closed over ``close_ramp``, then wait until the
 fingers stop) -> ``lift`` (``lift_height`` straight up) -> ``hold`` (``hold_time``).
 
 Outcomes: :class:`envs.outcome.Outcome`. Following the prototype, contacts are
@@ -57,7 +57,7 @@ class GraspExecConfig:
     pregrasp_distance: float = 0.10
     pregrasp_time: float = 0.5
     approach_speed: float = 0.10  # [m/s]
-    close_ramp: float = 0.5  # the prototype's ramp of ctrl 0 -> 255
+    close_ramp: float = 0.5  # the prototype's ramp of ctrl open -> closed
     close_max: float = 1.2  # give up waiting for the fingers to stop after this
     # [m/s] pad-gap speed under which the fingers count as stopped: 0.05 rad/s of the Menagerie
     # 2F-85's driver, whose 0.8 rad span its 85 mm stroke (0.05 x 0.085 / 0.8)

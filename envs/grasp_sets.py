@@ -304,7 +304,7 @@ def grasp_set_for(obj, config: GraspSetConfig = GraspSetConfig(), hand: HandGeom
     h.update(repr(sorted(asdict(config).items())).encode())
     h.update(repr(bool(obj.symmetric)).encode())
     if hand != ROBOTIQ_2F85:  # the 2F-85's sets keep the keys they had before there were two hands
-        h.update(repr(hand).encode())
+        h.update(hand.shape_key().encode())
     path = cache_dir("grasps") / f"{obj.name}_{h.hexdigest()[:16]}.npz"
     gs = None
     if path.is_file():
@@ -320,7 +320,7 @@ def grasp_set_for(obj, config: GraspSetConfig = GraspSetConfig(), hand: HandGeom
         tmp.replace(path)
     if len(gs) == 0:
         raise GraspSetError(f"{obj.name}: no antipodal grasp of width <= {float(m_to_mm(width_limit(config, hand))):.0f} mm "
-                            f"fits the {hand.name} (the object is wider than its stroke every way)")
+                            f"fits the {hand.title} (the object is wider than its stroke every way)")
     return gs
 
 

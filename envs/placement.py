@@ -1,4 +1,4 @@
-"""Where the target goes: one of its stable resting poses that admits a 2F-85 grasp.
+"""Where the target goes: one of its stable resting poses that admits a grasp of the gripper (its own grasp set).
 
 "Admits a grasp" = at least ``min_grasps`` grasps of the object's set survive
 :func:`envs.grasp_sets.rank_grasps` (no approach from below, every gripper box above the table)

@@ -1,5 +1,5 @@
 """The single scene kind's builder (``WorldConfig.scene_kind == "single"``): the target in one of
-its stable resting poses that admit a 2F-85 grasp (``envs.placement``), distractors dropped around
+its stable resting poses that admit a grasp of the gripper (``envs.placement``), distractors dropped around
 it, a belt under it when it slides (``envs.motion``). A mixin of ``envs.world.GraspWorld``, as the
 pile's builder (``envs.pile_scenes``) is.
 """

@@ -121,7 +121,7 @@ def test_the_franka_hand_has_no_builtin_stand_in_and_a_bad_model_answers_in_one_
     from envs.robots.gripper import resolve_gripper
     from envs.world_config import WorldConfig
 
-    with pytest.raises(EnvConfigError, match="no built-in franka_hand"):
+    with pytest.raises(EnvConfigError, match="no built-in Franka Hand"):
         resolve_gripper("builtin", hand="franka_hand")
     with pytest.raises(EnvConfigError, match="gripper_model must be one of"):
         WorldConfig(gripper_model="robotiq_3f")

@@ -29,7 +29,8 @@ class HandGeometry:
     back_z: the back end of the gripper (its mount) along z.
     """
 
-    name: str
+    name: str  # the --gripper word
+    title: str  # how messages name it
     open_half_width: float
     pad_half_y: float
     pad_length: float
@@ -37,6 +38,11 @@ class HandGeometry:
     tip_z_closed: float
     boxes: tuple[Box, ...]
     back_z: float
+
+    def shape_key(self) -> str:
+        """The figures that shape a grasp set (not the names), for its cache key."""
+        return repr((self.open_half_width, self.pad_half_y, self.pad_length, self.tip_z_open, self.tip_z_closed,
+                     self.boxes, self.back_z))
 
     @property
     def stroke(self) -> float:
@@ -63,7 +69,7 @@ class HandGeometry:
 # their inner faces 42.6 mm off the axis when open (85 mm stroke); the four-bar linkage swings the
 # fingertips 13 mm forward as they close.
 ROBOTIQ_2F85 = HandGeometry(
-    name="2f85", open_half_width=0.0426, pad_half_y=0.011, pad_length=0.0375, tip_z_open=0.0046, tip_z_closed=0.0177,
+    name="2f85", title="2F-85", open_half_width=0.0426, pad_half_y=0.011, pad_length=0.0375, tip_z_open=0.0046, tip_z_closed=0.0177,
     boxes=(((0.0426, 0.075), 0.0135, (-1.0, 0.0046)),  # open fingers and followers
            ((0.0, 0.075), 0.0195, (-1.0, -0.034)),  # spring links / couplers (inner edge 7 mm)
            ((0.0, 0.0425), 0.0375, (-1.0, -0.055))),  # palm (base)
@@ -76,7 +82,7 @@ ROBOTIQ_2F85 = HandGeometry(
 # +-104 mm along the closing axis, +-31.6 mm across it, ending 37.4 mm behind the pinch; the back
 # of the hand (the flange) 129 mm behind it. Rigid sliding fingers: the fingertips do not swing.
 FRANKA_HAND = HandGeometry(
-    name="franka_hand", open_half_width=0.040, pad_half_y=0.0085, pad_length=0.0179, tip_z_open=0.0089,
+    name="franka_hand", title="Franka Hand", open_half_width=0.040, pad_half_y=0.0085, pad_length=0.0179, tip_z_open=0.0089,
     tip_z_closed=0.0089,
     boxes=(((0.040, 0.0663), 0.0105, (-1.0, 0.0089)),  # the open fingers
            ((0.0, 0.1040), 0.0316, (-1.0, -0.0374))),  # the hand's body

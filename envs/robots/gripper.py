@@ -156,7 +156,7 @@ def resolve_gripper(choice: str = "auto", menagerie_path: str | os.PathLike | No
     spec = hand_model(hand)
     if choice == "builtin":
         if not spec.has_builtin:
-            raise EnvConfigError(f"there is no built-in {spec.name}: it comes from Menagerie "
+            raise EnvConfigError(f"there is no built-in {spec.geometry.title} ({spec.name}): it comes from Menagerie "
                                  f"(--gripper-source auto or menagerie, {MENAGERIE_ENV_VAR}=/path/to/mujoco_menagerie)")
         return GripperModel("builtin", hand=hand)
     try:
