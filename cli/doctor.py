@@ -149,9 +149,11 @@ def menagerie_lines() -> list[Line]:
     lines = []
     for robot, name, missing in ((ROBOTIQ_2F85, "gripper", "the built-in parallel jaw in use (Menagerie's 2F-85 "
                                   "not found)"),
-                                 (FRANKA_PANDA, "panda", "not found: --robot panda unavailable")):
+                                 (FRANKA_PANDA, "panda", "not found: --robot panda and --gripper franka_hand "
+                                  "unavailable")):
         try:
-            lines.append(Line(name, f"Menagerie {robot} at {resolve_robot_folder(robot)}"))
+            also = " (the Panda and the Franka Hand)" if robot == FRANKA_PANDA else ""
+            lines.append(Line(name, f"Menagerie {robot} at {resolve_robot_folder(robot)}{also}"))
         except MenagerieNotFoundError:
             said = any(line.fix == fix for line in lines)
             lines.append(Line(name, missing, "~", "as above" if said else fix))

@@ -51,7 +51,7 @@ def test_missing_data_roots_name_the_stand_ins_and_the_variables_to_set(capsys, 
     line, fix = line_and_fix(lines, "gripper")
     assert line.startswith("~ ") and "built-in" in line and fix.startswith("fix: export MENAGERIE_ROOT=")
     line, fix = line_and_fix(lines, "panda")
-    assert line.startswith("~ ") and "--robot panda unavailable" in line and fix == "fix: as above"
+    assert line.startswith("~ ") and "--robot panda and --gripper franka_hand unavailable" in line and fix == "fix: as above"
 
 
 def test_an_unreadable_models_folder_is_broken(capsys, monkeypatch, tmp_path):
