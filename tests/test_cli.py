@@ -104,7 +104,8 @@ def test_robot_and_gripper_are_separate_choices_and_the_old_spellings_still_work
     assert args.robot == "2f85" and args.gripper == ("2f85", "builtin")
     err = capsys.readouterr().err.splitlines()
     assert err == ["t6d: --robot 2f85 is deprecated; say --robot floating (the same free-floating 2F-85)",
-                   "t6d: --gripper builtin is deprecated; say --gripper-source builtin (--gripper names the model: 2f85)"]
+                   "t6d: --gripper builtin is deprecated; say --gripper-source builtin (--gripper names the model: "
+                   "2f85, franka_hand)"]
 
 
 def test_a_gripper_source_given_twice_in_two_ways_that_disagree_is_one_line(capsys, tmp_path):
