@@ -38,7 +38,7 @@ class PlaceConfig:
 
     distance: range of the goal's distance from the start, over the table.
     yaw_deg: range of the goal's turn about the vertical (its sign drawn too).
-    workspace: range of the model centre's distance from ``WorldConfig.panda_base`` (either robot).
+    workspace: range of the model centre's distance from ``WorldConfig.panda.base`` (either robot).
     table_margin: the footprint's least distance from the table's edge.
     distractor_gap: the footprint's least gap to a distractor's.
     max_draws: goals drawn before the one with the largest gap is taken.

@@ -74,7 +74,7 @@ class GraspPlanner:
         ``envs.grasp_sets.rank_grasps`` (the table and the approach direction), then, given
         ``obstacles`` ((N, 3) world points [m], ``envs.obstacles``), only the grasps whose gripper
         clears them at the grasp and along the approach; then those the robot reaches (the Panda's
-        first ``reachable_kept`` of the ``max_reach_checks`` best, grasp and approach start).
+        first ``panda.reachable_kept`` of the ``panda.max_reach_checks`` best, grasp and approach start).
         ``only``: the one grasp of the set to consider (the fixed policy's), by the same rules.
         Returns (indices into the grasp set, R_world_grasp, t_world_grasp [m], score); when none is
         left, :attr:`refusal` says which rule removed the last."""
@@ -97,7 +97,7 @@ class GraspPlanner:
             idx, R, t, score = idx[free], R[free], t[free], score[free]
             self.refusal = "" if len(idx) else "the gripper would hit the neighbours"
         keep = self.handles.reachable_grasps(self.scene.data, R, t, cfg.execution.approach_start,
-                                             cfg.max_reach_checks, cfg.reachable_kept)
+                                             cfg.panda.max_reach_checks, cfg.panda.reachable_kept)
         if len(keep) < len(idx):  # a robot arm that cannot reach them all (the hand's own rule)
             idx, R, t, score = idx[keep], R[keep], t[keep], score[keep]
             self.refusal = "" if len(idx) else "the robot cannot reach it"

@@ -84,7 +84,7 @@ class SingleScenes:
             c = model_centre(pts)
             distractors.append((c[:2], footprint_radius(pts, c[:2])))
         return draw_place_goal(place_rng(rng), self.T_world_target_rest, scene.objects[0], cfg.task.place,
-                               cfg.scene.table_half_size, cfg.panda_base, distractors)
+                               cfg.scene.table_half_size, cfg.panda.base, distractors)
 
     def _distractor_poses(self, objects, rng, target_pos) -> list[Pose]:
         """Random drop poses for the distractors, pushed out of a disc around the target."""

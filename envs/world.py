@@ -106,7 +106,7 @@ class GraspWorld(SingleScenes, PileScenes):
         ``belt``: (centre (x, y) [m], direction (x, y)) of a conveyor belt (``envs.motion``); ``tray``:
         the inner half sides (x, y) [m] of an insertion's tray (``envs.tray``, parked until placed)."""
         cfg = self.config
-        base = Pose(np.eye(3), [cfg.panda_base[0], cfg.panda_base[1], cfg.scene.table_top_z])
+        base = Pose(np.eye(3), [cfg.panda.base[0], cfg.panda.base[1], cfg.scene.table_top_z])
 
         def extra(spec):
             if belt is not None:

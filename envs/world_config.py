@@ -51,6 +51,21 @@ class TaskConfig:
 
 
 @dataclass(frozen=True)
+class PandaConfig:
+    """Where the Panda stands and how far its reach is checked (``WorldConfig.robot == "panda"``).
+
+    base: (x, y) [m] of its base on the table top, facing +x; the place goals' workspace is measured
+        from it for either robot, so both place at the same goals.
+    max_reach_checks: ranked grasps tried for reachability before giving up.
+    reachable_kept: stop checking after this many reachable grasps.
+    """
+
+    base: tuple[float, float] = (-0.55, 0.0)
+    max_reach_checks: int = 200
+    reachable_kept: int = 5
+
+
+@dataclass(frozen=True)
 class WorldConfig:
     """Scene, placement, planning and execution settings (lengths [m], times [s]).
 
@@ -67,7 +82,7 @@ class WorldConfig:
         target, which rests ``envs.motion.BELT_THICKNESS`` higher.
     park_height: gripper start height above the table (out of the camera's view).
     robot: ``"2f85"`` (the free-floating gripper, the default) or ``"panda"`` (the Franka Panda
-        with the gripper on its flange, standing at ``panda_base`` (x, y) [m] on the table top,
+        with the gripper on its flange, standing at ``panda.base`` (x, y) [m] on the table top,
         facing +x, starting from its home posture; grasps it cannot reach are skipped).
     gripper: where the gripper's model comes from: ``"auto"`` (Menagerie's when found, else -- the
         2F-85 only -- the built-in parallel jaw, with a warning), ``"menagerie"`` (or an error) or
@@ -102,9 +117,7 @@ class WorldConfig:
     robot: Literal["2f85", "panda"] = "2f85"
     gripper: Literal["auto", "menagerie", "builtin"] = "auto"
     gripper_model: Literal["2f85", "franka_hand"] = "2f85"
-    panda_base: tuple[float, float] = (-0.55, 0.0)
-    max_reach_checks: int = 200  # Panda: ranked grasps tried for reachability before giving up
-    reachable_kept: int = 5  # Panda: stop checking after this many reachable grasps
+    panda: PandaConfig = field(default_factory=lambda: PandaConfig())
     depth_noise: DepthNoiseConfig | None = None
     rgb_noise: RgbNoiseConfig | None = None
     prep_cache_size: int = 32  # objects whose ObjectPrep is kept (least recently used evicted)
