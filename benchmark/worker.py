@@ -19,18 +19,20 @@ _WORKER: dict = {}
 
 def init_worker(models_dir: str | None = None, device: str = "cpu", torch_threads: int = 1,
                 robot: str = "2f85", gripper: str = "auto", reported_ungraspable: tuple[str, ...] = (),
-                gripper_model: str = "2f85") -> None:
+                gripper_model: str = "2f85", record=None) -> None:
     """Per-process setup: the object library, the device, the robot and the gripper
     (``envs.world_config.WorldConfig.robot`` / ``.gripper`` / ``.gripper_model``) and few torch threads -- the renderer and
     the network share two cores, and oversubscribing them made a forward pass 3-15x slower.
     ``reported_ungraspable``:
     objects the parent process found without a grasp set and already warned about
-    (``envs.grasp_sets.ungraspable_objects``), so no worker warns again."""
+    (``envs.grasp_sets.ungraspable_objects``), so no worker warns again. ``record``: (a
+    ``benchmark.recording.RecordChoice``, the folder) -- which episodes get a Rerun recording, and where."""
     from envs.grasp_sets import mark_reported
 
     mark_reported(reported_ungraspable)
     _WORKER.clear()
-    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper, gripper_model=gripper_model)
+    _WORKER.update(models_dir=models_dir, device=device, robot=robot, gripper=gripper, gripper_model=gripper_model,
+                   record=record)
     os.environ.setdefault("MUJOCO_GL", "egl")
     try:
         import torch
@@ -149,9 +151,9 @@ def run_episode(spec: EpisodeSpec) -> dict:
     im_id = seed, the mapping of ``t6d bench export``; a clutter pile: scene_id 0); when it
     raises, the record's outcome is ``estimator_error``. A clutter episode draws its pile from
     its pool; the task finishes the record (an attempt of a clearing run says how its sequence goes
-    on, ``benchmark.scenarios.clear``)."""
-    from benchmark.record import EpisodeRecord
-
+    on, ``benchmark.scenarios.clear``). With a recording choice (``init_worker(record=...)``) the
+    episode is logged while it runs and its ``.rrd`` kept when the choice wants its record
+    (``benchmark.recording``); without one nothing of it runs."""
     if not _WORKER:
         init_worker()
     env = task_env(spec.depth_noise, rgb_noise=spec.rgb_noise, scene=spec.scene, motion=spec.motion, task=spec.task)
@@ -160,6 +162,28 @@ def run_episode(spec: EpisodeSpec) -> dict:
     inner = _estimator(spec.estimator)
     inner.set_frame_id(*spec.scene.frame_id(spec.seed))
     task.estimator = timed = _TimedEstimator(inner)
+    record = _WORKER.get("record")
+    if record is None:
+        return _episode(spec, env, task, inner, timed)
+    from benchmark.recording import EpisodeRecorder, recording_path
+
+    choice, folder = record
+    task.recorder = recorder = EpisodeRecorder(recording_path(folder, spec.key), spec.key)
+    kept = False
+    try:
+        out = _episode(spec, env, task, inner, timed)
+        kept = recorder.finish(out, keep=choice.wants(out)) is not None
+        return out
+    finally:
+        task.recorder = None
+        if not kept:
+            recorder.discard()
+
+
+def _episode(spec: EpisodeSpec, env, task, inner, timed) -> dict:
+    """:func:`run_episode`'s episode on its prepared env: reset, step, the record."""
+    from benchmark.record import EpisodeRecord
+
     start = time.perf_counter()
     _, reset_info = env.reset(**_reset_args(spec))
     obj = library().by_id(int(reset_info["target_obj_id"]))

@@ -195,6 +195,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self._frame = None
         self._frames: list[np.ndarray] = []
         self._done = True
+        # An episode recorder (``benchmark.recording.EpisodeRecorder``: scene, estimate, step, attempt) or
+        # None; it reads what the episode computes and changes nothing of it.
+        self.recorder = None
 
     @property
     def frame(self):
@@ -263,6 +266,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self.estimator.set_frame_context(FrameContext(frame.T_world_cam, float(w.scene.data.time) - t0,
                                                       self.loop.camera, True))
         dets = self.estimate_frame(frame)
+        if self.recorder is not None:
+            self.recorder.estimate(w, frame, dets, self.loop.camera, float(w.scene.data.time) - t0, images)
         return w.target_pose_in_world(dets, frame.T_world_cam)
 
     # -- Gymnasium API --------------------------------------------------------------------
@@ -298,6 +303,8 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
         self._frame = w.render(full_masks=self.full_masks or uses_visibility(self.estimator), images=images)
         self._frames = []
         self._grab()
+        if self.recorder is not None:
+            self.recorder.scene(w, self._frame)
         self._done = False
         self.last_attempt = None
         info = {"target_obj_id": int(target), "target_name": w.scene.objects[w.target_k].name, **w.placement_info}
@@ -314,6 +321,9 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             dets = self.estimate_frame(frame)
         else:
             dets = detections_from_action(action, w.scene.objects[w.target_k].obj_id)
+        recorder = self.recorder
+        if recorder is not None:
+            recorder.estimate(w, frame, dets, "scene", 0.0, bool(frame.images))
         t0 = float(w.scene.data.time)
         observe = (lambda: self._observe_loop(t0)) if closed else None
         grab_every = max(1, int(round(1.0 / (self.metadata["render_fps"] * w.config.execution.control_dt))))
@@ -324,8 +334,16 @@ class YCBGraspTaskEnv(gym.Env[dict, Any]):
             if counter["n"] % grab_every == 0:
                 self._grab()
 
-        result = w.attempt(dets, on_control_step=on_step if self.render_mode == "rgb_array_list" else None,
-                           frame=frame, truth_scene=plans_in_truth(self.estimator), loop=self.loop, observe=observe)
+        def on_recorded_step():
+            recorder.step(w)
+            if self.render_mode == "rgb_array_list":
+                on_step()
+
+        hook = on_recorded_step if recorder is not None else on_step if self.render_mode == "rgb_array_list" else None
+        result = w.attempt(dets, on_control_step=hook, frame=frame, truth_scene=plans_in_truth(self.estimator),
+                           loop=self.loop, observe=observe)
+        if recorder is not None:
+            recorder.attempt(w, result)
         self.last_attempt = result
         info = result.as_info()
         reward = 1.0 if result.success else 0.0

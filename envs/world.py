@@ -81,6 +81,7 @@ class GraspWorld(SingleScenes, PileScenes):
         self.motion_plan: MotionPlan | None = None
         self.place_goal: PlaceGoal | None = None  # where a place puts the target (config.task.place; single scenes)
         self.tray: Tray | None = None  # an insertion's tray around the goal (config.task.tray)
+        self.last_obstacles: np.ndarray | None = None  # the last attempt's collision scene [m, world] (piles)
 
     @property
     def placement_info(self) -> dict[str, Any]:
@@ -297,6 +298,7 @@ class GraspWorld(SingleScenes, PileScenes):
         miss = EstimateFacts(len(detections), metrics.PoseErrors.miss(float("nan")))
         est = target_estimate(detections, obj.obj_id)
         self.plan_time = 0.0
+        self.last_obstacles = None
         if self.clutter and not self.placement.settled:
             return AttemptResult(Outcome.UNSTABLE, f"the pile did not settle in {self.config.scene.max_settle_time:g} "
                                  "s; nothing executed", estimate=miss, **head)
@@ -314,6 +316,7 @@ class GraspWorld(SingleScenes, PileScenes):
                                  float(est.detection.score), T_est.as_matrix())
         start = time.perf_counter()
         obstacles = self.planner.collision_scene(k, frame, detections, truth_scene)
+        self.last_obstacles = obstacles  # the collision scene planned among (a pile's; None on a single scene)
         n_obstacles = None if obstacles is None else int(len(obstacles))
         fixed = self.config.task.grasp_policy == "fixed"
         if fixed and ref is None:  # the fixed policy has no grasp to execute
