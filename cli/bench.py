@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "folders on their shared episodes (cli.leaderboard); or 'tasks DIR [DIR ...]': "
                              "success across the tasks of finished folders on the same episodes (cli.tasks); or "
                              "'show DIR KEY': the Rerun recording of one episode of a run, re-run from its key when "
-                             "it was not recorded, its record checked against the stored one (cli.show)")
+                             "it was not recorded, its record checked against the stored one (cli.recordings)")
     from cli.leaderboard import add_arguments as add_leaderboard_arguments
 
     add_leaderboard_arguments(parser)  # its DIRs
@@ -46,12 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="output folder (default runs/bench; a rerun resumes it); leaderboard / tasks: default "
                              "DIR/leaderboard / DIR/tasks of the first DIR")
     add_options(parser)  # --scene, --task, --loop and each type's own options (benchmark.scenarios)
-    parser.add_argument("--record", default=None, metavar="failures|all|KEY[,KEY...]",
-                        help="save a Rerun recording (.rrd, on the episode's sim-time timeline) of every failed "
-                             "episode, of all, or of the episodes of these keys (benchmark.recording; needs rerun-sdk: "
-                             'pip install -e ".[viz]"); the run never opens a viewer')
-    parser.add_argument("--record-dir", default=None, metavar="D",
-                        help="where --record (and show) writes recordings (default OUT/recordings)")
+    from cli.recordings import add_arguments as add_recording_arguments
+
+    add_recording_arguments(parser)  # --record, --record-dir
     parser.add_argument("--latency", choices=["measured"], default="measured",
                         help="closed loop or moving target: an estimate of a frame taken at sim time t is applied "
                              "at t + latency; measured (default): each estimator's median wall time over a few "
@@ -237,8 +234,8 @@ def run(args: argparse.Namespace) -> int:
         from cli.tasks import run as run_tasks
 
         return run_tasks(args)
-    if args.action == "show":  # cli.show: one episode's recording
-        from cli.show import run as run_show
+    if args.action == "show":  # cli.recordings: one episode's recording
+        from cli.recordings import run as run_show
 
         return run_show(args)
     if args.action == "leaderboard" or args.folders:  # cli.leaderboard: the records of finished runs
@@ -364,7 +361,12 @@ def _run_grid(args: argparse.Namespace, parsed, names, displays) -> dict | None:
     _warn_rows_outside(parsed, obj_ids, seeds)
     _check_transfers(parsed, args.transfer, library, obj_ids)
     specs = _specs(args, estimators, obj_ids, seeds)
-    record = _record_choice(args, specs)
+    from cli.recordings import record_choice
+
+    try:
+        record = record_choice(args, specs)
+    except ValueError as e:
+        raise _Refused(str(e)) from None
     if args.scenario.loop.camera == "wrist":
         from envs.robots.wrist_camera import wrist_mount
 
@@ -436,27 +438,6 @@ def _exported_estimator(args: argparse.Namespace, estimators):
         raise _Refused(f"--bop19-out writes one estimator's results: name exactly one with --estimator "
                        f"(found {', '.join(e.label for e in named)})")
     return named[0]
-
-
-def _record_choice(args: argparse.Namespace, specs):
-    """``--record`` read against the grid's keys, and where its recordings go, or None; rerun-sdk
-    missing, or a value neither ``failures``, ``all`` nor the grid's keys: ``_Refused`` in one line."""
-    if args.record is None:
-        if args.record_dir is not None:
-            raise _Refused("--record-dir is where --record writes: give --record failures|all|KEY too")
-        return None
-    from benchmark.recording import RecordChoice, RecordingError, require_rerun
-
-    if args.study or args.action == "export":
-        raise _Refused("--record records a run's episodes (not --study or export)")
-    try:
-        require_rerun()
-        choice = RecordChoice.parse(args.record, [s.key for s in specs])
-    except (RecordingError, ValueError) as e:
-        raise _Refused(str(e)) from None
-    from pathlib import Path
-
-    return choice, str(Path(args.record_dir) if args.record_dir else Path(args.out) / "recordings")
 
 
 def _action_problem(args: argparse.Namespace, scenario) -> str | None:

@@ -297,8 +297,7 @@ class GraspWorld(SingleScenes, PileScenes):
                     scene=self.placement)
         miss = EstimateFacts(len(detections), metrics.PoseErrors.miss(float("nan")))
         est = target_estimate(detections, obj.obj_id)
-        self.plan_time = 0.0
-        self.last_obstacles = None
+        self.plan_time, self.last_obstacles = 0.0, None
         if self.clutter and not self.placement.settled:
             return AttemptResult(Outcome.UNSTABLE, f"the pile did not settle in {self.config.scene.max_settle_time:g} "
                                  "s; nothing executed", estimate=miss, **head)
@@ -315,8 +314,7 @@ class GraspWorld(SingleScenes, PileScenes):
         estimate = EstimateFacts(len(detections), metrics.PoseErrors.between(T_est, T_cam_gt, obj.points, pads),
                                  float(est.detection.score), T_est.as_matrix())
         start = time.perf_counter()
-        obstacles = self.planner.collision_scene(k, frame, detections, truth_scene)
-        self.last_obstacles = obstacles  # the collision scene planned among (a pile's; None on a single scene)
+        obstacles = self.last_obstacles = self.planner.collision_scene(k, frame, detections, truth_scene)
         n_obstacles = None if obstacles is None else int(len(obstacles))
         fixed = self.config.task.grasp_policy == "fixed"
         if fixed and ref is None:  # the fixed policy has no grasp to execute

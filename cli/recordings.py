@@ -1,4 +1,5 @@
-"""``t6d bench show DIR KEY``: the Rerun recording of one episode of a run.
+"""The recordings of ``t6d bench``: ``--record`` / ``--record-dir`` read against the grid, and ``t6d bench
+show DIR KEY``, the Rerun recording of one episode of a run.
 
 A recorded episode (``t6d bench --record``) is found in the run's recordings; any other is re-run from
 its key -- the spec ``DIR/episodes.jsonl`` keeps for it, with the run's robot and gripper -- with a
@@ -15,6 +16,37 @@ import sys
 from pathlib import Path
 
 TIME_FIELDS = ("wall_time", "estimate_time", "plan_time", "render_time")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--record`` and ``--record-dir`` (``t6d bench``)."""
+    parser.add_argument("--record", default=None, metavar="failures|all|KEY[,KEY...]",
+                        help="save a Rerun recording (.rrd, on the episode's sim-time timeline) of every failed "
+                             "episode, of all, or of the episodes of these keys (benchmark.recording; needs rerun-sdk: "
+                             'pip install -e ".[viz]"); the run never opens a viewer')
+    parser.add_argument("--record-dir", default=None, metavar="D",
+                        help="where --record (and show) writes recordings (default OUT/recordings)")
+
+
+def record_choice(args: argparse.Namespace, specs):
+    """``--record`` read against the grid's keys, and where its recordings go, or None; rerun-sdk
+    missing, or a value neither ``failures``, ``all`` nor the grid's keys: a ``ValueError`` in one line."""
+    if args.record is None:
+        if args.record_dir is not None:
+            raise ValueError("--record-dir is where --record writes: give --record failures|all|KEY too")
+        return None
+    from benchmark.recording import RecordChoice, RecordingError, require_rerun
+
+    if args.study or args.action == "export":
+        raise ValueError("--record records a run's episodes (not --study or export)")
+    try:
+        require_rerun()
+        choice = RecordChoice.parse(args.record, [s.key for s in specs])
+    except RecordingError as e:
+        raise ValueError(str(e)) from None
+    return choice, str(Path(args.record_dir) if args.record_dir else Path(args.out) / "recordings")
+
+
 
 
 def run(args: argparse.Namespace) -> int:
