@@ -81,6 +81,8 @@ if [ "$plan_only" = 1 ]; then
 fi
 
 egl_packages="libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0"
+# --test: Debian's Chromium too, which opens report.html headless in the suite (tests/test_report_html.py)
+[ -n "$extra" ] && egl_packages="$egl_packages chromium"
 if command -v dpkg >/dev/null && ! dpkg -s $egl_packages >/dev/null 2>&1; then
   sudo=""
   [ "$(id -u)" -eq 0 ] || sudo="sudo"
@@ -89,7 +91,7 @@ if command -v dpkg >/dev/null && ! dpkg -s $egl_packages >/dev/null 2>&1; then
     $sudo apt-get update -qq
     $sudo apt-get install -y -qq $egl_packages
   else
-    echo "setup.sh: install $egl_packages (headless OpenGL for MuJoCo) with your package manager" >&2
+    echo "setup.sh: install $egl_packages (headless OpenGL for MuJoCo; Chromium for the tests) with your package manager" >&2
   fi
 fi
 

@@ -20,6 +20,11 @@ What a recording holds (entity paths; world frame z up, metres; cameras OpenCV, 
 - ``world/obstacles``: the collision scene a pile's grasp was planned among;
 - ``outcome``: the outcome, its detail and the pose errors, as text.
 
+Beside each kept recording a thumbnail (``<name>.png``, what ``report.html`` shows for a failed
+episode): the first frame -- the estimator's RGB, or a noise-free render of the same camera for an
+estimator that read none -- with the true (green) and the first estimate's (orange) silhouettes drawn
+in, the model meshes projected through the camera.
+
 Recording never changes a record: it renders nothing and draws no random numbers, it only reads what
 the episode computed (the frames the estimator received, the scene's state). rerun-sdk is an optional
 extra (``pip install -e ".[viz]"``), pinned to a version range because ``.rrd`` files do not promise to
@@ -132,6 +137,7 @@ class EpisodeRecorder:
         self._path: list[np.ndarray] = []
         self._touched = False
         self._meshes_logged: set[str] = set()
+        self._thumb = None  # (rgb, K, T_world_cam, target model, T_world_true, T_world_estimate or None)
 
     # -- time ---------------------------------------------------------------------------------
     def _at(self, t: float) -> None:
@@ -225,6 +231,9 @@ class EpisodeRecorder:
         self._log_object("world/truth", target, world.T_world_target_rest, TRUTH_COLOUR)
         self._log_camera("scene", frame, bool(frame.images))
         self._next_step = self.step_period
+        # the thumbnail's image: the frame's, or the scene camera's noise-free render (no generator drawn)
+        rgb = frame.rgb if frame.images else world.renderer.render(images=True).rgb
+        self._thumb = [rgb.copy(), frame.K, frame.T_world_cam, target, world.T_world_target_rest, None]
 
     def estimate(self, world, frame, detections, camera: str, t: float, images: bool) -> None:
         """A frame the estimator received at ``t`` [s] (``camera`` ``scene`` or ``wrist``) and its estimates."""
@@ -241,6 +250,9 @@ class EpisodeRecorder:
         else:
             self.rec.log(path, rr.Clear(recursive=False))
         target_id = world.scene.objects[world.target_k].obj_id
+        first = next((d for d in detections if d.obj_id == target_id and np.all(np.isfinite(d.T_cam_obj.t))), None)
+        if self._thumb is not None and self._thumb[5] is None and first is not None:
+            self._thumb[5] = frame.T_world_cam @ first.T_cam_obj
         for d in detections:
             if not np.all(np.isfinite(d.T_cam_obj.t)) or not np.all(np.isfinite(d.T_cam_obj.R)):
                 continue
@@ -313,6 +325,8 @@ class EpisodeRecorder:
         self.rec.disconnect()
         if keep:
             self._partial.replace(self.path)
+            if self._thumb is not None:
+                write_thumbnail(self.path.with_suffix(".png"), *self._thumb)
             return self.path
         self.discard()
         return None
@@ -324,3 +338,36 @@ class EpisodeRecorder:
         except Exception:  # already disconnected
             pass
         self._partial.unlink(missing_ok=True)
+
+
+def silhouette(points_h: np.ndarray, faces: np.ndarray, K: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) bool: the triangles ``faces`` of the camera-frame vertices ``points_h`` (N, 3) [m]
+    projected through ``K`` and filled (no occlusion; vertices behind the camera dropped)."""
+    import cv2
+
+    mask = np.zeros(shape, dtype=np.uint8)
+    front = points_h[:, 2] > 1e-3
+    uv = (points_h[:, :2] / np.where(front, points_h[:, 2], 1.0)[:, None]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    tris = faces[front[faces].all(axis=1)]
+    if len(tris):
+        cv2.fillPoly(mask, list(np.round(uv[tris]).astype(np.int32)), 1)
+    return mask.astype(bool)
+
+
+def write_thumbnail(path: Path, rgb: np.ndarray, K: np.ndarray, T_world_cam, obj, T_world_true, T_world_est,
+                    width: int = 320) -> None:
+    """The first frame with the true (green) and estimated (orange) outlines of ``obj``, ``width`` px wide."""
+    import cv2
+
+    img = np.ascontiguousarray(rgb[..., :3]).copy()
+    v, f = np.asarray(obj.mesh.vertices), np.asarray(obj.mesh.faces)
+    for T, colour in ((T_world_true, TRUTH_COLOUR), (T_world_est, TARGET_COLOUR)):
+        if T is None:
+            continue
+        T_cam = T_world_cam.inverse() @ T
+        mask = silhouette(v @ T_cam.R.T + T_cam.t, f, K, img.shape[:2]).astype(np.uint8)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        cv2.drawContours(img, contours, -1, colour, 2)
+    h = int(round(img.shape[0] * width / img.shape[1]))
+    small = cv2.resize(img, (width, h), interpolation=cv2.INTER_AREA)
+    cv2.imwrite(str(path), cv2.cvtColor(small, cv2.COLOR_RGB2BGR))

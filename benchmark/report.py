@@ -298,7 +298,8 @@ STUDY_MIN_ESTIMATORS = 3
 
 
 def write_report(records: list[dict], out: str | Path) -> dict:
-    """Write summary.json, report.md and the plots into ``out``; returns the per-estimator summary.
+    """Write summary.json, report.md, report.html (``benchmark.report_html``) and the plots into ``out``;
+    returns the per-estimator summary.
 
     ``summary.json`` is ``{"estimators": {label: summarise(...)[label]}, "study": ...}``: with at
     least :data:`STUDY_MIN_ESTIMATORS` estimators, ``study`` holds ``benchmark.study.summary``'s
@@ -336,4 +337,7 @@ def write_report(records: list[dict], out: str | Path) -> dict:
                                                   **({"latency": latency} if latency else {})},
                                                  indent=2, allow_nan=False))
     (out / "report.md").write_text(text)
+    from benchmark.report_html import write_report_html
+
+    write_report_html(text, records, out)
     return summary
