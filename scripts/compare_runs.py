@@ -27,7 +27,7 @@ from benchmark.record import read_record
 RECORDS = "records.jsonl"
 SUMMARY = "summary.json"
 # Outputs that show timings or are drawn from them: not part of the equality.
-SKIPPED = {"report.md", SUMMARY}
+SKIPPED = {"report.md", "report.html", SUMMARY}  # the reports show wall times (the summary: compared without)
 
 
 def _records(path: Path) -> dict[str, dict]:
