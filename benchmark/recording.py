@@ -193,6 +193,8 @@ class EpisodeRecorder:
 
     def _log_bodies(self, model, data) -> None:
         for b in self._bodies:
+            if b == 0:  # the world body's geoms (table, walls) never move
+                continue
             self.rec.log(f"world/bodies/{self._body_name(model, b)}",
                          self.rr.Transform3D(translation=data.xpos[b], quaternion=_quat_xyzw(data.xquat[b])))
 
