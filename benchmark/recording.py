@@ -322,6 +322,9 @@ class EpisodeRecorder:
             v = record.get(name)
             if v is not None:
                 lines.append(f"{name}: {v:.2f} {unit}")
+        for name in ("n_estimates", "n_replans", "grasp_switches"):  # a closed loop's re-plans
+            if record.get(name) is not None:
+                lines.append(f"{name}: {record[name]}")
         self.rec.log("outcome", rr.TextDocument("\n".join(lines), media_type=rr.MediaType.MARKDOWN), static=True)
         self.rec.flush()
         self.rec.disconnect()
