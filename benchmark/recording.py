@@ -114,9 +114,9 @@ def _quat_xyzw(wxyz: np.ndarray) -> list[float]:
 
 
 def _rot_xyzw(R: np.ndarray) -> list[float]:
-    from scipy.spatial.transform import Rotation
+    from sim.camera import mat_to_quat_wxyz
 
-    return [float(v) for v in Rotation.from_matrix(R).as_quat()]
+    return _quat_xyzw(mat_to_quat_wxyz(R))
 
 
 class EpisodeRecorder:
@@ -350,9 +350,11 @@ def silhouette(points_h: np.ndarray, faces: np.ndarray, K: np.ndarray, shape: tu
     projected through ``K`` and filled (no occlusion; vertices behind the camera dropped)."""
     import cv2
 
+    from sim.camera import Intrinsics
+
     mask = np.zeros(shape, dtype=np.uint8)
     front = points_h[:, 2] > 1e-3
-    uv = (points_h[:, :2] / np.where(front, points_h[:, 2], 1.0)[:, None]) * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+    uv = Intrinsics.from_K(K, shape[1], shape[0]).project(np.where(front[:, None], points_h, [0.0, 0.0, 1.0]))
     tris = faces[front[faces].all(axis=1)]
     if len(tris):
         cv2.fillPoly(mask, list(np.round(uv[tris]).astype(np.int32)), 1)

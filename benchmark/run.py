@@ -14,6 +14,7 @@ from benchmark.report import record_gripper, write_report
 from benchmark.runner import read_records
 from benchmark.worker import init_worker, run_episode
 from envs.errors import EnvConfigError
+from envs.robots.geometry import ROBOTIQ_2F85, HandGeometry
 from envs.robots.gripper import resolve_gripper
 
 
@@ -83,9 +84,9 @@ def read_episodes(out: str | Path) -> dict[str, dict]:
 
 
 def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None, library=None,
-                               hand=None) -> tuple[str, ...]:
+                               hand: HandGeometry = ROBOTIQ_2F85) -> tuple[str, ...]:
     """The objects of ``specs`` (single scenes' targets, piles' pools) that the gripper ``hand``
-    (``envs.robots.geometry.HandGeometry``; None: the 2F-85) cannot grasp,
+    cannot grasp,
     warned about here, once each; their grasp sets (and these verdicts) are then in the disk
     cache for the workers. A driver that does not have the models (a Ray cluster whose nodes
     hold the data, ``docs/ray.md``) decides nothing: the workers do, and each says what it finds."""
@@ -102,6 +103,4 @@ def report_ungraspable_targets(specs: list[EpisodeSpec], models_dir: str | None,
             library = ObjectLibrary.load(models_dir) if models_dir else ObjectLibrary.from_env()
         except SimError:
             return ()
-    from envs.robots.geometry import ROBOTIQ_2F85
-
-    return tuple(ungraspable_objects([library.by_id(i) for i in ids], WorldConfig().grasp_set, hand or ROBOTIQ_2F85))
+    return tuple(ungraspable_objects([library.by_id(i) for i in ids], WorldConfig().grasp_set, hand))

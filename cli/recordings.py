@@ -15,7 +15,6 @@ import argparse
 import sys
 from pathlib import Path
 
-TIME_FIELDS = ("wall_time", "estimate_time", "plan_time", "render_time")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -91,7 +90,7 @@ def show(args: argparse.Namespace) -> tuple[Path, bool | None]:
     except RecordingError as e:
         raise ValueError(str(e)) from None
     line = episodes[key]
-    from benchmark.grid import EpisodeSpec
+    from benchmark.grid import TIMING_FIELDS, EpisodeSpec
     from benchmark.worker import init_worker, run_episode
 
     spec = EpisodeSpec.from_dict(line["spec"])
@@ -101,6 +100,6 @@ def show(args: argparse.Namespace) -> tuple[Path, bool | None]:
     init_worker(args.models_dir, args.device, 1, line.get("robot", "2f85"), line.get("gripper", "auto"),
                 gripper_model=line.get("gripper_model", "2f85"), record=(RecordChoice("keys", frozenset([key])), str(out)))
     again = run_episode(spec)
-    before = {k: v for k, v in stored[key].items() if k not in TIME_FIELDS}
-    after = {k: v for k, v in again.items() if k not in TIME_FIELDS}
+    before = {k: v for k, v in stored[key].items() if k not in TIMING_FIELDS}
+    after = {k: v for k, v in again.items() if k not in TIMING_FIELDS}
     return path, before == after

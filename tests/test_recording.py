@@ -10,13 +10,13 @@ import pytest
 
 pytest.importorskip("rerun")
 
+from benchmark.grid import TIMING_FIELDS as TIMES  # noqa: E402
 from benchmark.grid import EpisodeSpec, EstimatorSpec  # noqa: E402
 from benchmark.recording import RecordChoice, recording_path  # noqa: E402
 from benchmark.scenarios.loops import ClosedLoop  # noqa: E402
 from benchmark.scenarios.pile import Pile  # noqa: E402
 from benchmark.scenarios.single import SingleObject  # noqa: E402
 
-TIMES = ("wall_time", "estimate_time", "plan_time", "render_time")
 PILE_KEY = "oracle|clutter4-8:4,5,10,14,21|0|obstacles=carved"
 
 

@@ -30,8 +30,10 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -84,6 +86,7 @@ class HandModel:
     pinch: str | None = "pinch"
     pinch_offset: float = 0.0
     has_builtin: bool = False  # a built-in stand-in exists (envs.robots.builtin_gripper)
+    adjust: Callable[[Any], None] | None = None  # the documented changes to the Menagerie model, on the scene's spec
 
 
 ROBOTIQ_2F85_MODEL = HandModel(
@@ -91,13 +94,32 @@ ROBOTIQ_2F85_MODEL = HandModel(
     xml="2f85.xml", root_body="base_mount", actuator="fingers_actuator", driver_joint="right_driver_joint",
     pad_bodies=("left_pad", "right_pad"), ctrl_open=0.0, ctrl_closed=255.0, max_opening=0.085,
     default_force_limit=DEFAULT_FORCE_LIMIT, has_builtin=True)
+
+
+def _franka_hand_changes(spec) -> None:
+    """The Franka Hand as :func:`mount_gripper` documents it, on the scene's spec once attached: its servo
+    pushing the force limit at any width, stiff finger stops, no finger-finger contact."""
+    act = spec.actuator(PREFIX + "actuator8")
+    closed, opened, kp, kv = -0.014, 0.040, 10_000.0, 100.0
+    act.gainprm[0] = kp * (opened - closed) / 255.0
+    act.biasprm[:3] = [kp * closed, -kp, -kv]
+    # Closed on nothing the fingers meet at their stops with the full force: the default soft
+    # limits (20 ms) let 70 N push each 10 mm past, the fingers' convex hulls into each other,
+    # and their contact then locked them shut. Stiff limits, and no finger-finger contact (the
+    # stops keep them apart, as the real hand's mechanism does).
+    for j in ("finger_joint1", "finger_joint2"):
+        spec.joint(PREFIX + j).solref_limit = [0.004, 1.0]
+    spec.add_exclude(bodyname1=PREFIX + "left_finger", bodyname2=PREFIX + "right_finger")
+
+
 # The Franka Hand: its one actuator drives the mean of the two finger slides (a tendon), so each
 # finger squeezes half the actuator's force: the limit is twice the real hand's 70 N per finger.
 FRANKA_HAND_MODEL = HandModel(
     name="franka_hand", label="franka_hand (Menagerie)", geometry=FRANKA_HAND, menagerie_folder=FRANKA_PANDA,
     xml="hand.xml", root_body="hand", actuator="actuator8", driver_joint="finger_joint1",
     pad_bodies=("left_finger", "right_finger"), ctrl_open=255.0, ctrl_closed=0.0, max_opening=0.080,
-    default_force_limit=2 * FRANKA_GRIP_FORCE, driver_open_high=True, pinch=None, pinch_offset=0.1034)
+    default_force_limit=2 * FRANKA_GRIP_FORCE, driver_open_high=True, pinch=None, pinch_offset=0.1034,
+    adjust=_franka_hand_changes)
 HAND_MODELS: dict[str, HandModel] = {m.name: m for m in (ROBOTIQ_2F85_MODEL, FRANKA_HAND_MODEL)}
 GRIPPER_MODELS = tuple(HAND_MODELS)  # t6d bench --gripper: the gripper's model, whatever the robot carrying it
 MENAGERIE_LABEL = ROBOTIQ_2F85_MODEL.label  # what records without a gripper field were made with
@@ -226,17 +248,8 @@ def mount_gripper(spec, parent_body, gripper: GripperModel, force_limit: float |
         if b.name.startswith(PREFIX):
             b.gravcomp = 1.0
     act = spec.actuator(PREFIX + hand.actuator)
-    if hand is FRANKA_HAND_MODEL:
-        closed, opened, kp, kv = -0.014, 0.040, 10_000.0, 100.0
-        act.gainprm[0] = kp * (opened - closed) / 255.0
-        act.biasprm[:3] = [kp * closed, -kp, -kv]
-        # Closed on nothing the fingers meet at their stops with the full force: the default soft
-        # limits (20 ms) let 70 N push each 10 mm past, the fingers' convex hulls into each other,
-        # and their contact then locked them shut. Stiff limits, and no finger-finger contact (the
-        # stops keep them apart, as the real hand's mechanism does).
-        for j in ("finger_joint1", "finger_joint2"):
-            spec.joint(PREFIX + j).solref_limit = [0.004, 1.0]
-        spec.add_exclude(bodyname1=PREFIX + "left_finger", bodyname2=PREFIX + "right_finger")
+    if hand.adjust is not None:
+        hand.adjust(spec)
     act.forcerange = [-force_limit, force_limit]
 
 
